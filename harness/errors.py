@@ -1,0 +1,39 @@
+"""The error family. The command line maps each to an exit code.
+
+SceneError  -> exit 2: bad input (names the field, the value and the rule).
+SolverError -> exit 3: a solver failed or diverged (names what, where, and the run dir).
+"""
+from __future__ import annotations
+
+
+class SandflowError(Exception):
+    exit_code = 1
+
+
+class SceneError(SandflowError):
+    """Bad input: a scene key, a value, a file, a refused step."""
+    exit_code = 2
+
+    def __init__(self, message: str, field: str | None = None, value=None):
+        self.field = field
+        self.value = value
+        super().__init__(message)
+
+
+class SolverError(SandflowError):
+    """A solver failed or diverged. ``where`` is a step, iteration or command;
+    ``directory`` the run or case directory that keeps the logs."""
+    exit_code = 3
+
+    def __init__(self, message: str, *, solver: str = "", where: str = "",
+                 directory=None, log_tail: str = ""):
+        self.solver, self.where, self.directory, self.log_tail = solver, where, directory, log_tail
+        parts = [f"{solver}: {message}" if solver else message]
+        if where:
+            parts.append(f"at {where}")
+        if directory:
+            parts.append(f"(see {directory})")
+        text = " ".join(parts)
+        if log_tail:
+            text += "\n--- log tail ---\n" + log_tail
+        super().__init__(text)

@@ -1,0 +1,1 @@
+"""Grain solvers: one interface (base.GrainSolver), several implementations."""

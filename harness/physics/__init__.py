@@ -1,0 +1,1 @@
+"""Physics shared by every backend: plain functions, SI units in names or docstrings."""

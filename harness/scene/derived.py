@@ -1,0 +1,98 @@
+"""Quantities derived from a resolved scene, shared by every backend.
+
+The contact coefficients are derived here once, so the native DEM and the LAMMPS input
+writer use exactly the same numbers.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..physics import contact as pc
+from ..physics import flux as pf
+from ..physics.constants import GRAVITY_M_PER_S2
+from .model import Scene
+
+
+@dataclass(frozen=True)
+class ContactParameters:
+    kn_n_per_m: float
+    kt_n_per_m: float
+    gamma_n_per_s: float
+    gamma_t_per_s: float
+    friction: float
+    inertia: str            # 'sphere' | 'disc'
+    mass_kg: float          # inertial mass (grain + added mass) of a mean grain
+    m_eff_kg: float         # reduced mass of two mean grains
+    contact_time_s: float
+    critical_time_step_s: float
+    time_step_s: float
+    wall_restitution: float  # restitution against the floor (m_eff = m there)
+
+    @property
+    def steps_per_contact(self) -> float:
+        return self.contact_time_s / self.time_step_s
+
+
+def contact_parameters(scene: Scene) -> ContactParameters:
+    s, a, c, dem = scene.sand, scene.air, scene.contact, scene.dem
+    m = pc.inertial_mass_kg(s.diameter, s.density, a.density)
+    m_eff = 0.5 * m
+    # the stiffest pair is the smallest one (polydisperse beds)
+    d_min = s.diameter * (1.0 - s.polydispersity)
+    m_eff_min = 0.5 * pc.inertial_mass_kg(d_min, s.density, a.density)
+    kn = c.stiffness
+    gn = pc.gamma_n_from_restitution(c.restitution, kn, m_eff)
+    tc = pc.contact_time_s(kn, m_eff, gn)
+    tc_min = pc.contact_time_s(kn, m_eff_min, gn)
+    dt_crit = pc.critical_time_step_s(kn, m_eff_min, gn, c.stiffness_ratio)
+    dt = dem.time_step if dem.time_step is not None else tc_min / dem.steps_per_contact
+    return ContactParameters(
+        kn_n_per_m=kn, kt_n_per_m=c.stiffness_ratio * kn, gamma_n_per_s=gn,
+        gamma_t_per_s=c.tangential_damping_ratio * gn, friction=c.friction,
+        inertia=c.inertia, mass_kg=m, m_eff_kg=m_eff, contact_time_s=tc,
+        critical_time_step_s=dt_crit, time_step_s=dt,
+        wall_restitution=pc.restitution(kn, m, gn))
+
+
+def report(scene: Scene) -> dict:
+    """What a user needs to know before spending CPU (``sandflow check``)."""
+    s, a, b = scene.sand, scene.air, scene.bed
+    out: dict = {
+        "grain_mass_kg": pc.grain_mass_kg(s.diameter, s.density),
+        "threshold_u_star_m_per_s": pf.bagnold_threshold_u_star(s.diameter, s.density, a.density),
+    }
+    ut = out["threshold_u_star_m_per_s"]
+    out["kawamura_flux_kg_per_m_s"] = pf.kawamura_flux(scene.wind.u_star, ut, a.density)
+    if not scene.has_grains:
+        out["dem"] = "none (bed.grains = 0: wind-only run)"
+        return out
+    cp = contact_parameters(scene)
+    w = pc.buoyant_weight_n(s.diameter, s.density, a.density, GRAVITY_M_PER_S2)
+    grains_per_column = b.grains * s.diameter / b.width
+    # a grain in a triangular packing rests on two below at 30 degrees from vertical
+    weight_overlap = grains_per_column * w / (math.sqrt(3.0) * cp.kn_n_per_m)
+    steps_per_s = 1.0 / cp.time_step_s
+    sim_time = scene.dem.settle_time + scene.coupling.max_iterations * scene.dem.max_time
+    rate = 5.0e6  # grain-steps/s, a conservative native-solver rate on one core
+    out.update({
+        "inertial_mass_kg": cp.mass_kg,
+        "kn_n_per_m": cp.kn_n_per_m, "kt_n_per_m": cp.kt_n_per_m,
+        "gamma_n_per_s": cp.gamma_n_per_s, "gamma_t_per_s": cp.gamma_t_per_s,
+        "wall_restitution": cp.wall_restitution,
+        "contact_time_s": cp.contact_time_s,
+        "stable_time_step_s": cp.critical_time_step_s,
+        "time_step_s": cp.time_step_s,
+        "steps_per_contact": cp.steps_per_contact,
+        "steps_per_simulated_second": steps_per_s,
+        "bed_width_m": b.width, "bed_width_over_d": b.width / s.diameter,
+        "grains_per_column": grains_per_column,
+        "overlap_under_bed_weight_over_d": weight_overlap / s.diameter,
+        "overlap_at_impact_over_d": pc.impact_overlap_m(
+            cp.kn_n_per_m, scene.contact.impact_speed, cp.m_eff_kg) / s.diameter,
+        "impact_speed_m_per_s": scene.contact.impact_speed,
+        "worst_case_simulated_time_s": sim_time,
+        "worst_case_grain_steps": sim_time * steps_per_s * b.grains,
+        "worst_case_cpu_s_at_5M_grain_steps_per_s": sim_time * steps_per_s * b.grains / rate,
+    })
+    return out

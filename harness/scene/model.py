@@ -1,0 +1,212 @@
+"""Typed, frozen scene: everything one run needs, in SI units.
+
+Each section is a frozen dataclass. Every field carries metadata: its unit, a
+one-line description, the rule it must obey and where its default comes from.
+The loader (``loader.py``) validates a TOML table against these rules once, at the
+edge; the rest of the code trusts a ``Scene``.
+
+A default of ``None`` means "derived from other keys" (see ``resolve`` in
+``loader.py``); a resolved scene has no ``None`` left except where ``None`` is a
+meaningful choice (documented on the field).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+
+def spec(default: Any, unit: str, doc: str, rule: str = "positive", *,
+         choices: tuple = (), source: str = "paper") -> Any:
+    """A scene field with its unit, doc, validation rule and origin of its default.
+
+    rule: positive | nonneg | fraction (0 < x < 1) | unit_interval (0 <= x <= 1)
+          | int_positive | int_nonneg | choice | bool | any_float
+    source: where the default comes from (paper, departure: why, derived, ...).
+    """
+    return field(default=default, metadata=dict(unit=unit, doc=doc, rule=rule,
+                                                choices=choices, source=source))
+
+
+@dataclass(frozen=True)
+class Air:
+    density: float = spec(1.2, "kg/m^3", "air density rho", source="standard air (paper silent)")
+    kinematic_viscosity: float = spec(1.5e-5, "m^2/s", "air kinematic viscosity nu",
+                                      source="standard air at 20 C (paper silent)")
+
+
+@dataclass(frozen=True)
+class Sand:
+    diameter: float = spec(3.0e-4, "m", "mean grain diameter d")
+    density: float = spec(2650.0, "kg/m^3", "grain density sigma", source="quartz (paper silent)")
+    polydispersity: float = spec(0.0, "1", "relative half-width of a uniform diameter "
+                                 "distribution: d_i in d*(1 +- p); 0 = uniform grains",
+                                 rule="unit_interval", source="paper (uniform grains)")
+
+
+@dataclass(frozen=True)
+class Domain:
+    height: float = spec(0.80, "m", "height of the fluid domain above the initial bed surface h")
+
+
+@dataclass(frozen=True)
+class Wind:
+    u_star: float = spec(0.60, "m/s", "friction velocity that drives the flow: body force "
+                         "g_x = u_star^2 / domain.height, so the total stress extrapolates to "
+                         "rho u_star^2 at the initial bed surface")
+    von_karman: float = spec(0.41, "1", "von Karman constant kappa (initial log law and wall "
+                             "functions)", rule="fraction")
+    roughness_length: float | None = spec(None, "m", "y0 of the initial log law "
+                                          "U = u*/kappa ln((y+y0)/y0); default d/30",
+                                          source="paper (consistent with U(0.8 m) = 16.53 m/s)")
+
+
+@dataclass(frozen=True)
+class Bed:
+    grains: int | None = spec(1000, "1", "number of grains (0 = wind-only run, no DEM); "
+                              "give either grains or width", rule="int_nonneg")
+    depth: float = spec(0.04, "m", "depth of the initial bed below its surface (y = 0)")
+    width: float | None = spec(None, "m", "periodic width of the DEM slab; default derived "
+                               "from grains, depth and packing_fraction", source="derived")
+    packing_fraction: float = spec(0.82, "1", "2-D area fraction of the poured bed used to "
+                                   "derive width from grains (or grains from width)",
+                                   rule="fraction", source="random close packing of discs")
+    seed: int = spec(1, "1", "random seed of the pour", rule="int_nonneg", source="arbitrary")
+
+
+@dataclass(frozen=True)
+class Contact:
+    stiffness: float | None = spec(148.0, "N/m", "normal spring constant k_n "
+                                   "(LAMMPS gran/hooke/history kn); omit it to derive it "
+                                   "from target_overlap",
+                                   source="departure: paper's step implies ~0.09 N/m, "
+                                          "which lets the bed sink through the floor")
+    target_overlap: float | None = spec(None, "1", "if set (and stiffness omitted): k_n such "
+                                        "that a head-on impact at impact_speed overlaps by "
+                                        "this fraction of d", rule="fraction", source="option")
+    impact_speed: float = spec(3.0, "m/s", "impact speed used for target_overlap and for "
+                               "the reported impact overlap", source="typical saltation impact")
+    restitution: float = spec(0.7, "1", "normal coefficient of restitution e of a "
+                              "grain-grain impact (sets gamma_n)", rule="fraction",
+                              source="quartz grains (paper silent)")
+    friction: float = spec(0.5, "1", "Coulomb friction coefficient mu (grain-grain and "
+                           "grain-floor)", rule="nonneg", source="quartz (paper silent)")
+    stiffness_ratio: float = spec(2.0 / 7.0, "1", "k_t / k_n (LAMMPS default for kt NULL)",
+                                  rule="nonneg", source="LAMMPS default")
+    tangential_damping_ratio: float = spec(0.5, "1", "gamma_t / gamma_n (LAMMPS default "
+                                           "for gammat NULL)", rule="nonneg",
+                                           source="LAMMPS default")
+    inertia: str = spec("disc", "-", "rotational inertia: 'sphere' (2/5 m r^2) or 'disc' "
+                        "(1/2 m r^2, LAMMPS nve/sphere disc; the paper's eq. 13 is disc-like)",
+                        rule="choice", choices=("sphere", "disc"), source="paper eq. 13")
+
+
+@dataclass(frozen=True)
+class Dem:
+    steps_per_contact: float = spec(10.0, "1", "time step = contact time / steps_per_contact",
+                                    source="departure: paper's 2e-4 s is unstable (model.md)")
+    time_step: float | None = spec(None, "s", "explicit DEM time step; overrides "
+                                   "steps_per_contact", source="option")
+    allow_unstable: bool = spec(False, "-", "run even if the step exceeds the stable limit "
+                                "(for stability studies only)", rule="bool", source="safety")
+    settle_time: float = spec(0.3, "s", "simulated time to let the poured bed settle "
+                              "before the wind acts", source="measured: bed at rest by then")
+    check_interval: float = spec(0.25, "s", "simulated time of one averaging interval of "
+                                 "the DEM convergence check (paper: 'every fixed interval')")
+    tolerance: float = spec(0.05, "1", "DEM stage converged when the interval-averaged "
+                            "grain velocity profile and flux change by less than this "
+                            "(relative) between intervals", rule="fraction", source="chosen")
+    min_intervals: int = spec(2, "1", "minimum averaging intervals per DEM stage",
+                              rule="int_positive", source="chosen")
+    max_time: float = spec(3.0, "s", "cap on simulated time of one DEM stage",
+                           source="chosen (cost)")
+    bin_height: float = spec(1.0, "d", "height of the statistics bins, in grain diameters",
+                             source="chosen")
+    sample_every: int = spec(20, "1", "steps between statistics samples", rule="int_positive",
+                             source="chosen")
+
+
+@dataclass(frozen=True)
+class Fluid:
+    cells: int = spec(80, "1", "cells above the initial bed surface (geometric grading)",
+                      rule="int_positive", source="backends.md (80-cell column)")
+    first_cell_height: float = spec(1.0e-3, "m", "height of the cell just above the initial "
+                                    "bed surface (and of the uniform bed cells)",
+                                    source="backends.md: 1-4 mm gave the same top speed")
+    bed_cells: int | None = spec(None, "1", "uniform cells in the bed below y = 0; default "
+                                 "round(bed.depth / first_cell_height)", rule="int_nonneg",
+                                 source="derived")
+    roughness_height: float | None = spec(None, "m", "equivalent sand roughness Ks of the "
+                                          "floor wall function; default d", source="derived")
+    roughness_constant: float = spec(0.5, "1", "Cs of nutkRoughWallFunction",
+                                     rule="unit_interval", source="OpenFOAM default")
+    c_mu: float = spec(0.09, "1", "k-epsilon C_mu")
+    c1: float = spec(1.44, "1", "k-epsilon C_1epsilon")
+    c2: float = spec(1.92, "1", "k-epsilon C_2epsilon")
+    c3: float = spec(0.8, "1", "k-epsilon C_3epsilon (buoyancy)", rule="nonneg")
+    c4: float = spec(0.0, "1", "k-epsilon C_4epsilon (drag fluctuation in epsilon)",
+                     rule="nonneg")
+    sigma_k: float = spec(1.0, "1", "k-epsilon sigma_k")
+    sigma_epsilon: float = spec(1.3, "1", "k-epsilon sigma_epsilon")
+    schmidt: float = spec(1.0, "1", "turbulent Schmidt number Sc (eq. 9)")
+    k_drag_closure: float = spec(2.0, "1", "k sink from grain drag: -k_drag_closure * beta * k",
+                                 rule="nonneg", source="chosen closure for the paper's f_d term")
+    buoyancy: str = spec("frozen", "-", "nu_t in the buoyancy production G (eq. 9): 'live' "
+                         "or 'frozen' from the previous wind solve (what OpenFOAM can do)",
+                         rule="choice", choices=("live", "frozen"), source="chosen")
+    tolerance: float = spec(1.0e-8, "1", "steady-state residual tolerance of the wind solve",
+                            rule="fraction", source="chosen")
+    max_iterations: int = spec(20000, "1", "cap on pseudo-time iterations of one wind solve",
+                               rule="int_positive", source="chosen")
+
+
+@dataclass(frozen=True)
+class Coupling:
+    relaxation: float = spec(0.5, "1", "under-relaxation of the drag sources between "
+                             "coupling iterations (1 = none)", source="chosen")
+    wind_tolerance: float = spec(0.01, "1", "converged when max |dU| / U_top between "
+                                 "iterations is below this", rule="fraction", source="chosen")
+    grain_tolerance: float = spec(0.10, "1", "... and the flux changes by less than this "
+                                  "(relative)", rule="fraction", source="chosen")
+    max_iterations: int = spec(8, "1", "cap on coupling iterations", rule="int_positive",
+                               source="chosen (cost)")
+
+
+@dataclass(frozen=True)
+class Output:
+    figures: bool = spec(True, "-", "write the figures", rule="bool", source="chosen")
+    snapshot_interval: float = spec(0.05, "s", "simulated time between grain snapshots "
+                                    "kept from the final DEM stage", source="chosen")
+
+
+SECTIONS: dict[str, type] = {
+    "air": Air, "sand": Sand, "domain": Domain, "wind": Wind, "bed": Bed,
+    "contact": Contact, "dem": Dem, "fluid": Fluid, "coupling": Coupling, "output": Output,
+}
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    air: Air
+    sand: Sand
+    domain: Domain
+    wind: Wind
+    bed: Bed
+    contact: Contact
+    dem: Dem
+    fluid: Fluid
+    coupling: Coupling
+    output: Output
+
+    @property
+    def has_grains(self) -> bool:
+        return bool(self.bed.grains)
+
+    def to_dict(self) -> dict:
+        """Plain nested dict (TOML-writable: no None values)."""
+        out: dict = {"name": self.name}
+        for sec in SECTIONS:
+            obj = getattr(self, sec)
+            out[sec] = {f.name: getattr(obj, f.name) for f in fields(obj)
+                        if getattr(obj, f.name) is not None}
+        return out

@@ -1,0 +1,1 @@
+"""Wind solvers: one interface (base.WindSolver), several implementations."""

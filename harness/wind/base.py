@@ -1,0 +1,72 @@
+"""The wind-solver interface and the data that crosses it.
+
+The coupler hands a wind solver the grains' sources per fluid cell and gets back a
+WindProfile. Backends implement WindSolver; they never import each other.
+
+Sign and unit conventions (per unit mass of air, so in m/s^2 for momentum):
+  momentum source  S_u = beta (u_p - U)         beta in 1/s, u_p in m/s
+  k source         S_k = -k_drag_closure beta k  (closure for the paper's drag-fluctuation
+                                                 term; eps source C4-weighted, 0 by default)
+  C                grain volume concentration per cell (enters eq. 9 and the 1/(1-C) factors)
+Stresses are kinematic (m^2/s^2).
+"""
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .grid import Column
+
+
+@dataclass(frozen=True)
+class GrainSources:
+    beta_per_s: np.ndarray        # (N,) linearised drag coefficient per unit mass of air, 1/s
+    u_p_m_per_s: np.ndarray       # (N,) drag-weighted grain velocity, m/s
+    concentration: np.ndarray     # (N,) grain volume fraction C, 1
+    nu_t_frozen_m2_per_s: np.ndarray | None = None  # (N,) for 'frozen' buoyancy, m^2/s
+
+    @staticmethod
+    def none(n: int) -> "GrainSources":
+        z = np.zeros(n)
+        return GrainSources(z, z.copy(), z.copy())
+
+
+@dataclass(frozen=True)
+class WindProfile:
+    column: Column
+    U_m_per_s: np.ndarray
+    k_m2_per_s2: np.ndarray
+    epsilon_m2_per_s3: np.ndarray
+    nu_t_m2_per_s: np.ndarray
+    reynolds_stress_m2_per_s2: np.ndarray    # nu_t dU/dy at cell centres
+    viscous_stress_m2_per_s2: np.ndarray     # nu dU/dy at cell centres
+    total_stress_m2_per_s2: np.ndarray       # Reynolds + viscous
+    wall_shear_m2_per_s2: float              # at the column floor
+    u_star_recovered_m_per_s: float          # from the linear part of the Reynolds stress
+    momentum_residual: float                 # |drive - wall - drag| / drive
+    iterations: int
+    converged: bool
+    solver: str
+    extra: dict = field(default_factory=dict)
+
+    def U_at(self, y_m) -> np.ndarray:
+        """Linear interpolation of U at heights y_m (clamped inside the column), m/s."""
+        yc = self.column.centers_m
+        return np.interp(y_m, yc, self.U_m_per_s)
+
+
+class WindSolver(abc.ABC):
+    """Steady k-epsilon column with grain sources."""
+    name: str = "?"
+
+    @abc.abstractmethod
+    def solve(self, sources: GrainSources | None, *, initial: WindProfile | None = None,
+              workdir: Path | None = None) -> WindProfile:
+        """Solve to steady state. Raise SolverError (exit 3) on failure, never
+        return non-finite fields."""
+
+    def versions(self) -> dict:
+        return {}
