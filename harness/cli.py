@@ -1,0 +1,114 @@
+"""The ``sandflow`` command: check a scene, run a coupled simulation.
+
+Exit codes: 0 done; 2 bad input (including a refused DEM step); 3 a solver failed or
+diverged; 1 anything else.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from . import __version__
+from .errors import SandflowError, SceneError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own errors are bad input too: exit 2
+        self.print_usage(sys.stderr)
+        raise SceneError(f"{self.prog}: {message}")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="sandflow", description="Wind-blown sand: k-epsilon wind fused with "
+                "granular DEM (Gotoh, Sakai & Harada).")
+    p.add_argument("--version", action="version", version=f"sandflow {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def scene_args(sp):
+        sp.add_argument("scene", help="built-in scene name (paper, quick) or a TOML file")
+        sp.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="SECTION.KEY=VALUE", help="override a scene key (repeatable)")
+
+    c = sub.add_parser("check", help="validate a scene and print what a run will cost")
+    scene_args(c)
+    c.add_argument("--json", action="store_true", help="print the report as JSON")
+
+    r = sub.add_parser("run", help="run the coupled simulation")
+    scene_args(r)
+    r.add_argument("--out", required=True, help="run directory (refused if not empty)")
+    r.add_argument("--force", action="store_true", help="overwrite a non-empty run directory")
+    r.add_argument("--fluid", default="native", help="wind backend: native | openfoam")
+    r.add_argument("--dem", default="native", help="grain backend: native | lammps")
+    r.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def _print_check(scene, rep: dict) -> None:
+    lines = [f"scene '{scene.name}': valid"]
+    labels = {
+        "grain_mass_kg": ("grain mass", "kg"),
+        "inertial_mass_kg": ("inertial mass (with added mass)", "kg"),
+        "kn_n_per_m": ("normal stiffness k_n", "N/m"),
+        "kt_n_per_m": ("tangential stiffness k_t", "N/m"),
+        "gamma_n_per_s": ("normal damping gamma_n", "1/s"),
+        "gamma_t_per_s": ("tangential damping gamma_t", "1/s"),
+        "grains_per_column": ("grains per column of the bed", ""),
+        "wall_restitution": ("restitution against the floor", ""),
+        "contact_time_s": ("contact time", "s"),
+        "stable_time_step_s": ("stable DEM step (packed bed)", "s"),
+        "time_step_s": ("chosen DEM step", "s"),
+        "steps_per_contact": ("steps per contact", ""),
+        "steps_per_simulated_second": ("steps per simulated second", ""),
+        "bed_width_m": ("bed width", "m"),
+        "bed_width_over_d": ("bed width / d", ""),
+        "overlap_under_bed_weight_over_d": ("overlap under the bed's weight / d", ""),
+        "overlap_at_impact_over_d": ("overlap at impact / d", ""),
+        "impact_speed_m_per_s": ("  impact speed", "m/s"),
+        "threshold_u_star_m_per_s": ("Bagnold threshold u*t", "m/s"),
+        "kawamura_flux_kg_per_m_s": (f"Kawamura flux at u* = {scene.wind.u_star} m/s",
+                                     "kg/(m s)"),
+        "worst_case_simulated_time_s": ("DEM time, worst case (all stages at cap)", "s"),
+        "worst_case_grain_steps": ("grain-steps, worst case", ""),
+        "worst_case_cpu_s_at_5M_grain_steps_per_s": ("cost, worst case at 5e6 grain-steps/s",
+                                                     "s"),
+    }
+    for key, value in rep.items():
+        label, unit = labels.get(key, (key, ""))
+        if isinstance(value, float):
+            lines.append(f"  {label:48s} {value:.4g} {unit}".rstrip())
+        else:
+            lines.append(f"  {label:48s} {value}")
+    print("\n".join(lines))
+
+
+def _check(args) -> int:
+    from .scene import load, report
+    scene = load(args.scene, args.overrides)
+    rep = report(scene)
+    if args.json:
+        print(json.dumps(rep, indent=1))
+    else:
+        _print_check(scene, rep)
+    return 0
+
+
+def _run(args) -> int:
+    from .run import run_scene
+    summary = run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
+                        fluid=args.fluid, dem=args.dem, quiet=args.quiet)
+    return 0
+
+
+def main(argv=None) -> int:
+    try:
+        args = _parser().parse_args(argv)
+        return {"check": _check, "run": _run}[args.command](args)
+    except SandflowError as exc:
+        print(f"sandflow: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("sandflow: interrupted", file=sys.stderr)
+        return 1
+    except SystemExit as exc:  # --help / --version
+        return int(exc.code or 0)

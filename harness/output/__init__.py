@@ -1,0 +1,1 @@
+"""Output: the run directory, tables, figures."""

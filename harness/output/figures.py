@@ -1,0 +1,207 @@
+"""The paper's five figures (plus a convergence figure), PNG with the data as CSV.
+
+Vertical axes are y/d from the initial bed surface, as the paper draws them.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .rundir import RunDir
+from .tables import log_law
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _save(fig, rd: RunDir, name: str) -> None:
+    import io
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    from .rundir import atomic_write_bytes
+    atomic_write_bytes(rd.file(f"figures/{name}.png"), buf.getvalue())
+    fig.clf()
+
+
+def fig1_wind(rd, scene, result, plt):
+    d = scene.sand.diameter
+    w, clear = result.wind, result.wind_clear
+    y = w.column.centers_m
+    yd = y / d
+    ulog = log_law(y, scene.wind.u_star, scene.wind.von_karman, scene.wind.roughness_length)
+    h = scene.domain.height
+    lin = w.u_star_recovered_m_per_s ** 2 * (1.0 - y / h)
+    rd.write_table("figures/fig1_wind.csv", {
+        "y_over_d": yd, "U": w.U_m_per_s, "U_clear_air": clear.U_m_per_s, "U_log_law": ulog,
+        "reynolds_stress": w.reynolds_stress_m2_per_s2,
+        "reynolds_stress_clear_air": clear.reynolds_stress_m2_per_s2,
+        "linear_fit": lin},
+        {"y_over_d": "1", "U": "m/s", "U_clear_air": "m/s", "U_log_law": "m/s",
+         "reynolds_stress": "m^2/s^2", "reynolds_stress_clear_air": "m^2/s^2",
+         "linear_fit": "m^2/s^2"})
+    fig, ax = plt.subplots(1, 3, figsize=(13, 5.2))
+    zoom = (y.min() / d, min(400.0, yd.max()))
+    for a, lim, title in ((ax[0], (yd.min(), yd.max()), "whole column"),
+                          (ax[1], zoom, "near the bed")):
+        a.plot(w.U_m_per_s, yd, "k-", lw=1.8, label="coupled (with grains)")
+        a.plot(clear.U_m_per_s, yd, "b--", lw=1.2, label="clear air (no grains)")
+        a.plot(ulog, yd, "r:", lw=1.2, label="initial log law")
+        m = (yd >= lim[0]) & (yd <= lim[1])
+        a.set_ylim(*lim)
+        a.set_xlim(0, 1.05 * max(np.max(w.U_m_per_s[m]), np.max(ulog[m]), 1e-6))
+        a.set_xlabel("mean wind U (m/s)")
+        a.set_ylabel("y/d (from the initial bed surface)")
+        a.set_title(f"Mean wind, {title}")
+        a.axhline(0, color="0.6", lw=0.8)
+        a.legend(loc="upper left", fontsize=8)
+    a = ax[2]
+    a.plot(w.reynolds_stress_m2_per_s2, yd, "k-", lw=1.8, label="coupled")
+    a.plot(clear.reynolds_stress_m2_per_s2, yd, "b--", lw=1.2, label="clear air")
+    a.plot(lin, yd, "g:", lw=1.2, label=f"linear fit, u* = {w.u_star_recovered_m_per_s:.3f} m/s")
+    a.set_ylim(y.min() / d, min(1000.0, yd.max()))
+    a.axhline(0, color="0.6", lw=0.8)
+    a.set_xlabel("Reynolds stress nu_t dU/dy (m^2/s^2)")
+    a.set_ylabel("y/d")
+    a.set_title("Reynolds stress")
+    a.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    _save(fig, rd, "fig1_wind")
+
+
+def _zones(scene, y_m):
+    """Windows (bottom, top) in m for the zones A-D of the paper's Fig. 2."""
+    d, w = scene.sand.diameter, scene.bed.width
+    hwin = 2.0 * w
+    floor = -scene.bed.depth
+    above = np.sort(y_m[y_m > 5 * d])
+    c_mid = above[len(above) // 2] if len(above) else 20 * d
+    d_mid = above[int(0.9 * (len(above) - 1))] if len(above) else 60 * d
+    if d_mid - c_mid < hwin:
+        d_mid = c_mid + 1.2 * hwin
+    return {"A (bed bottom)": (floor, floor + hwin),
+            "B (near y/d = 0)": (-0.5 * hwin, 0.5 * hwin),
+            "C (saltation)": (c_mid - 0.5 * hwin, c_mid + 0.5 * hwin),
+            "D (higher)": (d_mid - 0.5 * hwin, d_mid + 0.5 * hwin)}
+
+
+def fig2_snapshot(rd, scene, result, plt):
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Circle
+    stage = result.stage
+    if not stage.snapshots:
+        return
+    s = stage.snapshots[-1]
+    d = scene.sand.diameter
+    y = s.y_m - scene.bed.depth
+    speed = np.hypot(s.vx_m_per_s, s.vy_m_per_s)
+    rd.write_table("figures/fig2_snapshot.csv", {
+        "x_m": s.x_m, "y_m": y, "diameter_m": s.diameter_m, "speed": speed},
+        {"x_m": "m", "y_m": "m", "diameter_m": "m", "speed": "m/s"})
+    zones = _zones(scene, y)
+    fig = plt.figure(figsize=(13, 7))
+    gs = fig.add_gridspec(1, 6, width_ratios=[1.2, 1, 1, 1, 1, 0.08])
+    vmax = max(float(np.percentile(speed, 99)), 1e-3)
+    norm = plt.Normalize(0, vmax)
+    cmap = plt.get_cmap("viridis")
+    a0 = fig.add_subplot(gs[0])
+    a0.scatter(s.x_m / d, y / d, s=2, c=speed, cmap=cmap, norm=norm)
+    for name, (lo, hi) in zones.items():
+        a0.axhspan(lo / d, hi / d, color="r", alpha=0.15)
+        a0.text(scene.bed.width / d * 1.02, 0.5 * (lo + hi) / d, name[0], color="r",
+                va="center", fontsize=9)
+    a0.set_xlim(0, scene.bed.width / d)
+    a0.set_ylim(-scene.bed.depth / d, max(np.max(y) / d * 1.05, 50))
+    a0.set_xlabel("x/d")
+    a0.set_ylabel("y/d (from the initial bed surface)")
+    a0.set_title("whole depth\n(vertically compressed)", fontsize=10)
+    for k, (name, (lo, hi)) in enumerate(zones.items()):
+        a = fig.add_subplot(gs[k + 1])
+        sel = (y + s.diameter_m / 2 > lo) & (y - s.diameter_m / 2 < hi)
+        circles = [Circle((xi / d, yi / d), di / d / 2) for xi, yi, di in
+                   zip(s.x_m[sel], y[sel], s.diameter_m[sel])]
+        pc = PatchCollection(circles, cmap=cmap, norm=norm, edgecolor="k", linewidth=0.3)
+        pc.set_array(speed[sel])
+        a.add_collection(pc)
+        a.set_xlim(0, scene.bed.width / d)
+        a.set_ylim(lo / d, hi / d)
+        a.set_aspect("equal")
+        a.set_xlabel("x/d")
+        a.set_title(f"zone {name}\n(undistorted)", fontsize=10)
+    cax = fig.add_subplot(gs[5])
+    sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+    fig.colorbar(sm, cax=cax, label="grain speed (m/s)")
+    fig.suptitle(f"Grains at t = {s.time_s:.3f} s of the final DEM stage")
+    fig.tight_layout()
+    _save(fig, rd, "fig2_snapshot")
+
+
+def _profile_fig(rd, scene, stats, plt, key, values, xlabel, title, name, unit, zoom10=False):
+    d = scene.sand.diameter
+    yd = stats.y_m / d
+    rd.write_table(f"figures/{name}.csv", {"y_over_d": yd, key: values, "samples": stats.samples},
+                   {"y_over_d": "1", key: unit, "samples": "1"})
+    fig, a = plt.subplots(figsize=(6, 6))
+    a.plot(values, yd, "k.-", lw=1.2, ms=3, label=key)
+    if zoom10:
+        near = yd <= 50.0
+        a.plot(10.0 * values[near], yd[near], "r--", lw=1.2, label=f"{key} x 10 (y/d <= 50)")
+        a.legend(loc="lower right", fontsize=8)
+    occupied = stats.samples > 0
+    top = yd[occupied].max() if occupied.any() else yd.max()
+    a.set_ylim(yd.min(), top + 10)
+    a.axhline(0, color="0.6", lw=0.8)
+    a.set_xlabel(xlabel)
+    a.set_ylabel("y/d (from the initial bed surface)")
+    a.set_title(title)
+    fig.tight_layout()
+    _save(fig, rd, name)
+
+
+def fig_convergence(rd, scene, result, plt):
+    h = result.history
+    it = np.array([r["iteration"] for r in h])
+    q = np.array([r["flux_kg_per_m_s"] for r in h])
+    us = np.array([r["u_star_recovered_m_per_s"] for r in h])
+    ut = np.array([r["U_top_m_per_s"] for r in h])
+    fig, ax = plt.subplots(1, 3, figsize=(12, 4))
+    ax[0].plot(it[1:], q[1:], "ko-")
+    ax[0].set_xlabel("coupling iteration")
+    ax[0].set_ylabel("flux q (kg/(m s))")
+    ax[0].set_title("grain flux per DEM stage")
+    ax[1].plot(it, us, "bo-")
+    ax[1].set_xlabel("coupling iteration")
+    ax[1].set_ylabel("recovered u* (m/s)")
+    ax[1].set_title("friction velocity")
+    ax[2].plot(it, ut, "ro-")
+    ax[2].set_xlabel("coupling iteration")
+    ax[2].set_ylabel("U at the top (m/s)")
+    ax[2].set_title("wind at the domain top")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    _save(fig, rd, "convergence")
+
+
+def write_all(rd: RunDir, scene, result) -> None:
+    plt = _plt()
+    fig1_wind(rd, scene, result, plt)
+    fig_convergence(rd, scene, result, plt)
+    if result.stage is None:
+        plt.close("all")
+        return
+    st = result.stage.stats
+    fig2_snapshot(rd, scene, result, plt)
+    _profile_fig(rd, scene, st, plt, "u_p", st.u_p_m_per_s, "mean grain velocity u_p (m/s)",
+                 "Fig. 3: mean grain velocity", "fig3_grain_velocity", "m/s", zoom10=True)
+    _profile_fig(rd, scene, st, plt, "f_B", st.f_B_per_m, "grain existence probability "
+                 "density f_B (1/m)", "Fig. 4: grain existence probability density",
+                 "fig4_existence", "1/m")
+    _profile_fig(rd, scene, st, plt, "collision_rate", st.collision_rate_per_m3_s,
+                 "collision frequency (1/(m^3 s))", "Fig. 5: grain-grain collision frequency",
+                 "fig5_collisions", "1/(m^3 s)")
+    plt.close("all")

@@ -1,0 +1,40 @@
+"""Progress lines for long work: simulated time, stage, rate and ETA (to stderr)."""
+from __future__ import annotations
+
+import sys
+import time
+
+
+class Progress:
+    """Callable (done, total, message) -> prints at most every ``every_s`` seconds."""
+
+    def __init__(self, stream=None, every_s: float = 2.0, quiet: bool = False):
+        self.stream = stream or sys.stderr
+        self.every_s = every_s
+        self.quiet = quiet
+        self._t0 = time.monotonic()
+        self._last = -1e9
+        self._stage_t0 = self._t0
+        self._stage = None
+
+    def stage(self, name: str) -> None:
+        self._stage, self._stage_t0 = name, time.monotonic()
+        self.say(f"[{self.elapsed():7.1f} s] {name}")
+
+    def elapsed(self) -> float:
+        return time.monotonic() - self._t0
+
+    def say(self, text: str) -> None:
+        if not self.quiet:
+            print(text, file=self.stream, flush=True)
+
+    def __call__(self, done: float, total: float, message: str = "") -> None:
+        now = time.monotonic()
+        if now - self._last < self.every_s and done < total:
+            return
+        self._last = now
+        spent = now - self._stage_t0
+        rate = done / spent if spent > 0 else 0.0
+        eta = (total - done) / rate if rate > 0 else float("nan")
+        self.say(f"[{self.elapsed():7.1f} s] {self._stage or ''}: {done:.3g}/{total:.3g} s "
+                 f"simulated ({rate:.3g} s/s, ETA <= {eta:.0f} s) {message}")

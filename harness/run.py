@@ -1,0 +1,123 @@
+"""One coupled run, from a scene reference to a self-explaining run directory."""
+from __future__ import annotations
+
+import math
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .backends import grain_solver, wind_solver
+from .coupling import Coupler
+from .errors import SandflowError
+from .output import tables
+from .output.progress import Progress
+from .output.rundir import RunDir
+from .physics import flux as pf
+from .scene import dumps, load, report
+from .wind.grid import column
+
+
+def versions(*solvers) -> dict:
+    out = {"sandflow": __version__, "python": platform.python_version(),
+           "numpy": np.__version__}
+    for s in solvers:
+        if s is not None:
+            out.update(s.versions())
+    return out
+
+
+def summarise(scene, result, wall_s: float, fluid: str, dem: str, vers: dict) -> dict:
+    sand, air = scene.sand, scene.air
+    ut = pf.bagnold_threshold_u_star(sand.diameter, sand.density, air.density)
+    u_star = result.wind.u_star_recovered_m_per_s
+    st = result.stage.stats if result.stage is not None else None
+    q = st.flux_kg_per_m_s if st else 0.0
+    qk = pf.kawamura_flux(u_star, ut, air.density)
+    out = {
+        "scene": scene.name,
+        "converged": bool(result.converged),
+        "reason": result.reason,
+        "coupling_iterations": result.iterations,
+        "flux_kg_per_m_s": q,
+        "u_star_m_per_s": u_star,
+        "u_star_driving_m_per_s": scene.wind.u_star,
+        "kawamura_flux_kg_per_m_s": qk,
+        "flux_over_kawamura": q / qk if qk > 0 else math.nan,
+        "threshold_u_star_m_per_s": ut,
+        "wall_time_s": wall_s,
+        "backends": {"fluid": fluid, "dem": dem},
+        "versions": vers,
+        "wind": {
+            "converged": bool(result.wind.converged),
+            "iterations": result.wind.iterations,
+            "momentum_residual": result.wind.momentum_residual,
+            "wall_shear_m2_per_s2": result.wind.wall_shear_m2_per_s2,
+            "U_top_m_per_s": float(result.wind.U_m_per_s[-1]),
+        },
+    }
+    if st is not None:
+        c10 = tables.eq10_concentration(st, sand.density)
+        mask = st.C > 1e-6
+        out["grains"] = {
+            "dem_converged": bool(result.stage.converged),
+            "dem_reason": result.stage.reason,
+            "bed_surface_m": st.bed_surface_m,
+            "averaging_time_s": st.averaging_time_s,
+            "floor_collisions_per_m2_s": st.floor_collisions_per_m2_s,
+            "eq10_max_relative_difference": float(np.max(np.abs(c10[mask] - st.C[mask])
+                                                         / st.C[mask])) if mask.any() else None,
+            **{k: v for k, v in st.extra.items() if np.isscalar(v)},
+        }
+    return out
+
+
+def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem="native",
+              quiet=False) -> dict:
+    t_start = time.monotonic()
+    scene = load(scene_ref, list(overrides))
+    RunDir.check(out, force)
+    # build the solvers before touching the run directory: a missing backend is bad input
+    col = column(scene)
+    wind = wind_solver(fluid, scene)
+    grains = grain_solver(dem, scene, col) if scene.has_grains else None
+    rd = RunDir(out, force=force)
+    rd.write_text("scene.toml", dumps(scene))
+    rd.write_json("check.json", report(scene))
+    progress = Progress(quiet=quiet)
+    progress.say(f"sandflow run '{scene.name}' -> {rd.path} (fluid {fluid}, dem {dem})")
+    vers = versions(wind, grains)
+
+    def stage_dir(it: int, kind: str) -> Path:
+        p = rd.file(f"stages/iter_{it:02d}/{kind}")
+        p.mkdir(parents=True, exist_ok=True)
+        return p
+
+    coupler = Coupler(scene, wind, grains, stage_dir=stage_dir, progress=progress,
+                      on_iteration=lambda h: tables.write_history(rd, h))
+    try:
+        result = coupler.run()
+    except SandflowError as exc:
+        tables.write_history(rd, coupler.history)
+        rd.write_json("summary.json", {
+            "scene": scene.name, "converged": False, "reason": f"failed: {exc}",
+            "coupling_iterations": max(len(coupler.history) - 1, 0),
+            "wall_time_s": time.monotonic() - t_start,
+            "backends": {"fluid": fluid, "dem": dem}, "versions": vers})
+        raise
+    tables.write_wind_profile(rd, scene, result.wind, result.wind_clear, result.sources)
+    if result.stage is not None:
+        tables.write_grain_profile(rd, scene, result.stage.stats)
+    if scene.output.figures:
+        from .output import figures
+        figures.write_all(rd, scene, result)
+    summary = summarise(scene, result, time.monotonic() - t_start, fluid, dem, vers)
+    rd.write_json("summary.json", summary)
+    verdict = "converged" if summary["converged"] else "NOT converged"
+    progress.say(f"{verdict}: {summary['reason']}")
+    progress.say(f"flux {summary['flux_kg_per_m_s']:.4g} kg/(m s), Kawamura at u* = "
+                 f"{summary['u_star_m_per_s']:.4g} m/s: {summary['kawamura_flux_kg_per_m_s']:.4g}"
+                 f" kg/(m s); wall time {summary['wall_time_s']:.1f} s; see {rd.path}")
+    return summary
