@@ -41,7 +41,28 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--fluid", default="native", help="wind backend: native | openfoam")
     r.add_argument("--dem", default="native", help="grain backend: native | lammps")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
+
+    v = sub.add_parser("view", help="render a run's grains and wind to a PNG (off-screen)")
+    v.add_argument("run_dir", help="a sandflow run directory")
+    v.add_argument("--png", help="output PNG (default RUN_DIR/figures/view.png)")
+    v.add_argument("--time", type=float, default=None,
+                   help="snapshot time in s (default: the last one)")
+    v.add_argument("--size", default="1000x1000", help="image size WxH in pixels")
     return p
+
+
+def _view(args) -> int:
+    from .output.view import render
+    try:
+        w, h = (int(v) for v in args.size.lower().split("x"))
+        if w <= 0 or h <= 0:
+            raise ValueError
+    except ValueError:
+        raise SceneError(f"--size {args.size!r}: expected WxH in pixels, e.g. 1000x1000",
+                         "--size", args.size) from None
+    out = render(args.run_dir, args.png, args.time, (w, h))
+    print(out)
+    return 0
 
 
 def _print_check(scene, rep: dict) -> None:
@@ -103,7 +124,7 @@ def _run(args) -> int:
 def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
-        return {"check": _check, "run": _run}[args.command](args)
+        return {"check": _check, "run": _run, "view": _view}[args.command](args)
     except SandflowError as exc:
         print(f"sandflow: error: {exc}", file=sys.stderr)
         return exc.exit_code

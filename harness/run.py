@@ -95,8 +95,10 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         p.mkdir(parents=True, exist_ok=True)
         return p
 
+    from .output.vtk import VtkWriter
+    vtk = VtkWriter(rd, scene)
     coupler = Coupler(scene, wind, grains, stage_dir=stage_dir, progress=progress,
-                      on_iteration=lambda h: tables.write_history(rd, h))
+                      on_iteration=lambda h: tables.write_history(rd, h), on_wind=vtk.wind)
     try:
         result = coupler.run()
     except SandflowError as exc:
@@ -110,6 +112,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     tables.write_wind_profile(rd, scene, result.wind, result.wind_clear, result.sources)
     if result.stage is not None:
         tables.write_grain_profile(rd, scene, result.stage.stats)
+        vtk.grains(result.stage.snapshots, result.stage_wind)
     if scene.output.figures:
         from .output import figures
         figures.write_all(rd, scene, result)

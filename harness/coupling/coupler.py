@@ -49,16 +49,19 @@ class CouplingResult:
     stage: GrainStageResult | None
     sources: GrainSources | None
     history: list = field(default_factory=list)
+    stage_wind: WindProfile | None = None   # the frozen wind the final DEM stage ran under
 
 
 class Coupler:
     def __init__(self, scene: Scene, wind: WindSolver, grains: GrainSolver | None, *,
                  stage_dir: Callable[[int, str], Path] | None = None,
-                 progress=None, on_iteration: Callable[[list], None] | None = None):
+                 progress=None, on_iteration: Callable[[list], None] | None = None,
+                 on_wind: Callable[[int, WindProfile, GrainSources | None], None] | None = None):
         self.scene, self.wind, self.grains = scene, wind, grains
         self.stage_dir = stage_dir or (lambda i, kind: None)
         self.progress = progress
         self.on_iteration = on_iteration or (lambda history: None)
+        self.on_wind = on_wind or (lambda it, wind, sources: None)
         self.history: list[dict] = []
 
     def _say(self, text: str) -> None:
@@ -73,6 +76,7 @@ class Coupler:
         clear = wind
         self.history.append(self._row(0, wind, None, None, time.monotonic() - t0))
         self.on_iteration(self.history)
+        self.on_wind(0, wind, None)
         if self.grains is None or not sc.has_grains:
             return CouplingResult(wind.converged, "wind-only run: no grains"
                                   if wind.converged else "wind solve did not converge",
@@ -80,13 +84,14 @@ class Coupler:
         self._say("pouring and settling the bed")
         self.grains.prepare(workdir=self.stage_dir(0, "dem"), progress=self.progress)
         applied = GrainSources.none(wind.column.n)
-        stage = None
+        stage = stage_wind = None
         prev_flux = None
         converged, reason = False, f"not converged in {sc.coupling.max_iterations} iterations"
         for it in range(1, sc.coupling.max_iterations + 1):
             t0 = time.monotonic()
             self._say(f"coupling iteration {it}/{sc.coupling.max_iterations}: DEM with "
                       "the wind frozen")
+            stage_wind = wind
             stage = self.grains.run_stage(wind, workdir=self.stage_dir(it, "dem"),
                                           progress=self.progress)
             applied = relax_sources(applied, stage.sources, sc.coupling.relaxation,
@@ -100,6 +105,7 @@ class Coupler:
             row = self._row(it, new_wind, stage, applied, time.monotonic() - t0, du, dq)
             self.history.append(row)
             self.on_iteration(self.history)
+            self.on_wind(it, new_wind, applied)
             if self.progress is not None:
                 self.progress.say(f"    iteration {it}: flux {q:.4g} kg/(m s), u* "
                                   f"{new_wind.u_star_recovered_m_per_s:.4g} m/s, "
@@ -118,7 +124,7 @@ class Coupler:
                 reason = ("the alternating iteration oscillates (flux changes sign of "
                           "direction three times with no decay); lower coupling.relaxation")
         return CouplingResult(converged, reason, len(self.history) - 1, clear, wind, stage,
-                              applied, self.history)
+                              applied, self.history, stage_wind)
 
     @staticmethod
     def _row(it, wind: WindProfile, stage, applied, wall_s, du=math.nan, dq=math.nan) -> dict:
