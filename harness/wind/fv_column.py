@@ -1,0 +1,156 @@
+"""The finite-volume residual of the steady k-epsilon column (used by native.py).
+
+One column of N cells (faces from harness.wind.grid), unknowns per cell U (m/s),
+q = ln k and p = ln epsilon (so k, epsilon > 0 by construction). The discretisation
+mirrors what simpleFoam (kEpsilon, Gauss linear) does on the same mesh:
+
+* face diffusivities nu + nu_t/sigma linearly interpolated between the two cell
+  centres, face gradients (phi_N - phi_P)/|d|;
+* production G = nu_t (dU/dy)^2 with the Gauss-linear cell gradient (face values
+  linearly interpolated, U = 0 at the wall, U_N at the symmetry top);
+* wall: nutkRoughWallFunction nu_t,w (U's wall-face diffusivity nu + nu_t,w,
+  shear (nu + nu_t,w) U_P / y_P), kqRWallFunction (no k flux) and epsilonWallFunction
+  (epsilon and G imposed in the wall cell); see wallfunctions.py;
+* top: stress free / zero gradient (no flux of U, k or epsilon).
+
+Sources per unit mass of air, per cell: drive g_x/(1-C); drag beta (u_p - U); k sink
+-c_kd beta k; epsilon drag term -C4 (eps/k) c_kd beta k; buoyancy G_b = ((sigma-rho)/rho)
+g (nu_t,b/Sc) dC/dy in k and C1 (1-C3) (eps/k) G_b in epsilon (eq. 5).
+
+Residuals are cell integrals (per unit area, i.e. multiplied by the cell height) and come
+with a per-row scale: the sum of the magnitudes of that row's terms, so R/S is the
+relative imbalance of each cell's equation. The wall cell's epsilon row is the constraint
+eps_0 - eps_wall(k_0), scaled by eps_wall.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..physics.constants import GRAVITY_M_PER_S2
+from ..scene.model import Scene
+from .base import GrainSources
+from .grid import Column
+from .wallfunctions import epsilon_wall, nut_rough_wall, y_plus_lam
+
+TINY = 1e-300
+
+
+@dataclass
+class ColumnModel:
+    dy: np.ndarray          # (N,) cell heights, m
+    dist: np.ndarray        # (N-1,) centre-to-centre distances, m
+    w_low: np.ndarray       # (N-1,) linear-interpolation weight of the lower cell
+    y_p: float              # wall distance of the first cell centre, m
+    drive: np.ndarray       # (N,) g_x / (1 - C), m/s^2
+    beta: np.ndarray        # (N,) 1/s
+    u_p: np.ndarray         # (N,) m/s
+    buoy: np.ndarray        # (N,) ((sigma-rho)/rho) g dC/dy / Sc, 1/s^2 (times nu_t -> G_b)
+    nut_b: np.ndarray | None  # (N,) frozen nu_t for G_b, or None (live)
+    nu: float
+    c_mu: float
+    c1: float
+    c2: float
+    c3: float
+    c4: float
+    sigma_k: float
+    sigma_e: float
+    kappa: float
+    ks: float
+    cs: float
+    c_kd: float
+    ypl_lam: float
+
+    @property
+    def n(self) -> int:
+        return len(self.dy)
+
+    @staticmethod
+    def build(scene: Scene, col: Column, src: GrainSources, nut_frozen) -> "ColumnModel":
+        f, faces = scene.fluid, col.faces_m
+        yc, dy = col.centers_m, col.heights_m
+        conc = np.asarray(src.concentration, dtype=float)
+        cf = np.concatenate([[conc[0]], _interp_w(conc, faces, yc), [conc[-1]]])
+        dcdy = np.diff(cf) / dy
+        rho, sig = scene.air.density, scene.sand.density
+        g_x = scene.wind.u_star ** 2 / scene.domain.height
+        return ColumnModel(
+            dy=dy, dist=np.diff(yc), w_low=(yc[1:] - faces[1:-1]) / np.diff(yc),
+            y_p=float(yc[0] - faces[0]), drive=g_x / (1.0 - conc),
+            beta=np.asarray(src.beta_per_s, dtype=float),
+            u_p=np.asarray(src.u_p_m_per_s, dtype=float),
+            buoy=(sig - rho) / rho * GRAVITY_M_PER_S2 * dcdy / f.schmidt,
+            nut_b=None if nut_frozen is None else np.asarray(nut_frozen, dtype=float),
+            nu=scene.air.kinematic_viscosity, c_mu=f.c_mu, c1=f.c1, c2=f.c2, c3=f.c3,
+            c4=f.c4, sigma_k=f.sigma_k, sigma_e=f.sigma_epsilon, kappa=scene.wind.von_karman,
+            ks=f.roughness_height, cs=f.roughness_constant, c_kd=f.k_drag_closure,
+            ypl_lam=y_plus_lam(scene.wind.von_karman))
+
+    def interp(self, a):
+        return self.w_low * a[..., :-1] + (1.0 - self.w_low) * a[..., 1:]
+
+    def evaluate(self, U, q, p, U_drag=None) -> dict:
+        """All terms for states of shape (..., N). U_drag: U used in the drag term
+        (the lagged iterate for explicit drag; default U itself)."""
+        U_drag = U if U_drag is None else U_drag
+        k, eps = np.exp(q), np.exp(p)
+        nut = self.c_mu * np.exp(2.0 * q - p)
+        e_over_k = np.exp(p - q)
+        nutw = nut_rough_wall(k[..., 0], self.y_p, self.nu, self.ks, self.cs, self.kappa,
+                              self.c_mu)
+        eps_w, g_w = epsilon_wall(k[..., 0], U[..., 0], self.y_p, self.nu, nutw,
+                                  self.kappa, self.c_mu, self.ypl_lam)
+        nut_f = self.interp(nut)
+        z = np.zeros(U.shape[:-1] + (1,))
+        # momentum: face stresses, wall shear, sources
+        tau_f = (self.nu + nut_f) * np.diff(U, axis=-1) / self.dist
+        tau_w = (self.nu + nutw) * U[..., 0] / self.y_p
+        top_u = np.concatenate([tau_f, z], axis=-1)
+        bot_u = np.concatenate([tau_w[..., None], tau_f], axis=-1)
+        drag = self.beta * (self.u_p - U_drag)
+        r_u = top_u - bot_u + self.dy * (self.drive + drag)
+        s_u = np.abs(top_u) + np.abs(bot_u) + self.dy * (self.drive + self.beta *
+                                                        (np.abs(self.u_p) + np.abs(U_drag)))
+        # production (Gauss linear gradient), wall-cell value from the wall function
+        uf = np.concatenate([z, self.interp(U), U[..., -1:]], axis=-1)
+        grad_u = np.diff(uf, axis=-1) / self.dy
+        prod = nut * grad_u ** 2
+        prod[..., 0] = g_w
+        nut_b = nut if self.nut_b is None else self.nut_b
+        g_b = self.buoy * nut_b
+        sink_k = self.c_kd * self.beta * k
+        # k
+        fk = (self.nu + nut_f / self.sigma_k) * np.diff(k, axis=-1) / self.dist
+        top_k = np.concatenate([fk, z], axis=-1)
+        bot_k = np.concatenate([z, fk], axis=-1)
+        r_k = top_k - bot_k + self.dy * (prod + g_b - eps - sink_k)
+        s_k = np.abs(top_k) + np.abs(bot_k) + self.dy * (prod + np.abs(g_b) + eps + sink_k)
+        # epsilon
+        fe = (self.nu + nut_f / self.sigma_e) * np.diff(eps, axis=-1) / self.dist
+        top_e = np.concatenate([fe, z], axis=-1)
+        bot_e = np.concatenate([z, fe], axis=-1)
+        src_e = e_over_k * (self.c1 * prod + self.c1 * (1.0 - self.c3) * g_b
+                            - self.c2 * eps - self.c4 * sink_k)
+        mag_e = e_over_k * (self.c1 * prod + self.c1 * (1.0 - self.c3) * np.abs(g_b)
+                            + self.c2 * eps + self.c4 * sink_k)
+        r_e = top_e - bot_e + self.dy * src_e
+        s_e = np.abs(top_e) + np.abs(bot_e) + self.dy * mag_e
+        r_e[..., 0] = eps_w - eps[..., 0]
+        s_e[..., 0] = eps_w
+        return dict(k=k, eps=eps, nut=nut, nutw=nutw, eps_w=eps_w, tau_f=tau_f, tau_w=tau_w,
+                    drag=drag, prod=prod, g_b=g_b, sink_k=sink_k, grad_u=grad_u,
+                    r=np.stack([r_u, r_k, r_e], axis=-1), s=np.stack([s_u, s_k, s_e], axis=-1))
+
+    def residual(self, x, U_drag=None):
+        """x of shape (..., 3N) interleaved (U, ln k, ln eps) per cell ->
+        (R, S) of the same shape."""
+        xs = x.reshape(x.shape[:-1] + (self.n, 3))
+        out = self.evaluate(xs[..., 0], xs[..., 1], xs[..., 2], U_drag)
+        shape = x.shape
+        return out["r"].reshape(shape), out["s"].reshape(shape) + TINY
+
+
+def _interp_w(a, faces, yc):
+    w = (yc[1:] - faces[1:-1]) / np.diff(yc)
+    return w * a[:-1] + (1.0 - w) * a[1:]

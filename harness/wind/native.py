@@ -1,0 +1,236 @@
+"""The built-in NumPy wind solver: the steady k-epsilon column with grain sources.
+
+Discretisation and wall treatment: fv_column.py and wallfunctions.py (OpenFOAM v1912
+simpleFoam/kEpsilon reproduced cell by cell). The steady state is found by a damped
+Newton iteration with pseudo-transient continuation on the coupled system in
+x = (U, ln k, ln eps) per cell (interleaved, so the Jacobian is banded with 5 bands on
+either side; it is built by coloured finite differences, 11 residual evaluations in one
+vectorised batch, and solved by LAPACK's banded solver):
+
+    (D / dtau - J) dx = R(x),
+
+with D = |diag J| (an implicit relaxation whose pseudo time step dtau grows as the
+residual falls, shrinks and retries when it rises) or, with a fixed pseudo time step dt
+(``pseudo_time_step_s``), D the cell masses (dy for U, dy k for ln k, dy eps for ln eps) /
+dt: a linearised backward-Euler march. The drag beta (u_p - U) is in R and its -beta on
+the Jacobian's diagonal (semi-implicit: any beta is stable). ``explicit_drag=True`` lags
+it at the previous iterate instead (demonstration only: it diverges once beta dt exceeds
+about 2). Positivity of k and epsilon holds by construction (they are exp of the unknowns).
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg import solve_banded
+
+from ..errors import SolverError
+from ..scene.model import Scene
+from .base import GrainSources, WindProfile, WindSolver
+from .fv_column import ColumnModel
+from .grid import column
+
+BANDS = 5          # interleaved 3 unknowns per cell, neighbours only: |row - col| <= 5
+COLOURS = 2 * BANDS + 1
+FD_STEP = 1e-7
+
+
+class NativeWind(WindSolver):
+    name = "native"
+
+    def __init__(self, scene: Scene, explicit_drag: bool = False, *,
+                 pseudo_time_step_s: float | None = None):
+        if explicit_drag and pseudo_time_step_s is None:
+            pseudo_time_step_s = 0.01   # the paper's fluid step
+        self.scene = scene
+        self.column = column(scene)
+        self.explicit_drag = explicit_drag
+        self.dt = pseudo_time_step_s
+        self._last_nu_t: np.ndarray | None = None
+
+    def versions(self) -> dict:
+        import scipy
+        return {"numpy": np.__version__, "scipy": scipy.__version__}
+
+    # ------------------------------------------------------------------ setup
+    def _frozen_nu_t(self, src: GrainSources):
+        if self.scene.fluid.buoyancy != "frozen":
+            return None
+        if src.nu_t_frozen_m2_per_s is not None:
+            return src.nu_t_frozen_m2_per_s
+        return self._last_nu_t   # previous solve's nu_t, or live if there was none
+
+    def _initial(self, initial: WindProfile | None) -> np.ndarray:
+        n, w, f = self.column.n, self.scene.wind, self.scene.fluid
+        x = np.empty((n, 3))
+        if initial is not None and initial.column.n == n:
+            x[:, 0] = initial.U_m_per_s
+            x[:, 1] = np.log(np.maximum(initial.k_m2_per_s2, 1e-300))
+            x[:, 2] = np.log(np.maximum(initial.epsilon_m2_per_s3, 1e-300))
+            return x.ravel()
+        y = self.column.centers_m
+        h = self.scene.domain.height
+        y0 = w.roughness_length
+        ya = np.maximum(y, 0.0)
+        x[:, 0] = w.u_star / w.von_karman * np.log((ya + y0) / y0)
+        k = w.u_star ** 2 / math.sqrt(f.c_mu) * np.maximum(1.0 - y / h, 0.05)
+        k *= np.exp(np.minimum(y, 0.0) / (2.0 * f.first_cell_height))
+        x[:, 1] = np.log(k)
+        x[:, 2] = np.log(f.c_mu ** 0.75 * k ** 1.5 /
+                         (w.von_karman * (ya + max(y0, 0.5 * f.first_cell_height))))
+        return x.ravel()
+
+    # ------------------------------------------------------------------ Newton
+    def _jacobian(self, model: ColumnModel, x, r0, s0, U_drag):
+        """Banded (ab form, 5+5 bands) Jacobian of R/S0 by coloured differences."""
+        m = x.size
+        h = np.full(m, FD_STEP)
+        h[0::3] = FD_STEP * np.maximum(np.abs(x[0::3]), 1e-3 * self.scene.wind.u_star)
+        cols = np.arange(m)
+        xb = np.repeat(x[None, :], COLOURS, axis=0)
+        xb[cols % COLOURS, cols] += h
+        rb, _ = model.residual(xb, U_drag)
+        d = (rb - r0) / s0
+        ab = np.zeros((2 * BANDS + 1, m))
+        for o in range(-BANDS, BANDS + 1):
+            j = cols[max(0, -o):m - max(0, o)]
+            ab[BANDS + o, j] = d[j % COLOURS, j + o] / h[j]
+        return ab
+
+    def solve(self, sources: GrainSources | None, *, initial: WindProfile | None = None,
+              workdir: Path | None = None) -> WindProfile:
+        t0 = time.perf_counter()
+        n = self.column.n
+        src = sources or GrainSources.none(n)
+        for name in ("beta_per_s", "u_p_m_per_s", "concentration"):
+            a = np.asarray(getattr(src, name))
+            if a.shape != (n,) or not np.all(np.isfinite(a)):
+                raise SolverError(f"sources.{name} must be {n} finite values",
+                                  solver=self.name, where="input")
+        if np.any(np.asarray(src.beta_per_s) < 0) or np.any(np.asarray(src.concentration) >= 1) \
+                or np.any(np.asarray(src.concentration) < 0):
+            raise SolverError("sources need beta >= 0 and 0 <= C < 1", solver=self.name,
+                              where="input")
+        model = ColumnModel.build(self.scene, self.column, src, self._frozen_nu_t(src))
+        x, iters, res, converged = self._iterate(model, self._initial(initial))
+        prof = self._profile(model, x, src, iters, res, converged, time.perf_counter() - t0)
+        self._last_nu_t = prof.nu_t_m2_per_s.copy()
+        return prof
+
+    def _iterate(self, model: ColumnModel, x):
+        f = self.scene.fluid
+        tol, max_it = f.tolerance, f.max_iterations
+        mass = np.stack([model.dy, model.dy, model.dy], axis=-1).ravel()
+        U_drag = (lambda xx: xx[0::3]) if self.explicit_drag else (lambda xx: None)
+        r, s = model.residual(x, U_drag(x))
+        res0 = res = float(np.max(np.abs(r / s)))
+        dtau, it = 1.0, 0
+        while it < max_it:
+            if not math.isfinite(res) or res > 1e8 * max(res0, 1.0):
+                raise SolverError(f"diverged (relative residual {res:.3e})", solver=self.name,
+                                  where=f"iteration {it}, residual {res:.3e}")
+            if res < tol:
+                return x, it, res, True
+            it += 1
+            ud = U_drag(x)
+            ab = self._jacobian(model, x, r, s, ud)
+            ab = -ab
+            if self.dt is None:
+                diag = np.abs(ab[BANDS])
+                ab[BANDS] += diag / dtau
+            else:
+                xs = x.reshape(-1, 3)
+                mm = mass.reshape(-1, 3).copy()
+                mm[:, 1] *= np.exp(xs[:, 1])
+                mm[:, 2] *= np.exp(xs[:, 2])
+                mm[0, 2] = 0.0   # the wall cell's epsilon is an algebraic constraint
+                ab[BANDS] += mm.ravel() / (self.dt * s)
+            try:
+                dx = solve_banded((BANDS, BANDS), ab, r / s, check_finite=False)
+            except (np.linalg.LinAlgError, ValueError) as exc:
+                raise SolverError(f"singular Newton matrix ({exc})", solver=self.name,
+                                  where=f"iteration {it}, residual {res:.3e}") from None
+            if self.dt is None:
+                big = float(np.max(np.abs(dx.reshape(-1, 3)[:, 1:])))
+                if big > 2.0:
+                    dx *= 2.0 / big
+            xn = x + dx
+            with np.errstate(all="ignore"):
+                rn, sn = model.residual(xn, U_drag(xn))
+                resn = float(np.max(np.abs(rn / sn)))
+            if self.dt is not None or (math.isfinite(resn) and resn < res):
+                if self.dt is None:
+                    dtau = min(dtau * max(2.0, min(10.0, res / max(resn, 1e-300))), 1e12)
+                x, r, s, res = xn, rn, sn, resn
+            else:
+                dtau /= 5.0
+                if dtau < 1e-10:
+                    raise SolverError("pseudo time step collapsed", solver=self.name,
+                                      where=f"iteration {it}, residual {res:.3e}")
+        raise SolverError(f"not converged within fluid.max_iterations = {max_it}",
+                          solver=self.name, where=f"iteration {it}, residual {res:.3e}")
+
+    # ------------------------------------------------------------------ outputs
+    def _profile(self, model: ColumnModel, x, src, iters, res, converged, seconds):
+        xs = x.reshape(-1, 3)
+        U = xs[:, 0]
+        ev = model.evaluate(U, xs[:, 1], xs[:, 2])
+        nu, nutw = model.nu, float(ev["nutw"])
+        grad_f = np.diff(U) / model.dist
+        nut_f = model.interp(ev["nut"])
+        # face stresses (wall face, internal faces, stress-free top), centre = face mean
+        rey_f = np.concatenate([[nutw * U[0] / model.y_p], nut_f * grad_f, [0.0]])
+        vis_f = np.concatenate([[nu * U[0] / model.y_p], nu * grad_f, [0.0]])
+        rey = 0.5 * (rey_f[1:] + rey_f[:-1])
+        vis = 0.5 * (vis_f[1:] + vis_f[:-1])
+        wall = float(ev["tau_w"])
+        drive = float(np.sum(model.drive * model.dy))
+        drag_total = float(np.sum(-ev["drag"] * model.dy))   # integral beta (U - u_p) dy
+        mom = abs(drive - wall - drag_total) / drive
+        u_rec, window = recover_u_star(self.column.centers_m, rey, model.beta * np.abs(
+            src.u_p_m_per_s - U), model.drive, self.scene.domain.height)
+        for name, a in (("U", U), ("k", ev["k"]), ("epsilon", ev["eps"])):
+            if not np.all(np.isfinite(a)):
+                raise SolverError(f"non-finite {name} after the solve", solver=self.name,
+                                  where=f"iteration {iters}, residual {res:.3e}")
+        k0 = float(ev["k"][0])
+        u_tau = model.c_mu ** 0.25 * math.sqrt(k0)
+        return WindProfile(
+            column=self.column, U_m_per_s=U, k_m2_per_s2=ev["k"], epsilon_m2_per_s3=ev["eps"],
+            nu_t_m2_per_s=ev["nut"], reynolds_stress_m2_per_s2=rey,
+            viscous_stress_m2_per_s2=vis, total_stress_m2_per_s2=rey + vis,
+            wall_shear_m2_per_s2=wall, u_star_recovered_m_per_s=u_rec,
+            momentum_residual=mom, iterations=iters, converged=converged, solver=self.name,
+            extra={
+                "drag_source_m_per_s2": ev["drag"], "drive_m_per_s2": model.drive,
+                "production_m2_per_s3": ev["prod"], "buoyancy_production_m2_per_s3": ev["g_b"],
+                "k_sink_m2_per_s3": -ev["sink_k"], "face_total_stress_m2_per_s2": rey_f + vis_f,
+                "nut_wall_m2_per_s": nutw, "y_plus_wall": u_tau * model.y_p / nu,
+                "ks_plus": u_tau * model.ks / nu, "y_plus_lam": model.ypl_lam,
+                "drive_integral_m2_per_s2": drive, "drag_integral_m2_per_s2": drag_total,
+                "u_star_fit_window_m": window, "relative_residual": res,
+                "solve_seconds": seconds, "explicit_drag": self.explicit_drag,
+                "pseudo_time_step_s": self.dt,
+            })
+
+
+def recover_u_star(y_m, reynolds, drag_per_mass, drive_per_mass, h_m):
+    """u* from the linear part of the Reynolds stress (the paper's method).
+
+    Window: cell centres with y >= max(0.1 h, 2 y_tl) and y <= 0.9 h, where y_tl is the
+    top of the transport layer: the highest centre whose drag |beta (u_p - U)| exceeds
+    1e-3 of the local drive. If fewer than 3 cells remain the window is [0.5 h, 0.9 h].
+    A straight line tau = a + b y is fitted by least squares; u* = sqrt(a) (tau at the
+    initial bed surface y = 0). Returns (u*, (y_lo, y_hi)).
+    """
+    active = drag_per_mass > 1e-3 * drive_per_mass
+    y_tl = float(np.max(y_m[active])) if np.any(active) else 0.0
+    lo, hi = max(0.1 * h_m, 2.0 * y_tl), 0.9 * h_m
+    sel = (y_m >= lo) & (y_m <= hi)
+    if np.count_nonzero(sel) < 3:
+        lo = 0.5 * h_m
+        sel = (y_m >= lo) & (y_m <= hi)
+    b, a = np.polyfit(y_m[sel], reynolds[sel], 1)
+    return (math.sqrt(a) if a > 0 else float("nan")), (lo, hi)
