@@ -1,0 +1,115 @@
+"""The one place that knows how to launch an external code.
+
+What the code is asked to do (its input files, its arguments) belongs to the backend;
+how to start it belongs here: where the executable is, which environment it needs,
+how to wrap it in an MPI launcher, where its log goes and what a failure looks like.
+
+- Arguments are always lists, never a shell string.
+- Each command writes one log file ``log.<name>`` in the case directory (stdout and
+  stderr together), so a user can read it next to the case.
+- A non-zero exit raises ``SolverError`` (exit 3) naming the command, the exit status,
+  the case directory and the tail of the log.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Mapping, Sequence
+
+from .errors import SolverError
+
+#: Debian's OpenFOAM v1912 needs only this variable (see docs/openfoam.md).
+OPENFOAM_PROJECT_DIR = Path("/usr/share/openfoam")
+DEFAULT_MPI_LAUNCHER: tuple[str, ...] = ("mpirun", "--allow-run-as-root")
+LOG_TAIL_LINES = 40
+
+
+def find_executable(name: str, *, prefer_dir: Path | str | None = None) -> str | None:
+    """Absolute path of an executable, looked up first in prefer_dir, then on PATH."""
+    if os.sep in name:
+        return name if os.access(name, os.X_OK) else None
+    if prefer_dir is not None:
+        cand = Path(prefer_dir) / name
+        if cand.is_file() and os.access(cand, os.X_OK):
+            return str(cand)
+    return shutil.which(name)
+
+
+def openfoam_project_dir() -> Path:
+    """WM_PROJECT_DIR to use: the caller's, if it looks like an OpenFOAM tree, else Debian's."""
+    user = os.environ.get("WM_PROJECT_DIR")
+    if user and (Path(user) / "etc" / "controlDict").is_file():
+        return Path(user)
+    return OPENFOAM_PROJECT_DIR
+
+
+def openfoam_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment an OpenFOAM binary needs, built from base (default os.environ)."""
+    env = dict(os.environ if base is None else base)
+    env["WM_PROJECT_DIR"] = str(openfoam_project_dir())
+    # Open MPI refuses root unless told; harmless when not root
+    env.setdefault("OMPI_ALLOW_RUN_AS_ROOT", "1")
+    env.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+    return env
+
+
+def openfoam_available() -> bool:
+    return find_executable("simpleFoam") is not None
+
+
+def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
+    try:
+        text = Path(path).read_text(errors="replace").splitlines()
+    except OSError:
+        return ""
+    return "\n".join(text[-lines:])
+
+
+def run(args: Sequence[str], *, cwd: Path, env: Mapping[str, str], solver: str,
+        log_name: str | None = None, nprocs: int = 1,
+        launcher: Sequence[str] = DEFAULT_MPI_LAUNCHER, parallel_flag: str | None = None,
+        timeout_s: float | None = None) -> Path:
+    """Run one command in cwd, its output in ``cwd/log.<log_name or args[0]>``.
+
+    nprocs > 1 wraps the command as ``launcher... -np N exe args... [parallel_flag]``;
+    the launcher is looked up next to the executable first (so a virtualenv's MPICH
+    ``mpirun`` never shadows the MPI the code was built with). Returns the log path.
+    """
+    args = [str(a) for a in args]
+    cwd = Path(cwd)
+    name = log_name or Path(args[0]).name
+    log = cwd / f"log.{name}"
+    exe = find_executable(args[0])
+    if exe is None:
+        raise SolverError(f"executable '{args[0]}' not found on PATH", solver=solver,
+                          where=" ".join(args), directory=cwd)
+    cmd = [exe, *args[1:]]
+    if nprocs > 1:
+        mpi = find_executable(launcher[0], prefer_dir=Path(exe).parent)
+        if mpi is None:
+            raise SolverError(f"MPI launcher '{launcher[0]}' not found", solver=solver,
+                              where=" ".join(args), directory=cwd)
+        cmd = [mpi, *launcher[1:], "-np", str(nprocs), *cmd]
+        if parallel_flag:
+            cmd.append(parallel_flag)
+    env = dict(env)
+    env["PWD"] = str(cwd.resolve())   # OpenFOAM warns when PWD is not the cwd
+    with open(log, "w") as fh:
+        fh.write("# " + " ".join(cmd) + "\n")
+        fh.flush()
+        try:
+            proc = subprocess.run(cmd, cwd=cwd, env=env, stdout=fh,
+                                  stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                  timeout=timeout_s, check=False)
+        except subprocess.TimeoutExpired:
+            raise SolverError(f"timed out after {timeout_s} s", solver=solver,
+                              where=" ".join(cmd), directory=cwd,
+                              log_tail=log_tail(log)) from None
+    if proc.returncode != 0:
+        err = SolverError(f"command failed with exit status {proc.returncode}", solver=solver,
+                          where=" ".join(cmd), directory=cwd, log_tail=log_tail(log))
+        err.command, err.returncode, err.log = cmd, proc.returncode, log
+        raise err
+    return log

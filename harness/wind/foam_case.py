@@ -1,0 +1,261 @@
+"""Pure writer of the OpenFOAM (v1912 simpleFoam, kEpsilon) case of the wind column.
+
+``case_files(scene, column, sources, ...)`` returns ``{relative path: text}``; nothing
+here touches the disk or runs OpenFOAM, so the writer is tested against stored
+reference cases. Every file comes from one template in ``foam_case/`` (top of the
+repository) filled with ``string.Template``; the repeated blocks (one cellZone and its
+sources per cell row) come from the small templates in ``foam_case/parts/``. Numbers are
+written only through ``_num``, which refuses anything but a finite float.
+
+Physics (per unit mass of air, the same as the native column):
+  U:       g_x / (1 - C) + beta (u_p - U)          g_x = u*^2 / h
+           = drive g_x (everywhere) + Su_x = g_x (1/(1-C) - 1) + beta u_p (per row,
+             vectorSemiImplicitSource) - beta U (per row, DarcyForchheimer, d = beta/nu)
+  k:       + G - k_drag_closure beta k             (scalarSemiImplicitSource Su, Sp)
+  epsilon: + C1 (1 - C3) G eps/k - C4 k_drag_closure beta eps
+  G = ((sigma - rho)/rho) g (nu_t_frozen / Sc) dC/dy (eq. 9, nu_t frozen). A fixed G < 0
+  has no positive-k solution where it exceeds the shear production, so it enters
+  linearised about the previous profile, G k / k_prev (k: Sp += G / k_prev; epsilon:
+  Sp += C1 (1 - C3) G / k_prev, since G eps/k = G_frozen eps / k_prev). At a coupled fixed
+  point (k = k_prev) it is the live term. Without a previous profile it is left out.
+  Note: v1912's SemiImplicitSource adds fvm::SuSp(Sp) on the right-hand side, so a
+  negative Sp (a sink) is applied explicitly (docs/openfoam.md).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from string import Template
+
+import numpy as np
+
+from ..errors import SolverError
+from ..physics.constants import GRAVITY_M_PER_S2
+from ..scene.model import Scene
+from .base import GrainSources, WindProfile
+from .grid import Column
+from .profile_tools import gauss_gradient
+
+TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "foam_case"
+CASE_FILES = (
+    "system/controlDict", "system/fvSchemes", "system/fvSolution", "system/blockMeshDict",
+    "system/topoSetDict", "system/decomposeParDict",
+    "constant/transportProperties", "constant/turbulenceProperties", "constant/fvOptions",
+    "0/U", "0/p", "0/k", "0/epsilon", "0/nut",
+)
+SLICE_WIDTH_M = 0.01          # x and z extent of the one-cell slice (irrelevant in 1-D)
+RELAX_U = 0.99                # backends.md: converged in ~1800 iterations for 80 cells
+RELAX_TURBULENCE = 0.9
+#: OpenFOAM's normalised k/epsilon initial residual at which SIMPLE stops
+RESIDUAL_TOLERANCE = 1.0e-7
+#: k below which the buoyancy linearisation G k / k_prev is not divided by k_prev
+K_FLOOR_M2_PER_S2 = 1.0e-10
+
+
+def _num(x, what: str = "value") -> str:
+    """A finite float as OpenFOAM text (shortest round-trip repr)."""
+    v = float(x)
+    if not math.isfinite(v):
+        raise SolverError(f"refusing to write non-finite {what} = {v!r}",
+                          solver="openfoam", where="case writer")
+    return repr(v)
+
+
+def _template(rel: str) -> Template:
+    return Template((TEMPLATE_DIR / rel).read_text())
+
+
+def _fill(rel: str, **values) -> str:
+    return _template(rel).substitute(**values)
+
+
+@dataclass(frozen=True)
+class RowSources:
+    """Per-row source coefficients, (N,) arrays in column order, per unit mass of air."""
+    drive_x: float             # uniform g_x, m/s^2
+    body_x: np.ndarray         # g_x / (1 - C), m/s^2 (the total body force per row)
+    Su_x: np.ndarray           # explicit momentum source beyond the uniform drive, m/s^2
+    beta_per_s: np.ndarray     # implicit drag coefficient (DarcyForchheimer d = beta/nu), 1/s
+    u_p_m_per_s: np.ndarray
+    k_Su: np.ndarray           # m^2/s^3
+    k_Sp: np.ndarray           # 1/s
+    epsilon_Su: np.ndarray     # m^2/s^4
+    epsilon_Sp: np.ndarray     # 1/s
+    buoyancy_G: np.ndarray     # eq. 9 production with frozen nu_t, m^2/s^3
+
+    @property
+    def active(self) -> np.ndarray:
+        """Rows that need a cellZone (any non-zero source)."""
+        return ((self.Su_x != 0) | (self.beta_per_s != 0) | (self.k_Su != 0)
+                | (self.k_Sp != 0) | (self.epsilon_Su != 0) | (self.epsilon_Sp != 0))
+
+
+def row_sources(scene: Scene, column: Column, sources: GrainSources | None,
+                previous: WindProfile | None = None) -> RowSources:
+    """The source coefficients of every row. previous supplies eps/k for the epsilon
+    buoyancy term (and nu_t if sources carry none); without it that term is left out."""
+    n = column.n
+    src = sources if sources is not None else GrainSources.none(n)
+    beta = np.asarray(src.beta_per_s, float)
+    u_p = np.asarray(src.u_p_m_per_s, float)
+    conc = np.asarray(src.concentration, float)
+    for name, arr in (("beta", beta), ("u_p", u_p), ("concentration", conc)):
+        if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+            raise SolverError(f"grain source '{name}' must be {n} finite values",
+                              solver="openfoam", where="case writer")
+    if np.any(beta < 0) or np.any(conc < 0) or np.any(conc >= 1):
+        raise SolverError("grain sources need beta >= 0 and 0 <= C < 1",
+                          solver="openfoam", where="case writer")
+    f = scene.fluid
+    gx = scene.wind.u_star ** 2 / scene.domain.height
+    body = gx / (1.0 - conc)
+    Su_x = (body - gx) + beta * u_p
+    nu_t = src.nu_t_frozen_m2_per_s
+    if nu_t is None and previous is not None:
+        nu_t = previous.nu_t_m2_per_s
+    if nu_t is not None and np.any(conc != 0):
+        reduced = (scene.sand.density - scene.air.density) / scene.air.density
+        G = reduced * GRAVITY_M_PER_S2 * (np.asarray(nu_t, float) / f.schmidt) \
+            * gauss_gradient(conc, column)
+    else:
+        G = np.zeros(n)
+    k_Su = np.zeros(n)
+    k_Sp = -f.k_drag_closure * beta
+    eps_Su = np.zeros(n)
+    eps_Sp = -f.c4 * f.k_drag_closure * beta
+    if previous is not None and np.any(G != 0):
+        # G ~ nu_t ~ k: linearised about the previous profile, G = G_frozen k / k_prev
+        k_prev = np.maximum(np.asarray(previous.k_m2_per_s2, float), K_FLOOR_M2_PER_S2)
+        k_Sp = k_Sp + G / k_prev
+        eps_Sp = eps_Sp + f.c1 * (1.0 - f.c3) * G / k_prev
+    return RowSources(drive_x=gx, body_x=body, Su_x=Su_x, beta_per_s=beta, u_p_m_per_s=u_p,
+                      k_Su=k_Su, k_Sp=k_Sp, epsilon_Su=eps_Su, epsilon_Sp=eps_Sp,
+                      buoyancy_G=G)
+
+
+def zone_name(row: int) -> str:
+    return f"row{row:04d}"
+
+
+def _internal_field(values: np.ndarray, vector: bool = False) -> str:
+    if vector:
+        body = "\n".join(f"({_num(v, 'U')} 0 0)" for v in values)
+        return f"nonuniform List<vector>\n{len(values)}\n(\n{body}\n)"
+    body = "\n".join(_num(v, "field value") for v in values)
+    return f"nonuniform List<scalar>\n{len(values)}\n(\n{body}\n)"
+
+
+def initial_fields(scene: Scene, column: Column, initial: WindProfile | None) -> dict:
+    """U, k, epsilon, nut in column order: the given profile, else a log-law guess."""
+    if initial is not None:
+        return dict(U=initial.U_m_per_s, k=initial.k_m2_per_s2,
+                    epsilon=initial.epsilon_m2_per_s3, nut=initial.nu_t_m2_per_s)
+    w, f = scene.wind, scene.fluid
+    y0 = w.roughness_length if w.roughness_length else scene.sand.diameter / 30.0
+    y = np.maximum(column.centers_m, 0.0)
+    h = scene.domain.height
+    U = w.u_star / w.von_karman * np.log1p(y / y0)
+    k = w.u_star ** 2 / math.sqrt(f.c_mu) * np.maximum(1.0 - y / h, 0.05)
+    eps = w.u_star ** 3 / (w.von_karman * (y + max(y0, column.heights_m[0])))
+    return dict(U=U, k=k, epsilon=eps, nut=f.c_mu * k ** 2 / eps)
+
+
+def _block_mesh(column: Column) -> str:
+    levels = [column.bottom_m] + ([0.0] if column.bed_cells else []) + [column.top_m]
+    w = SLICE_WIDTH_M
+    verts, blocks, left, right, empty = [], [], [], [], []
+    for y in levels:
+        ys = _num(y, "face height")
+        verts += [f"    (0 {ys} 0)", f"    ({_num(w)} {ys} 0)", f"    ({_num(w)} {ys} {_num(w)})",
+                  f"    (0 {ys} {_num(w)})"]
+    n_air = column.n - column.bed_cells
+    specs = ([(column.bed_cells, 1.0, "bed, uniform")] if column.bed_cells else []) \
+        + [(n_air, column.expansion_ratio, "air, geometric")]
+    for j, (cells, grading, _) in enumerate(specs):
+        a, b = 4 * j, 4 * (j + 1)
+        a0, a1, a2, a3 = a, a + 1, a + 2, a + 3
+        b0, b1, b2, b3 = b, b + 1, b + 2, b + 3
+        blocks.append(f"    hex ({a0} {a1} {b1} {b0} {a3} {a2} {b2} {b3}) (1 {cells} 1) "
+                      f"simpleGrading (1 {_num(grading, 'expansion ratio')} 1)")
+        left.append(f"({a0} {b0} {b3} {a3})")
+        right.append(f"({a1} {a2} {b2} {b1})")
+        empty += [f"({a0} {a1} {b1} {b0})", f"({a3} {b3} {b2} {a2})"]
+    top = 4 * (len(levels) - 1)
+    summary = "; ".join(f"{c} cells {what}" for c, _, what in specs)
+    return _fill("system/blockMeshDict", n_cells=column.n, block_summary=summary,
+                 vertices="\n".join(verts), blocks="\n".join(blocks),
+                 floor_face="(0 1 2 3)", top_face=f"({top} {top + 1} {top + 2} {top + 3})",
+                 left_faces=" ".join(left), right_faces=" ".join(right),
+                 empty_faces=" ".join(empty))
+
+
+def case_files(scene: Scene, column: Column, sources: GrainSources | None, *,
+               initial: WindProfile | None = None, previous: WindProfile | None = None,
+               nprocs: int = 1) -> dict[str, str]:
+    """Every file of the case, {path relative to the case dir: text}.
+
+    initial: starting fields (default: a log-law guess); previous: the profile whose
+    eps/k (and nu_t, if sources carry none) freeze the buoyancy terms."""
+    f = scene.fluid
+    rows = row_sources(scene, column, sources, previous)
+    active = np.flatnonzero(rows.active)
+    actions, row_text = [], []
+    for i in active:
+        zone = zone_name(int(i))
+        common = dict(row=int(i), zone=zone, y_min=_num(column.faces_m[i], "face height"),
+                      y_max=_num(column.faces_m[i + 1], "face height"))
+        actions.append(_template("parts/zone_action").substitute(
+            common, x_min="-1", z_min="-1", x_max=_num(SLICE_WIDTH_M + 1.0),
+            z_max=_num(SLICE_WIDTH_M + 1.0)))
+        if rows.Su_x[i] != 0:
+            row_text.append(_template("parts/row_momentum").substitute(
+                common, Su_x=_num(rows.Su_x[i], "Su_x")))
+        if rows.beta_per_s[i] != 0:
+            row_text.append(_template("parts/row_drag").substitute(
+                common, d=_num(rows.beta_per_s[i] / scene.air.kinematic_viscosity, "d")))
+        if rows.k_Su[i] or rows.k_Sp[i] or rows.epsilon_Su[i] or rows.epsilon_Sp[i]:
+            row_text.append(_template("parts/row_turbulence").substitute(
+                common, k_Su=_num(rows.k_Su[i]), k_Sp=_num(rows.k_Sp[i]),
+                epsilon_Su=_num(rows.epsilon_Su[i]), epsilon_Sp=_num(rows.epsilon_Sp[i])))
+    fields = initial_fields(scene, column, initial)
+    k_wall = _num(max(float(fields["k"][0]), 1e-12))
+    eps_wall = _num(max(float(fields["epsilon"][0]), 1e-12))
+    out = {
+        "system/controlDict": _fill("system/controlDict", end_iterations=f.max_iterations),
+        "system/fvSchemes": _fill("system/fvSchemes"),
+        "system/fvSolution": _fill("system/fvSolution",
+                                   residual_tolerance=_num(RESIDUAL_TOLERANCE),
+                                   relax_U=_num(RELAX_U), relax_turbulence=_num(RELAX_TURBULENCE)),
+        "system/blockMeshDict": _block_mesh(column),
+        "system/topoSetDict": _fill("system/topoSetDict", actions="\n".join(actions)),
+        "system/decomposeParDict": _fill("system/decomposeParDict", nprocs=int(nprocs)),
+        "constant/transportProperties": _fill("constant/transportProperties",
+                                              nu=_num(scene.air.kinematic_viscosity, "nu")),
+        "constant/turbulenceProperties": _fill(
+            "constant/turbulenceProperties", c_mu=_num(f.c_mu), c1=_num(f.c1), c2=_num(f.c2),
+            sigma_k=_num(f.sigma_k), sigma_epsilon=_num(f.sigma_epsilon)),
+        "constant/fvOptions": _fill("constant/fvOptions", drive_x=_num(rows.drive_x, "g_x"),
+                                    row_sources="\n".join(row_text)),
+        "0/U": _fill("0/U", internal_field=_internal_field(fields["U"], vector=True)),
+        "0/p": _fill("0/p"),
+        "0/k": _fill("0/k", internal_field=_internal_field(fields["k"]), wall_value=
+                     f"uniform {k_wall}"),
+        "0/epsilon": _fill("0/epsilon", internal_field=_internal_field(fields["epsilon"]),
+                           wall_value=f"uniform {eps_wall}"),
+        "0/nut": _fill("0/nut", internal_field=_internal_field(fields["nut"]),
+                       roughness_height=_num(f.roughness_height, "Ks"),
+                       roughness_constant=_num(f.roughness_constant, "Cs")),
+    }
+    assert set(out) == set(CASE_FILES)
+    return out
+
+
+def write_case(files: dict[str, str], case_dir: Path) -> Path:
+    """Write case_files' output under case_dir (the only function here that does I/O)."""
+    case_dir = Path(case_dir)
+    for rel, text in files.items():
+        path = case_dir / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return case_dir

@@ -1,0 +1,276 @@
+"""The wind column solved by OpenFOAM's simpleFoam (kEpsilon), with the grains' sources.
+
+The case is written by ``foam_case`` (a pure function of the scene and the sources), run
+through ``harness.launch`` (one log per command in the case directory) and read back
+with PyFoam. The result is never trusted from the solver's own "converged" line: the
+fields must be finite, the cell centres must be the column's, the k and epsilon
+residuals must have fallen below the tolerance and the column's momentum balance
+(drive = wall shear + drag) must close; otherwise SolverError (exit 3), and the case
+directory with its logs is kept.
+"""
+from __future__ import annotations
+
+import re
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .. import launch
+from ..errors import SolverError
+from ..scene.model import Scene
+from . import foam_case, profile_tools
+from .base import GrainSources, WindProfile, WindSolver
+from .grid import column as build_column
+
+#: |drive - wall - drag| / drive above which a run is declared not converged
+MOMENTUM_TOLERANCE = 1.0e-3
+#: SIMPLE iterations per continuation segment when residualControl stopped too early
+CONTINUATION_ITERATIONS = 1000
+#: in a continuation the final k, epsilon residuals must be below this times their maximum
+RESIDUAL_FALL = 1.0e-3
+_RESIDUAL_RE = re.compile(r"Solving for (\w+), Initial residual = ([^,\s]+)")
+_TIME_RE = re.compile(r"^Time = (\S+)\s*$", re.M)
+_CONVERGED_RE = re.compile(r"SIMPLE solution converged in (\S+) iterations")
+
+
+def _read_field(path: Path):
+    """internalField of an OpenFOAM field file as an (N,) or (N, 3) array (PyFoam)."""
+    from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
+    field = ParsedParameterFile(str(path))["internalField"]
+    return _field_values(field)
+
+
+def _field_values(field) -> np.ndarray:
+    if field.isUniform():
+        v = field.val
+        return np.array([float(x) for x in v]) if hasattr(v, "vals") else np.array([float(v)])
+    vals = field.val
+    if vals and hasattr(vals[0], "vals"):
+        return np.array([[float(x) for x in v] for v in vals])
+    return np.array([float(x) for x in vals])
+
+
+def _read_patch_value(path: Path, patch: str) -> np.ndarray:
+    from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
+    return _field_values(ParsedParameterFile(str(path))["boundaryField"][patch]["value"])
+
+
+def parse_log(text: str) -> dict:
+    """Iterations, convergence line and per-field initial residual histories."""
+    residuals: dict[str, list[float]] = {}
+    for name, val in _RESIDUAL_RE.findall(text):
+        try:
+            residuals.setdefault(name, []).append(float(val))
+        except ValueError:
+            residuals.setdefault(name, []).append(float("nan"))
+    times = _TIME_RE.findall(text)
+    m = _CONVERGED_RE.search(text)
+    return dict(iterations=int(float(times[-1])) if times else 0,
+                simple_converged=m is not None,
+                residuals={k: np.array(v) for k, v in residuals.items()})
+
+
+def _latest_time_dir(case: Path) -> Path:
+    times = []
+    for p in case.iterdir():
+        try:
+            t = float(p.name)
+        except ValueError:
+            continue
+        if p.is_dir() and t > 0:
+            times.append((t, p))
+    if not times:
+        raise SolverError("no time directory was written", solver="openfoam",
+                          directory=case, where="reading results")
+    return max(times)[1]
+
+
+def _clean_stale(case: Path) -> None:
+    """Remove results of an earlier run in this case dir (time dirs > 0, processors)."""
+    if not case.exists():
+        return
+    for p in case.iterdir():
+        stale = p.name.startswith("processor") or p.name == "postProcessing"
+        try:
+            stale = stale or float(p.name) > 0
+        except ValueError:
+            pass
+        if stale and p.is_dir():
+            shutil.rmtree(p)
+
+
+class OpenFOAMWind(WindSolver):
+    """``OpenFOAMWind(scene, np=1, launcher=('mpirun', '--allow-run-as-root'))``."""
+    name = "openfoam"
+
+    def __init__(self, scene: Scene, np: int = 1,
+                 launcher: tuple[str, ...] = launch.DEFAULT_MPI_LAUNCHER,
+                 timeout_s: float | None = 600.0):
+        if int(np) < 1:
+            raise ValueError("np must be >= 1")
+        self.scene = scene
+        self.column = build_column(scene)
+        self.nprocs = int(np)
+        self.launcher = tuple(launcher)
+        self.timeout_s = timeout_s
+        self.env = launch.openfoam_environment()
+
+    # -- running ---------------------------------------------------------------------
+    def _run(self, case: Path, args, log_name=None, parallel=False):
+        return launch.run(args, cwd=case, env=self.env, solver=self.name, log_name=log_name,
+                          nprocs=self.nprocs if parallel else 1, launcher=self.launcher,
+                          parallel_flag="-parallel" if parallel else None,
+                          timeout_s=self.timeout_s)
+
+    def run_case(self, case: Path, segment: int = 1) -> Path:
+        """blockMesh, topoSet, [decomposePar] (first segment only), then simpleFoam
+        [-parallel + reconstructPar] and the wall-shear/cell-centre post-processing.
+        Returns the simpleFoam log of this segment."""
+        tag = "" if segment == 1 else f".{segment}"
+        if segment == 1:
+            self._run(case, ["blockMesh"])
+            self._run(case, ["topoSet"])
+            if self.nprocs > 1:
+                self._run(case, ["decomposePar", "-force", "-time", "0"])
+        if self.nprocs > 1:
+            log = self._run(case, ["simpleFoam"], log_name="simpleFoam" + tag, parallel=True)
+            self._run(case, ["reconstructPar", "-latestTime"], log_name="reconstructPar" + tag)
+        else:
+            log = self._run(case, ["simpleFoam"], log_name="simpleFoam" + tag)
+        self._run(case, ["simpleFoam", "-postProcess", "-latestTime",
+                         "-funcs", "(wallShearStress writeCellCentres)"],
+                  log_name="postProcess" + tag)
+        return log
+
+    def _continue_without_residual_control(self, case: Path, latest_iteration: int) -> bool:
+        """Edit the case (PyFoam) to run CONTINUATION_ITERATIONS more SIMPLE iterations
+        from the latest time with no residualControl. False if the budget is spent."""
+        from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
+        end = min(latest_iteration + CONTINUATION_ITERATIONS, self.scene.fluid.max_iterations)
+        if end <= latest_iteration:
+            return False
+        control = ParsedParameterFile(str(case / "system" / "controlDict"))
+        control["startFrom"] = "latestTime"
+        control["endTime"] = end
+        control["writeInterval"] = end
+        control.writeFile()
+        solution = ParsedParameterFile(str(case / "system" / "fvSolution"))
+        solution["SIMPLE"]["residualControl"] = {}
+        solution.writeFile()
+        return True
+
+    # -- the interface ---------------------------------------------------------------
+    def solve(self, sources: GrainSources | None, *, initial: WindProfile | None = None,
+              workdir: Path | None = None) -> WindProfile:
+        case = Path(workdir) if workdir is not None else Path(
+            tempfile.mkdtemp(prefix="sandflow-openfoam-"))
+        previous = initial
+        rows = foam_case.row_sources(self.scene, self.column, sources, previous)
+        if previous is None and np.any(rows.buoyancy_G != 0):
+            # the epsilon buoyancy term needs eps/k: take it from a predictor solve
+            previous = self._solve_case(case / "predictor", sources, initial, None)
+        return self._solve_case(case, sources, initial, previous)
+
+    def _solve_case(self, case: Path, sources, initial, previous) -> WindProfile:
+        case.mkdir(parents=True, exist_ok=True)
+        _clean_stale(case)
+        files = foam_case.case_files(self.scene, self.column, sources, initial=initial,
+                                     previous=previous, nprocs=self.nprocs)
+        foam_case.write_case(files, case)
+        log = self.run_case(case)
+        segment, logs, previous_U = 1, [log], None
+        while True:
+            try:
+                profile = self.read_results(case, sources, previous, logs)
+            except SolverError as exc:
+                # "SIMPLE solution converged" on k/epsilon residuals that bounce
+                # (bounded cells) while U still relaxes: continue without residualControl
+                if getattr(exc, "retry", False) and self._continue_without_residual_control(
+                        case, parse_log(log.read_text(errors="replace"))["iterations"]):
+                    segment += 1
+                    log = self.run_case(case, segment)
+                    logs.append(log)
+                    continue
+                raise
+            return profile
+
+    def read_results(self, case: Path, sources, previous, logs) -> WindProfile:
+        scene, col = self.scene, self.column
+        log = logs[-1]
+        info = parse_log("\n".join(p.read_text(errors="replace") for p in logs))
+        tail = launch.log_tail(log)
+
+        def fail(msg, retry=False):
+            err = SolverError(msg, solver=self.name, where=str(log.name), directory=case,
+                              log_tail=tail)
+            err.retry = retry
+            return err
+
+        latest = _latest_time_dir(case)
+        try:
+            U = _read_field(latest / "U")
+            k = _read_field(latest / "k")
+            eps = _read_field(latest / "epsilon")
+            nut = _read_field(latest / "nut")
+            yc = _read_field(latest / "C")
+            wss = _read_patch_value(latest / "wallShearStress", "floor")
+            nut_wall = float(_read_patch_value(latest / "nut", "floor")[0])
+        except (OSError, KeyError, ValueError) as exc:
+            raise fail(f"could not read the fields back from {latest.name}: {exc}") from None
+        n = col.n
+        if U.shape != (n, 3) or any(a.shape != (n,) for a in (k, eps, nut)):
+            raise fail(f"fields have the wrong size (expected {n} cells)")
+        if yc.shape != (n, 3) or not np.allclose(yc[:, 1], col.centers_m, rtol=0,
+                                                 atol=1e-9 * (col.top_m - col.bottom_m)):
+            raise fail("the mesh's cell centres are not the column's (blockMesh grading?)")
+        Ux = U[:, 0]
+        if not all(np.all(np.isfinite(a)) for a in (Ux, k, eps, nut, wss)):
+            raise fail("non-finite fields (the run diverged)")
+        wall = float(-wss[0])
+        rows = foam_case.row_sources(scene, col, sources, previous)
+        budget = profile_tools.momentum_budget(col, rows.body_x, rows.beta_per_s,
+                                               rows.u_p_m_per_s, Ux, wall)
+        res_k = info["residuals"].get("k", np.array([]))
+        res_e = info["residuals"].get("epsilon", np.array([]))
+        tol = foam_case.RESIDUAL_TOLERANCE
+        finite = (len(res_k) > 0 and len(res_e) > 0 and np.all(np.isfinite(res_k))
+                  and np.all(np.isfinite(res_e)))
+        if len(logs) == 1:
+            fell = finite and res_k[-1] < tol and res_e[-1] < tol
+        else:   # continuation: residuals bounce, ask for a fall of RESIDUAL_FALL
+            fell = finite and res_k[-1] < RESIDUAL_FALL * res_k.max() \
+                and res_e[-1] < RESIDUAL_FALL * res_e.max()
+        if not info["simple_converged"] and not (len(logs) > 1 and budget["residual"]
+                                                  < MOMENTUM_TOLERANCE):
+            raise fail(f"SIMPLE did not converge in {info['iterations']} iterations "
+                       f"(k, epsilon residuals {res_k[-1] if len(res_k) else 'n/a'}, "
+                       f"{res_e[-1] if len(res_e) else 'n/a'}; momentum residual "
+                       f"{budget['residual']:.3g})")
+        if not fell:
+            raise fail("the k and epsilon residuals did not fall below "
+                       f"{tol:g} although SIMPLE reported convergence", retry=True)
+        if not budget["residual"] < MOMENTUM_TOLERANCE:
+            raise fail(f"momentum balance does not close: drive {budget['drive']:.6g}, "
+                       f"wall {budget['wall']:.6g}, drag {budget['drag']:.6g} m^2/s^2 "
+                       f"(residual {budget['residual']:.3g})", retry=True)
+        nu = scene.air.kinematic_viscosity
+        rey, visc, total = profile_tools.stresses(col, Ux, nut, nu, nut_wall)
+        u_star, window = profile_tools.recover_u_star(
+            col.centers_m, rey, rows.beta_per_s * np.abs(rows.u_p_m_per_s - Ux), rows.body_x,
+            scene.domain.height)
+        return WindProfile(
+            column=col, U_m_per_s=Ux, k_m2_per_s2=k, epsilon_m2_per_s3=eps, nu_t_m2_per_s=nut,
+            reynolds_stress_m2_per_s2=rey, viscous_stress_m2_per_s2=visc,
+            total_stress_m2_per_s2=total, wall_shear_m2_per_s2=wall,
+            u_star_recovered_m_per_s=u_star, momentum_residual=budget["residual"],
+            iterations=info["iterations"], converged=True, solver=self.name,
+            extra=dict(case_dir=str(case), nprocs=self.nprocs, drive_m2_per_s2=budget["drive"],
+                       drag_m2_per_s2=budget["drag"],
+                       final_residual_k=float(res_k[-1]), final_residual_epsilon=float(res_e[-1]),
+                       zones=int(rows.active.sum()), u_star_fit_window_m=window,
+                       nut_wall_m2_per_s=nut_wall, segments=len(logs)))
+
+    def versions(self) -> dict:
+        return {"openfoam": "v1912 (Debian)", "simpleFoam": launch.find_executable("simpleFoam")}

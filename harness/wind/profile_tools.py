@@ -1,0 +1,74 @@
+"""Diagnostics of a solved wind column shared by every backend (native, OpenFOAM).
+
+The definitions are the native solver's (harness/wind/native.py, fv_column.py), so both
+backends report stresses and u* the same way. All stresses are kinematic (m^2/s^2);
+heights in m from the initial bed surface.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .grid import Column
+
+
+def face_interpolate(a, column: Column) -> np.ndarray:
+    """Linear interpolation of cell values to the N-1 internal faces."""
+    yc, faces = column.centers_m, column.faces_m
+    w_low = (yc[1:] - faces[1:-1]) / np.diff(yc)
+    a = np.asarray(a, float)
+    return w_low * a[:-1] + (1.0 - w_low) * a[1:]
+
+
+def gauss_gradient(a, column: Column) -> np.ndarray:
+    """Gauss-linear cell gradient (OpenFOAM 'Gauss linear'): face values linearly
+    interpolated, the two boundary faces take the cell value (zero gradient)."""
+    a = np.asarray(a, float)
+    af = np.concatenate([[a[0]], face_interpolate(a, column), [a[-1]]])
+    return np.diff(af) / column.heights_m
+
+
+def stresses(column: Column, U_m_per_s, nu_t_m2_per_s, nu_m2_per_s: float,
+             nu_t_wall_m2_per_s: float):
+    """(reynolds, viscous, total) at cell centres: face stresses (wall face
+    nu_t_wall U0 / y_p, internal faces nu_t_f dU/dy, stress-free top) averaged to centres."""
+    U = np.asarray(U_m_per_s, float)
+    yc = column.centers_m
+    y_p = yc[0] - column.faces_m[0]
+    grad_f = np.diff(U) / np.diff(yc)
+    nut_f = face_interpolate(nu_t_m2_per_s, column)
+    rey_f = np.concatenate([[nu_t_wall_m2_per_s * U[0] / y_p], nut_f * grad_f, [0.0]])
+    vis_f = np.concatenate([[nu_m2_per_s * U[0] / y_p], nu_m2_per_s * grad_f, [0.0]])
+    rey = 0.5 * (rey_f[1:] + rey_f[:-1])
+    vis = 0.5 * (vis_f[1:] + vis_f[:-1])
+    return rey, vis, rey + vis
+
+
+def recover_u_star(y_m, reynolds, drag_per_mass, drive_per_mass, h_m):
+    """u* from the linear part of the Reynolds stress (the paper's method), the rule of
+    harness.wind.native.recover_u_star: window y >= max(0.1 h, 2 y_tl), y <= 0.9 h (y_tl
+    the highest centre whose |drag| exceeds 1e-3 of the local drive; with fewer than 3
+    cells, [0.5 h, 0.9 h]); least-squares line tau = a + b y; u* = sqrt(a).
+    Returns (u*, (y_lo, y_hi))."""
+    y_m, reynolds = np.asarray(y_m, float), np.asarray(reynolds, float)
+    active = np.asarray(drag_per_mass) > 1e-3 * np.asarray(drive_per_mass)
+    y_tl = float(np.max(y_m[active])) if np.any(active) else 0.0
+    lo, hi = max(0.1 * h_m, 2.0 * y_tl), 0.9 * h_m
+    sel = (y_m >= lo) & (y_m <= hi)
+    if np.count_nonzero(sel) < 3:
+        lo = 0.5 * h_m
+        sel = (y_m >= lo) & (y_m <= hi)
+    b, a = np.polyfit(y_m[sel], reynolds[sel], 1)
+    return (math.sqrt(a) if a > 0 else float("nan")), (lo, hi)
+
+
+def momentum_budget(column: Column, body_x_m_per_s2, beta_per_s, u_p_m_per_s, U_m_per_s,
+                    wall_shear_m2_per_s2: float) -> dict:
+    """Column-integrated x-momentum per unit area and mass of air (m^2/s^2):
+    drive = sum body dy, drag = sum beta (U - u_p) dy, residual = |drive - wall - drag|/drive."""
+    dy = column.heights_m
+    drive = float(np.sum(np.asarray(body_x_m_per_s2) * dy))
+    drag = float(np.sum(np.asarray(beta_per_s) * (np.asarray(U_m_per_s) - u_p_m_per_s) * dy))
+    residual = abs(drive - wall_shear_m2_per_s2 - drag) / drive
+    return dict(drive=drive, drag=drag, wall=float(wall_shear_m2_per_s2), residual=residual)
