@@ -1,0 +1,132 @@
+"""simpleFoam runs of the wind column (need OpenFOAM: marked ``openfoam``; in CI a skip
+is a failure, see conftest.py). Each run is a 50-60 cell column: 1-3 s."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness import launch
+from harness.errors import SolverError
+from harness.scene import load
+from harness.wind import foam_case
+from harness.wind.base import GrainSources
+from harness.wind.grid import column
+from harness.wind.openfoam import MOMENTUM_TOLERANCE, OpenFOAMWind
+
+pytestmark = pytest.mark.openfoam
+
+
+@pytest.fixture(scope="module")
+def wind_only_scene():
+    return load("quick", ["bed.grains=0"])
+
+
+@pytest.fixture(scope="module")
+def wind_only(wind_only_scene, tmp_path_factory):
+    case = tmp_path_factory.mktemp("foam") / "serial"
+    return OpenFOAMWind(wind_only_scene).solve(None, workdir=case)
+
+
+def dense_bed_sources(col, nu_t=None):
+    """Stiff drag in the bed (beta = 5000 1/s, C = 0.5) and a thin saltation layer."""
+    y = col.centers_m
+    beta = np.where(y < 0, 5000.0, 100.0 * np.exp(-y / 0.005))
+    u_p = np.where(y < 0, 0.0, 2.0 * (1 - np.exp(-y / 0.003)))
+    conc = np.where(y < 0, 0.5, 0.005 * np.exp(-y / 0.004))
+    return GrainSources(beta, u_p, conc, nu_t_frozen_m2_per_s=nu_t)
+
+
+def _points_y(case):
+    text = (case / "constant" / "polyMesh" / "points").read_text()
+    body = text[text.index("(", text.index("FoamFile") + 200):]
+    pts = re.findall(r"\(([-\d.eE+]+) ([-\d.eE+]+) ([-\d.eE+]+)\)", body)
+    return np.unique(np.array([float(p[1]) for p in pts]))
+
+
+def test_wind_only_recovers_u_star_and_balances_momentum(wind_only, wind_only_scene):
+    s = wind_only_scene
+    u_star = s.wind.u_star
+    assert wind_only.converged and wind_only.solver == "openfoam"
+    assert wind_only.momentum_residual < MOMENTUM_TOLERANCE
+    assert abs(wind_only.u_star_recovered_m_per_s / u_star - 1) < 0.005
+    assert abs(wind_only.wall_shear_m2_per_s2 / u_star ** 2 - 1) < 0.005
+    assert np.all(np.diff(wind_only.U_m_per_s) > 0)
+    case = Path(wind_only.extra["case_dir"])
+    for cmd in ("blockMesh", "topoSet", "simpleFoam", "postProcess"):
+        assert (case / f"log.{cmd}").is_file()
+
+
+def test_mesh_faces_are_the_column_faces(tmp_path):
+    scene = load("quick")                  # bed block + graded air block
+    col = column(scene)
+    foam_case.write_case(foam_case.case_files(scene, col, None), tmp_path)
+    launch.run(["blockMesh"], cwd=tmp_path, env=launch.openfoam_environment(), solver="t")
+    np.testing.assert_allclose(_points_y(tmp_path), col.faces_m, rtol=0,
+                               atol=1e-9 * scene.domain.height)
+
+
+def test_agrees_with_native_wind_only(wind_only, wind_only_scene):
+    try:
+        from harness.wind.native import NativeWind
+    except ImportError:
+        pytest.skip("native wind not yet available")
+    native = NativeWind(wind_only_scene).solve(None)
+    U_n, U_o = native.U_m_per_s, wind_only.U_m_per_s
+    assert np.max(np.abs(U_o / U_n - 1)) < 0.005
+    u_star = wind_only_scene.wind.u_star
+    for p in (native, wind_only):
+        assert abs(p.u_star_recovered_m_per_s / u_star - 1) < 0.005
+    assert abs(native.u_star_recovered_m_per_s / wind_only.u_star_recovered_m_per_s - 1) < 0.005
+
+
+def test_serial_and_two_processes_agree(wind_only, wind_only_scene, tmp_path):
+    par = OpenFOAMWind(wind_only_scene, np=2).solve(None, workdir=tmp_path / "np2")
+    assert (tmp_path / "np2" / "processor1").is_dir()
+    assert (tmp_path / "np2" / "log.decomposePar").is_file()
+    for a, b in ((par.U_m_per_s, wind_only.U_m_per_s), (par.k_m2_per_s2, wind_only.k_m2_per_s2),
+                 (par.epsilon_m2_per_s3, wind_only.epsilon_m2_per_s3)):
+        assert np.max(np.abs(a - b)) <= 1e-4 * np.max(np.abs(b))
+
+
+def test_dense_bed_drag_converges_and_balances(tmp_path):
+    scene = load("quick")
+    solver = OpenFOAMWind(scene)
+    first = solver.solve(None, workdir=tmp_path / "w0")
+    src = dense_bed_sources(solver.column, nu_t=first.nu_t_m2_per_s)
+    prof = solver.solve(src, initial=first, workdir=tmp_path / "w1")
+    assert prof.momentum_residual < MOMENTUM_TOLERANCE
+    # the bed's drag takes nearly all of the drive, the floor almost nothing
+    assert prof.extra["drag_m2_per_s2"] > 0.99 * prof.extra["drive_m2_per_s2"]
+    assert np.all(prof.k_m2_per_s2 > 0) and np.all(np.isfinite(prof.U_m_per_s))
+    bed = solver.column.centers_m < 0
+    assert np.max(np.abs(prof.U_m_per_s[bed])) < 0.05 * prof.U_m_per_s[-1]
+
+
+def test_corrupted_case_raises_with_logs_kept(wind_only_scene, tmp_path, monkeypatch):
+    real = foam_case.write_case
+
+    def corrupt(files, case_dir):
+        out = real(files, case_dir)
+        (out / "system" / "fvSolution").write_text("FoamFile { version 2.0; ")  # unreadable
+        return out
+    monkeypatch.setattr(foam_case, "write_case", corrupt)
+    with pytest.raises(SolverError) as info:
+        OpenFOAMWind(wind_only_scene).solve(None, workdir=tmp_path / "bad")
+    err = info.value
+    assert err.exit_code == 3 and err.directory == tmp_path / "bad"
+    assert err.returncode != 0 and "simpleFoam" in " ".join(err.command)
+    assert (tmp_path / "bad" / "log.simpleFoam").is_file()
+    assert "fvSolution" in str(err)             # the log tail names the bad file
+
+
+def test_diverging_run_raises_with_logs_kept(wind_only_scene, tmp_path, monkeypatch):
+    monkeypatch.setattr(foam_case, "RELAX_U", 1.8)            # over-relaxed: blows up
+    monkeypatch.setattr(foam_case, "RELAX_TURBULENCE", 1.8)
+    with pytest.raises(SolverError) as info:
+        OpenFOAMWind(wind_only_scene).solve(None, workdir=tmp_path / "div")
+    assert info.value.exit_code == 3
+    assert (tmp_path / "div" / "log.simpleFoam").is_file()
+    assert str(tmp_path / "div") in str(info.value)

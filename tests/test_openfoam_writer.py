@@ -1,0 +1,174 @@
+"""The OpenFOAM case writer against a stored reference case (no OpenFOAM needed).
+
+Regenerate the reference after an intended change of the templates with
+SANDFLOW_REGEN_FOAM_REFERENCE=1 and review the diff under tests/data/foam_reference/.
+"""
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness.errors import SolverError
+from harness.scene import load
+from harness.wind import foam_case
+from harness.wind.base import GrainSources, WindProfile
+from harness.wind.grid import column
+from harness.wind.openfoam import parse_log
+
+REFERENCE = Path(__file__).parent / "data" / "foam_reference" / "small_bed"
+NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+
+
+def small_scene():
+    return load("quick", ["fluid.cells=12", "bed.depth=0.004", "fluid.bed_cells=4"])
+
+
+def small_sources(col):
+    y = col.centers_m
+    beta = np.where(y < 0, 3000.0, np.where(y < 0.003, 40.0, 0.0))
+    u_p = np.where(y < 0, 0.0, np.where(y < 0.003, 1.5, 0.0))
+    conc = np.where(y < 0, 0.5, np.where(y < 0.003, 0.004, 0.0))
+    return GrainSources(beta, u_p, conc, nu_t_frozen_m2_per_s=np.full(col.n, 2e-4))
+
+
+def fake_profile(col, scene):
+    y = col.centers_m
+    U = 1.0 + np.maximum(y, 0.0) * 50.0
+    k = np.full(col.n, 0.5)
+    eps = np.full(col.n, 3.0)
+    z = np.zeros(col.n)
+    return WindProfile(col, U, k, eps, 0.09 * k ** 2 / eps, z, z, z, 0.36, 0.6, 0.0, 1, True,
+                       "fake")
+
+
+def small_case():
+    scene = small_scene()
+    col = column(scene)
+    prev = fake_profile(col, scene)
+    return scene, col, foam_case.case_files(scene, col, small_sources(col), initial=prev,
+                                            previous=prev, nprocs=2)
+
+
+def _tokens(text):
+    return re.findall(r"[^\s();{}]+|[();{}]", text)
+
+
+def _same(a: str, b: str) -> bool:
+    ta, tb = _tokens(a), _tokens(b)
+    if len(ta) != len(tb):
+        return False
+    for x, y in zip(ta, tb):
+        if NUMBER.match(x) and NUMBER.match(y):
+            if not np.isclose(float(x), float(y), rtol=1e-10, atol=1e-300):
+                return False
+        elif x != y:
+            return False
+    return True
+
+
+def test_writer_matches_stored_reference_case():
+    _, _, files = small_case()
+    if os.environ.get("SANDFLOW_REGEN_FOAM_REFERENCE") == "1":
+        foam_case.write_case(files, REFERENCE)
+    stored = {str(p.relative_to(REFERENCE)): p.read_text()
+              for p in REFERENCE.rglob("*") if p.is_file()}
+    assert set(stored) == set(files)
+    for rel, text in files.items():
+        assert _same(text, stored[rel]), f"{rel} differs from the stored reference"
+
+
+def test_every_template_value_is_filled():
+    _, _, files = small_case()
+    for rel, text in files.items():
+        assert "$" not in text, rel
+
+
+def _blockmesh_faces(text: str) -> np.ndarray:
+    """Face heights that blockMesh makes from the written vertices and gradings."""
+    verts = re.search(r"vertices\s*\((.*?)\n\);", text, re.S).group(1)
+    ys = sorted({float(v.split()[1]) for v in re.findall(r"\(([^()]*)\)", verts)})
+    blocks = re.findall(r"hex \([^)]*\) \(1 (\d+) 1\) simpleGrading \(1 (\S+) 1\)", text)
+    faces = [ys[0]]
+    for (cells, grading), (y0, y1) in zip(blocks, zip(ys[:-1], ys[1:])):
+        n, R = int(cells), float(grading)
+        r = R ** (1.0 / (n - 1)) if n > 1 else 1.0
+        i = np.arange(1, n + 1)
+        frac = i / n if abs(r - 1.0) < 1e-14 else (1.0 - r ** i) / (1.0 - r ** n)
+        faces += list(y0 + (y1 - y0) * frac)
+    return np.array(faces)
+
+
+@pytest.mark.parametrize("overrides", [[], ["bed.grains=0"], ["fluid.cells=80"]])
+def test_block_mesh_grading_reproduces_the_column_faces(overrides):
+    scene = load("quick", overrides)
+    col = column(scene)
+    text = foam_case.case_files(scene, col, None)["system/blockMeshDict"]
+    faces = _blockmesh_faces(text)
+    assert faces.shape == col.faces_m.shape
+    np.testing.assert_allclose(faces, col.faces_m, rtol=0, atol=1e-12 * scene.domain.height)
+
+
+def test_only_rows_with_sources_get_zones():
+    scene, col, files = small_case()
+    rows = foam_case.row_sources(scene, col, small_sources(col), fake_profile(col, scene))
+    zones = re.findall(r"name\s+(row\d+);", files["system/topoSetDict"])
+    assert zones == [foam_case.zone_name(i) for i in np.flatnonzero(rows.active)]
+    assert 0 < len(zones) < col.n
+    fv = files["constant/fvOptions"]
+    assert fv.count("DarcyForchheimer") == int(np.count_nonzero(rows.beta_per_s))
+    # wind only: no zones, only the drive
+    empty = foam_case.case_files(scene, col, None)
+    assert "cellZoneSet" not in empty["system/topoSetDict"]
+    assert "cellZone " not in empty["constant/fvOptions"]
+
+
+def test_row_sources_carry_the_physics():
+    scene, col, _ = small_case()
+    src, prev = small_sources(col), fake_profile(col, scene)
+    rows = foam_case.row_sources(scene, col, src, prev)
+    gx = scene.wind.u_star ** 2 / scene.domain.height
+    np.testing.assert_allclose(rows.body_x, gx / (1 - src.concentration))
+    np.testing.assert_allclose(rows.Su_x + gx, rows.body_x + src.beta_per_s * src.u_p_m_per_s)
+    # the k sink is -k_drag_closure beta k plus the linearised buoyancy G / k_prev
+    np.testing.assert_allclose(rows.k_Sp, -scene.fluid.k_drag_closure * src.beta_per_s
+                               + rows.buoyancy_G / prev.k_m2_per_s2)
+    assert np.any(rows.buoyancy_G < 0)       # C falls with height above the bed
+    f = scene.fluid
+    np.testing.assert_allclose(rows.epsilon_Sp, -f.c4 * f.k_drag_closure * src.beta_per_s
+                               + f.c1 * (1 - f.c3) * rows.buoyancy_G / prev.k_m2_per_s2)
+
+
+def test_kepsilon_coefficients_come_from_the_scene():
+    scene = load("quick", ["fluid.c_mu=0.1", "fluid.c2=1.9", "fluid.sigma_epsilon=1.2"])
+    text = foam_case.case_files(scene, column(scene), None)["constant/turbulenceProperties"]
+    assert re.search(r"Cmu\s+0\.1;", text) and re.search(r"C2\s+1\.9;", text)
+    assert re.search(r"sigmaEps\s+1\.2;", text) and re.search(r"C3\s+0;", text)
+    nut = foam_case.case_files(scene, column(scene), None)["0/nut"]
+    assert f"Ks              uniform {scene.fluid.roughness_height!r}" in nut
+
+
+def test_non_finite_sources_are_refused():
+    scene = small_scene()
+    col = column(scene)
+    bad = small_sources(col)
+    beta = bad.beta_per_s.copy()
+    beta[3] = np.nan
+    with pytest.raises(SolverError, match="finite"):
+        foam_case.case_files(scene, col, GrainSources(beta, bad.u_p_m_per_s, bad.concentration))
+    with pytest.raises(SolverError, match="non-finite"):
+        foam_case._num(float("inf"))
+
+
+def test_parse_log_reads_residuals_and_convergence():
+    text = ("Time = 1\n\nDILUPBiCGStab:  Solving for k, Initial residual = 0.5, Final "
+            "residual = 0.01, No Iterations 2\nTime = 2\n\nDILUPBiCGStab:  Solving for k, "
+            "Initial residual = 1e-9, Final residual = 1e-11, No Iterations 1\n\n"
+            "SIMPLE solution converged in 2 iterations\n")
+    info = parse_log(text)
+    assert info["iterations"] == 2 and info["simple_converged"]
+    np.testing.assert_allclose(info["residuals"]["k"], [0.5, 1e-9])
+    assert not parse_log("Time = 7\n")["simple_converged"]
