@@ -1,0 +1,110 @@
+"""Cell binning and the per-grain contact table of the native DEM (numba).
+
+Neighbour search: every force evaluation bins the grains into cells at least one
+largest diameter wide (counting sort, O(N)); each pair is then examined once through a
+half stencil (own cell, east, and the three cells of the row above; periodic in x).
+There is no skin and no rebuild criterion, so the cost per grain-step does not depend
+on how fast the fastest grain moves or on how many grains there are.
+
+Contact history: each contact is owned by its lower grain index ``lo`` and kept in one
+of K slots of that grain (partner ``slot_j``, history ``slot_sx/sy`` and the number of
+the force evaluation that last saw it, ``slot_stamp``). A slot stamped by the previous
+evaluation is a continuing contact; anything older is free. So the history survives
+any re-binning exactly, and a pair that was not touching starts from zero history (as
+LAMMPS does).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+def slots_per_grain(d_min_m: float, d_max_m: float) -> int:
+    """Most discs of diameter >= d_min that can touch one disc of diameter d_max, plus 1."""
+    r, big = 0.5 * d_min_m, 0.5 * d_max_m
+    return int(math.floor(math.pi / math.asin(r / (r + big)))) + 2
+
+
+def cell_grid(width_m: float, top_m: float, d_max_m: float) -> tuple[int, float, float, int]:
+    """(columns, cell width, cell height, row capacity) of the binning grid."""
+    nx = max(3, int(math.floor(width_m / d_max_m)))
+    if width_m / nx < d_max_m * (1.0 - 1e-12):
+        raise ValueError(f"bed width {width_m} m is narrower than 3 grain diameters")
+    cell_y = d_max_m
+    rows = int(math.ceil(top_m / cell_y)) + 3
+    return nx, width_m / nx, cell_y, rows
+
+
+@njit(cache=True)
+def bin_grains(x, y, cell_x, cell_y, nx, rows_cap, cell_start, cellof, order):
+    """Counting sort of grains into cells (row-major, rows up to the highest grain + 1).
+    Fills cell_start (ncell + 1 entries), cellof (cell of each grain) and order (grains
+    by cell, ascending within a cell); returns the number of rows used."""
+    n = x.shape[0]
+    ymax = 0.0
+    for i in range(n):
+        if y[i] > ymax:
+            ymax = y[i]
+    rows = int(ymax / cell_y) + 2
+    if rows > rows_cap:
+        rows = rows_cap
+    ncell = rows * nx
+    for c in range(ncell + 1):
+        cell_start[c] = 0
+    for i in range(n):
+        row = int(y[i] / cell_y)
+        if row < 0:
+            row = 0
+        elif row >= rows:
+            row = rows - 1
+        col = int(x[i] / cell_x)
+        if col < 0:
+            col = 0
+        elif col >= nx:
+            col = nx - 1
+        c = row * nx + col
+        cellof[i] = c
+        cell_start[c + 1] += 1
+    for c in range(ncell):
+        cell_start[c + 1] += cell_start[c]
+    # scatter using cell_start[c] as a cursor, then shift back
+    for i in range(n):
+        c = cellof[i]
+        order[cell_start[c]] = i
+        cell_start[c] += 1
+    for c in range(ncell, 0, -1):
+        cell_start[c] = cell_start[c - 1]
+    cell_start[0] = 0
+    return rows
+
+
+def touching_pairs(ev: int, slot_j: np.ndarray, slot_stamp: np.ndarray, slot_sx: np.ndarray,
+                   slot_sy: np.ndarray) -> dict:
+    """The contacts of evaluation ``ev`` as sorted arrays (i < j), for a GrainState."""
+    lo, s = np.nonzero(slot_stamp == ev)
+    hi = slot_j[lo, s]
+    key = np.lexsort((hi, lo))
+    lo, s, hi = lo[key], s[key], hi[key]
+    return {"pair_i": lo.astype(np.int64), "pair_j": hi.astype(np.int64),
+            "shear_x": slot_sx[lo, s].copy(), "shear_y": slot_sy[lo, s].copy()}
+
+
+def load_pairs(history: dict, ev: int, slot_j, slot_stamp, slot_sx, slot_sy) -> None:
+    """Put saved contacts back into an empty table, stamped as seen by evaluation ev."""
+    slot_stamp[:] = np.iinfo(np.int64).min // 2
+    pi = np.asarray(history.get("pair_i", []), dtype=np.int64)
+    pj = np.asarray(history.get("pair_j", []), dtype=np.int64)
+    sx = np.asarray(history.get("shear_x", []), dtype=float)
+    sy = np.asarray(history.get("shear_y", []), dtype=float)
+    fill = np.zeros(slot_j.shape[0], dtype=np.int64)
+    for a, b, hx, hy in zip(pi, pj, sx, sy):
+        lo, hi = (a, b) if a < b else (b, a)
+        sgn = 1.0 if a < b else -1.0   # history of (j, i) is minus that of (i, j)
+        k = fill[lo]
+        if k >= slot_j.shape[1]:
+            raise ValueError(f"grain {lo} has more than {slot_j.shape[1]} contacts")
+        slot_j[lo, k], slot_stamp[lo, k] = hi, ev
+        slot_sx[lo, k], slot_sy[lo, k] = sgn * hx, sgn * hy
+        fill[lo] = k + 1

@@ -1,0 +1,173 @@
+"""NativeDEM: the built-in grain solver (pour/settle, frozen-wind stages, statistics).
+
+Every ``run_stage`` and ``advance`` call starts like a LAMMPS ``run``: one setup force
+evaluation at the current state (histories not advanced, wind drag from the full-step
+velocities), then velocity-Verlet steps. The DEM continues from its last state on the
+next ``run_stage``.
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ...scene.derived import ContactParameters, contact_parameters
+from ...scene.model import Scene
+from ...wind.base import WindProfile
+from ...wind.grid import Column
+from ..base import GrainSolver, GrainStageResult, GrainState, Progress
+from ..convergence import IntervalSummary, judge
+from ..stats import Accumulator, Geometry
+from . import bed
+from .engine import Engine
+from .state_io import load_state, save_state
+
+SETTLED_FILE = "dem_settled.npz"
+STATE_FILE = "dem_state.npz"
+MAX_SNAPSHOTS = 12
+
+
+class NativeDEM(GrainSolver):
+    name = "native"
+
+    def __init__(self, scene: Scene, column: Column, contact: ContactParameters | None = None):
+        self.scene, self.column = scene, column
+        self.cp = contact if contact is not None else contact_parameters(scene)
+        self._engine: Engine | None = None
+        b, s = scene.bed, scene.sand
+        self.geom = Geometry(width_m=float(b.width), thickness_m=s.diameter,
+                             bed_depth_m=b.depth, top_m=scene.domain.height,
+                             bin_height_m=scene.dem.bin_height * s.diameter,
+                             grain_density_kg_m3=s.density,
+                             air_density_kg_m3=scene.air.density, column=column)
+
+    # ------------------------------------------------------------------ helpers
+    def _meta(self) -> dict:
+        b, s = self.scene.bed, self.scene.sand
+        return {"grains": b.grains, "seed": b.seed, "diameter_m": s.diameter,
+                "polydispersity": s.polydispersity, "width_m": b.width, "depth_m": b.depth,
+                "time_step_s": self.cp.time_step_s, "kn_n_per_m": self.cp.kn_n_per_m,
+                "settle_time_s": self.scene.dem.settle_time}
+
+    def _meta_matches(self, meta: dict) -> bool:
+        mine = self._meta()
+        return all(k in meta and np.isclose(float(meta[k]), float(v), rtol=1e-12, atol=0)
+                   for k, v in mine.items())
+
+    def _new_engine(self, state: GrainState) -> Engine:
+        e = Engine(self.scene, self.cp, state)
+        e.set_collision_bins(self.geom.nbins)
+        return e
+
+    # ------------------------------------------------------------------ interface
+    def prepare(self, workdir: Path | None = None, progress: Progress | None = None
+                ) -> GrainState:
+        path = Path(workdir) / SETTLED_FILE if workdir is not None else None
+        if path is not None and path.exists():
+            state, meta = load_state(path)
+            if self._meta_matches(meta):
+                self._engine = self._new_engine(state)
+                return self.state
+        self._engine = self._new_engine(bed.pour(self.scene))
+        bed.settle(self._engine, self.scene, progress)
+        if path is not None:
+            save_state(path, self._engine.get_state(), self._meta())
+        return self.state
+
+    @property
+    def state(self) -> GrainState:
+        if self._engine is None:
+            raise RuntimeError("NativeDEM.prepare() has not been called")
+        return self._engine.get_state()
+
+    def load(self, state: GrainState) -> None:
+        """Continue from a given state (e.g. one saved by a previous run)."""
+        self._engine = self._new_engine(state)
+
+    def advance(self, state: GrainState, wind: WindProfile | None, steps: int) -> GrainState:
+        e = self._new_engine(state)
+        e.set_wind(wind)
+        e.step(int(steps), count=False)
+        return e.get_state()
+
+    def run_stage(self, wind: WindProfile | None, *, workdir: Path | None = None,
+                  progress: Progress | None = None) -> GrainStageResult:
+        if self._engine is None:
+            self.prepare(workdir, progress)
+        e = self._engine
+        dem, dt = self.scene.dem, self.cp.time_step_s
+        wall0 = time.perf_counter()
+        e.set_wind(wind)
+        every = int(dem.sample_every)
+        chunks = max(1, int(round(dem.check_interval / (every * dt))))
+        interval_s = chunks * every * dt
+        max_intervals = max(1, int(math.floor(dem.max_time / interval_s + 1e-3)))
+        snap_dt = self.scene.output.snapshot_interval
+        depth = self.scene.bed.depth
+        t0, top0, steps0 = e.time_s, e.top_hits, e.step_count
+        summaries: list[IntervalSummary] = []
+        accs: list[Accumulator] = []
+        records: list[dict] = []
+        snapshots: list[GrainState] = []
+        converged, reason = False, ""
+        for k in range(max_intervals):
+            acc = Accumulator(self.geom)
+            e.coll[:] = 0.0
+            floor0 = e.floor_onsets
+            snaps, next_snap = [], 0.0
+            for c in range(chunks):
+                e.step(every, count=True)
+                acc.add_sample(e.y - depth, e.vx, 2.0 * e.rad, e.drag_c)
+                t_in = (c + 1) * every * dt
+                if t_in >= next_snap - 1e-12 and len(snaps) < MAX_SNAPSHOTS:
+                    snaps.append(e.get_state())
+                    next_snap += snap_dt
+            acc.add_onset_counts(e.coll.copy(), floor=e.floor_onsets - floor0)
+            acc.add_time(chunks * every * dt)
+            u, n = acc.velocity_profile()
+            summaries.append(IntervalSummary(time_s=e.time_s - t0,
+                                             flux_kg_per_m_s=acc.flux_kg_per_m_s,
+                                             u_p_m_per_s=u, samples=n, n_samples=acc.samples))
+            accs.append(acc)
+            snapshots = snaps
+            converged, dp, dq = judge(summaries, dem.tolerance, dem.min_intervals)
+            records.append({"time_s": e.time_s - t0, "flux_kg_per_m_s": acc.flux_kg_per_m_s,
+                            "profile_change": dp, "flux_change": dq})
+            if progress is not None:
+                progress(e.time_s - t0, max_intervals * interval_s,
+                         f"DEM interval {k + 1}: q = {acc.flux_kg_per_m_s:.4g} kg/(m s), "
+                         f"profile change {dp:.3g}, flux change {dq:.3g}")
+            if converged:
+                reason = (f"converged after {k + 1} intervals of {interval_s:.4g} s: profile "
+                          f"change {dp:.3g} and flux change {dq:.3g} < {dem.tolerance}")
+                break
+        if not converged:
+            last = records[-1]
+            reason = (f"not converged: reached dem.max_time = {dem.max_time} s "
+                      f"({len(records)} intervals); last profile change "
+                      f"{last['profile_change']:.3g}, flux change {last['flux_change']:.3g} "
+                      f"(tolerance {dem.tolerance})")
+        final = accs[-1] + accs[-2] if len(accs) >= 2 else accs[-1]
+        extra = {"top_wall_hits": e.top_hits - top0, "steps": e.step_count - steps0,
+                 "time_step_s": dt, "grains": e.n, "averaged_intervals": min(2, len(accs)),
+                 "kinetic_energy_j": e.kinetic_energy_j()}
+        stats = final.statistics(extra)
+        if workdir is not None:
+            save_state(Path(workdir) / STATE_FILE, e.get_state(), self._meta())
+        return GrainStageResult(stats=stats, sources=final.sources(), converged=converged,
+                                reason=reason, simulated_time_s=e.time_s - t0,
+                                intervals=records, snapshots=snapshots,
+                                wall_time_s=time.perf_counter() - wall0)
+
+    def settled_surface_m(self) -> float:
+        """Bed surface (C at half its bulk value) of the current state, from y = 0, m."""
+        acc = Accumulator(self.geom)
+        e = self._engine
+        acc.add_sample(e.y - self.scene.bed.depth, e.vx, 2.0 * e.rad)
+        return acc.statistics().bed_surface_m
+
+    def versions(self) -> dict:
+        import numba
+        return {"numba": numba.__version__, "numpy": np.__version__}
