@@ -1,0 +1,1 @@
+"""LAMMPS grain backend (``--dem lammps``): the native DEM's problem run by LAMMPS."""

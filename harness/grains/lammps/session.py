@@ -1,0 +1,285 @@
+"""Running the LAMMPS input: in process (library mode) or as a child process (standalone).
+
+Both sessions start from a GrainState (a data file) or from the restart they wrote last,
+advance by ``run(steps, sample_every)`` and return the samples taken every
+``sample_every`` steps (after the full step, as a dump does) plus the final state.
+
+- LibrarySession: one ``lammps.lammps`` instance kept for the whole life of the solver;
+  drag by ``fix external pf/callback`` and a NumPy callback (np = 1 only: no mpi4py).
+- StandaloneSession: ``lmp -in input.lammps`` (under the mpich wheel's ``mpirun -np N``
+  when np > 1) per call, state carried over in ``state.restart`` (contact histories too),
+  drag from atom-style variables and ``fix addforce``: no Python in the time loop.
+
+Every LAMMPS failure (lost atoms, bad input, a missing style) becomes SolverError
+(exit 3) with the tail of the session's log.
+"""
+from __future__ import annotations
+
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import SolverError
+from ...physics.drag import drag_linear_coefficient
+from ...scene.model import Scene
+from ...wind.grid import Column
+from ..base import GrainState
+from .. import lammps_env
+from . import state_io, writer
+
+SOLVER = "LAMMPS"
+LOG_TAIL_LINES = 30
+REQUIRED_STYLES = (("atom", "sphere"), ("pair", "gran/hooke/history"), ("fix", "wall/gran"),
+                   ("fix", "wall/reflect"), ("fix", "gravity"), ("fix", "nve/sphere"),
+                   ("fix", "enforce2d"), ("fix", "external"), ("fix", "addforce"),
+                   ("compute", "global/atom"))
+
+
+@dataclass
+class Sample:
+    state: GrainState
+    drag_c_kg_per_s: np.ndarray   # linear drag coefficient c at the sample (full-step v)
+
+
+def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
+    try:
+        return "\n".join(Path(path).read_text(errors="replace").splitlines()[-lines:])
+    except OSError:
+        return ""
+
+
+def check_styles(lmp) -> None:
+    """Refuse to start when the LAMMPS build lacks a style the input needs."""
+    missing = [f"{cat} {name}" for cat, name in REQUIRED_STYLES if not lmp.has_style(cat, name)]
+    if missing:
+        raise SolverError(f"this LAMMPS build lacks {', '.join(missing)} (needs the GRANULAR "
+                          f"package); install: {lammps_env.INSTALL_HINT}", solver=SOLVER,
+                          where="start-up style check")
+
+
+def _check_dir(workdir: Path) -> Path:
+    workdir = Path(workdir).resolve()
+    workdir.mkdir(parents=True, exist_ok=True)
+    if any(c.isspace() for c in str(workdir)):
+        raise SolverError("the LAMMPS work directory must not contain white space",
+                          solver=SOLVER, directory=workdir)
+    return workdir
+
+
+class _Base:
+    def __init__(self, scene: Scene, column: Column, workdir: Path, state: GrainState,
+                 wind_U_m_per_s=None):
+        self.scene, self.column = scene, column
+        self.workdir = _check_dir(workdir)
+        self.dt = writer.contact_parameters(scene).time_step_s
+        self.wind_U = None if wind_U_m_per_s is None else np.asarray(wind_U_m_per_s, float)
+        self._state = state
+        (self.workdir / "state.data").write_text(state_io.data_text(state, scene))
+
+    @property
+    def state(self) -> GrainState:
+        return self._state
+
+    def drag_c(self, st: GrainState) -> np.ndarray:
+        if self.wind_U is None:
+            return np.zeros(st.n)
+        a = self.scene.air
+        U = np.interp(st.y_m - self.scene.bed.depth, self.column.centers_m, self.wind_U)
+        rel = np.hypot(U - st.vx_m_per_s, st.vy_m_per_s)
+        return drag_linear_coefficient(rel, st.diameter_m, a.density, a.kinematic_viscosity)
+
+
+class LibrarySession(_Base):
+    """In-process LAMMPS through the ``lammps`` module (one rank)."""
+
+    def __init__(self, scene, column, workdir, state, wind_U_m_per_s=None, *,
+                 pour_damping_per_s: float = 0.0, drag: bool = True):
+        super().__init__(scene, column, workdir, state, wind_U_m_per_s)
+        mod = lammps_env.import_lammps()
+        self.log = self.workdir / "log.lammps"
+        self.lmp = mod.lammps(cmdargs=["-log", str(self.log), "-screen", "none", "-nocite",
+                                       "-var", "statedir", str(self.workdir)])
+        check_styles(self.lmp)
+        self.drag = drag
+        self.pour_damping = pour_damping_per_s > 0.0
+        spec = writer.RunSpec(standalone=False, drag=drag, start_step=state.step,
+                              pour_damping_per_s=pour_damping_per_s)
+        text = writer.input_text(scene, column, self.wind_U, spec)
+        (self.workdir / "input.lammps").write_text(text)
+        for cmd in writer.commands(text):
+            self.command(cmd)
+        self.command(f"reset_timestep {int(state.step)}")
+        if drag:
+            self.lmp.set_fix_external_callback("wind", self._wind_callback, self.lmp)
+        self._time_s = float(state.time_s)
+        self._started = False
+
+    # -- LAMMPS calls, errors turned into SolverError
+    def command(self, cmd: str) -> None:
+        try:
+            self.lmp.command(cmd)
+        except Exception as exc:  # noqa: BLE001 - the lammps module raises plain Exception
+            raise SolverError(str(exc).strip().splitlines()[0] if str(exc).strip() else
+                              "LAMMPS error", solver=SOLVER, where=cmd, directory=self.workdir,
+                              log_tail=log_tail(self.log)) from None
+
+    def _wind_callback(self, caller, step, nlocal, tag, x, f):
+        """fix external pf/callback: the drag F = c (U(y) - u, -v) with the half-step
+        velocities LAMMPS holds at post_force."""
+        v = caller.numpy.extract_atom("v")[:nlocal]
+        r = caller.numpy.extract_atom("radius")[:nlocal]
+        if self.wind_U is None:
+            f[:, :] = 0.0
+            return
+        a = self.scene.air
+        U = np.interp(x[:, 1] - self.scene.bed.depth, self.column.centers_m, self.wind_U)
+        ux, uy = U - v[:, 0], -v[:, 1]
+        c = drag_linear_coefficient(np.sqrt(ux * ux + uy * uy), 2.0 * r, a.density,
+                                    a.kinematic_viscosity)
+        f[:, 0] = c * ux
+        f[:, 1] = c * uy
+        f[:, 2] = 0.0
+
+    def set_wind(self, wind_U_m_per_s) -> None:
+        if wind_U_m_per_s is not None and not self.drag:
+            raise ValueError("this session was started without drag")
+        self.wind_U = None if wind_U_m_per_s is None else np.asarray(wind_U_m_per_s, float)
+
+    def stop_pour_damping(self) -> None:
+        if self.pour_damping:
+            self.command("unfix pourdamp")
+            self.pour_damping = False
+            self._started = False   # the fix set changed: the next run sets up again
+
+    def _extract(self) -> GrainState:
+        L = self.lmp.numpy
+        n = int(self.lmp.extract_global("nlocal"))
+        tag = L.extract_atom("id")[:n]
+        order = np.argsort(tag, kind="stable")
+        x = L.extract_atom("x")[:n][order]
+        v = L.extract_atom("v")[:n][order]
+        om = L.extract_atom("omega")[:n][order]
+        r = L.extract_atom("radius")[:n][order]
+        step = int(self.lmp.get_thermo("step"))
+        return GrainState(x_m=state_io.wrap_x(x[:, 0], self.scene.bed.width),
+                          y_m=x[:, 1].copy(), vx_m_per_s=v[:, 0].copy(),
+                          vy_m_per_s=v[:, 1].copy(), omega_rad_per_s=om[:, 2].copy(),
+                          diameter_m=2.0 * r, time_s=self._time_s, step=step)
+
+    def run(self, steps: int, sample_every: int = 0) -> list[Sample]:
+        """Advance ``steps`` steps; sample every ``sample_every`` (0: no samples). The
+        first run sets up (forces from the current state, as LAMMPS always does); later
+        runs continue without a new set-up, so chunks equal one long run."""
+        samples: list[Sample] = []
+        chunk = sample_every if sample_every > 0 else steps
+        done = 0
+        while done < steps:
+            k = min(chunk, steps - done)
+            self.command(f"run {k}" + (" pre no post no" if self._started else " post no"))
+            self._started = True
+            done += k
+            self._time_s += k * self.dt
+            if sample_every > 0 and k == chunk:
+                st = self._extract()
+                samples.append(Sample(st, self.drag_c(st)))
+        self._state = self._extract()
+        return samples
+
+    def write_restart(self, path: Path) -> None:
+        self.command(f"write_restart {Path(path).resolve()}")
+
+    def close(self) -> None:
+        if getattr(self, "lmp", None) is not None:
+            self.lmp.close()
+            self.lmp = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+
+class StandaloneSession(_Base):
+    """LAMMPS as a child process, one process per ``run`` call, optionally under MPI."""
+
+    def __init__(self, scene, column, workdir, state, wind_U_m_per_s=None, *, np_: int = 1,
+                 pour_damping_per_s: float = 0.0, drag: bool = True,
+                 timeout_s: float | None = None):
+        super().__init__(scene, column, workdir, state, wind_U_m_per_s)
+        self.np, self.drag, self.timeout_s = int(np_), drag, timeout_s
+        self.pour_damping_per_s = pour_damping_per_s
+        self.from_restart = False
+        self.log = self.workdir / "log.lammps"
+        lmp = lammps_env.import_lammps().lammps(cmdargs=["-log", "none", "-screen", "none"])
+        try:
+            check_styles(lmp)
+        finally:
+            lmp.close()
+
+    def set_wind(self, wind_U_m_per_s) -> None:
+        self.wind_U = None if wind_U_m_per_s is None else np.asarray(wind_U_m_per_s, float)
+
+    def stop_pour_damping(self) -> None:
+        self.pour_damping_per_s = 0.0
+
+    def command_line(self) -> list[str]:
+        exe = [str(lammps_env.lmp_executable()), "-in", "input.lammps", "-log", "log.lammps",
+               "-screen", "none", "-nocite", "-var", "statedir", "."]
+        if self.np > 1:
+            return [str(lammps_env.mpirun_executable()), "-np", str(self.np), *exe]
+        return exe
+
+    def run(self, steps: int, sample_every: int = 0) -> list[Sample]:
+        st0 = self._state
+        every = sample_every if sample_every > 0 else max(int(steps), 1)
+        spec = writer.RunSpec(standalone=True, from_restart=self.from_restart,
+                              drag=self.drag and self.wind_U is not None,
+                              start_step=st0.step, steps=int(steps), sample_every=every,
+                              pour_damping_per_s=self.pour_damping_per_s)
+        text = writer.input_text(self.scene, self.column, self.wind_U, spec)
+        (self.workdir / "input.lammps").write_text(text)
+        for name in ("samples.dump", "final.dump"):
+            (self.workdir / name).unlink(missing_ok=True)
+        cmd = self.command_line()
+        try:
+            proc = subprocess.run(cmd, cwd=self.workdir, env=lammps_env.subprocess_environment(),
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  stdin=subprocess.DEVNULL, timeout=self.timeout_s, check=False)
+        except subprocess.TimeoutExpired:
+            raise SolverError(f"timed out after {self.timeout_s} s", solver=SOLVER,
+                              where=" ".join(cmd), directory=self.workdir,
+                              log_tail=log_tail(self.log)) from None
+        (self.workdir / "stdout.lammps").write_bytes(proc.stdout or b"")
+        final = self.workdir / "final.dump"
+        if proc.returncode != 0 or not final.exists():
+            tail = log_tail(self.log) or (proc.stdout or b"").decode(errors="replace")[-3000:]
+            raise SolverError(f"lmp failed with exit status {proc.returncode}", solver=SOLVER,
+                              where=" ".join(cmd), directory=self.workdir, log_tail=tail)
+        self.from_restart = True
+        t0, s0 = st0.time_s, st0.step
+        samples = []
+        if sample_every > 0:
+            for fr in state_io.read_dump(self.workdir / "samples.dump"):
+                if fr.step == s0:
+                    continue
+                st = state_io.state_from_columns(fr.columns, step=fr.step,
+                                                 time_s=t0 + (fr.step - s0) * self.dt)
+                st.x_m = state_io.wrap_x(st.x_m, self.scene.bed.width)
+                samples.append(Sample(st, self.drag_c(st)))
+        fr = state_io.read_dump(final)[-1]
+        st = state_io.state_from_columns(fr.columns, step=fr.step,
+                                         time_s=t0 + (fr.step - s0) * self.dt)
+        st.x_m = state_io.wrap_x(st.x_m, self.scene.bed.width)
+        self._state = st
+        return samples
+
+    def write_restart(self, path: Path) -> None:
+        src = self.workdir / "state.restart"
+        if Path(path).resolve() != src:
+            Path(path).write_bytes(src.read_bytes())
+
+    def close(self) -> None:
+        pass
