@@ -35,6 +35,12 @@ from .grid import Column
 from .wallfunctions import epsilon_wall, nut_rough_wall, y_plus_lam
 
 TINY = 1e-300
+# Ambient floor (as OpenFOAM's kMin = epsilonMin = SMALL = 1e-15 bound k and epsilon):
+# sources that exactly balance every sink at k = K_AMBIENT, eps = EPS_AMBIENT, so the
+# steady solution never falls below them (Spalart-Rumsey style ambient terms). Their
+# nu_t = Cmu k^2/eps ~ 1e-16 m^2/s is negligible beside nu.
+K_AMBIENT = 1e-15      # m^2/s^2
+EPS_AMBIENT = 1e-15    # m^2/s^3
 
 
 @dataclass
@@ -61,6 +67,8 @@ class ColumnModel:
     cs: float
     c_kd: float
     ypl_lam: float
+    k_amb: float = K_AMBIENT
+    eps_amb: float = EPS_AMBIENT
 
     @property
     def n(self) -> int:
@@ -120,12 +128,16 @@ class ColumnModel:
         nut_b = nut if self.nut_b is None else self.nut_b
         g_b = self.buoy * nut_b
         sink_k = self.c_kd * self.beta * k
+        amb_k = self.c_kd * self.beta * self.k_amb + self.eps_amb
+        amb_e = (self.c2 * self.eps_amb + self.c4 * self.c_kd * self.beta * self.k_amb) \
+            * self.eps_amb / self.k_amb
         # k
         fk = (self.nu + nut_f / self.sigma_k) * np.diff(k, axis=-1) / self.dist
         top_k = np.concatenate([fk, z], axis=-1)
         bot_k = np.concatenate([z, fk], axis=-1)
-        r_k = top_k - bot_k + self.dy * (prod + g_b - eps - sink_k)
-        s_k = np.abs(top_k) + np.abs(bot_k) + self.dy * (prod + np.abs(g_b) + eps + sink_k)
+        r_k = top_k - bot_k + self.dy * (prod + g_b - eps - sink_k + amb_k)
+        s_k = np.abs(top_k) + np.abs(bot_k) + self.dy * (prod + np.abs(g_b) + eps + sink_k
+                                                        + amb_k)
         # epsilon
         fe = (self.nu + nut_f / self.sigma_e) * np.diff(eps, axis=-1) / self.dist
         top_e = np.concatenate([fe, z], axis=-1)
@@ -134,8 +146,8 @@ class ColumnModel:
                             - self.c2 * eps - self.c4 * sink_k)
         mag_e = e_over_k * (self.c1 * prod + self.c1 * (1.0 - self.c3) * np.abs(g_b)
                             + self.c2 * eps + self.c4 * sink_k)
-        r_e = top_e - bot_e + self.dy * src_e
-        s_e = np.abs(top_e) + np.abs(bot_e) + self.dy * mag_e
+        r_e = top_e - bot_e + self.dy * (src_e + amb_e)
+        s_e = np.abs(top_e) + np.abs(bot_e) + self.dy * (mag_e + amb_e)
         r_e[..., 0] = eps_w - eps[..., 0]
         s_e[..., 0] = eps_w
         return dict(k=k, eps=eps, nut=nut, nutw=nutw, eps_w=eps_w, tau_f=tau_f, tau_w=tau_w,
@@ -154,3 +166,73 @@ class ColumnModel:
 def _interp_w(a, faces, yc):
     w = (yc[1:] - faces[1:-1]) / np.diff(yc)
     return w * a[:-1] + (1.0 - w) * a[1:]
+
+
+
+def thomas(lower, diag, upper, rhs) -> np.ndarray:
+    """Tridiagonal solve without pivoting: row i is
+    lower[i] x[i-1] + diag[i] x[i] + upper[i] x[i+1] = rhs[i]. For a diagonally dominant
+    M-matrix (non-positive off-diagonals) and rhs >= 0 every operation adds non-negative
+    terms, so x >= 0 exactly, also in floating point."""
+    a, b, c, d = (list(map(float, v)) for v in (lower, diag, upper, rhs))
+    n = len(b)
+    cp, dp = [0.0] * n, [0.0] * n
+    cp[0], dp[0] = c[0] / b[0], d[0] / b[0]
+    for i in range(1, n):
+        den = b[i] - a[i] * cp[i - 1]
+        cp[i] = c[i] / den
+        dp[i] = (d[i] - a[i] * dp[i - 1]) / den
+    x = [0.0] * n
+    x[-1] = dp[-1]
+    for i in range(n - 2, -1, -1):
+        x[i] = dp[i] - cp[i] * x[i + 1]
+    return np.array(x)
+
+
+def _diffusion_rows(coef_f, wall_coef=0.0):
+    """(lower, diag, upper) of -d/dy(coef d/dy) integrated over the cells, no top flux."""
+    lo = np.concatenate([[0.0], -coef_f])
+    up = np.concatenate([-coef_f, [0.0]])
+    dg = np.concatenate([[wall_coef], coef_f]) + np.concatenate([coef_f, [0.0]])
+    return lo, dg, up
+
+
+def segregated_sweep(m: ColumnModel, U, k, eps, dt, explicit_drag: bool = False):
+    """One implicit pseudo-time step U -> epsilon -> k of linear, positivity-preserving
+    solves (Patankar): every sink on the diagonal (beta in U unless explicit_drag;
+    C2 eps/k, C4 c_kd beta and the negative part of C1 (1-C3) G_b/k in epsilon; eps/k,
+    c_kd beta and -G_b/k where G_b < 0 in k), sources at the old iterate. Each matrix is
+    a diagonally dominant M-matrix with a non-negative right-hand side, so k, eps > 0
+    for any source strength. dt: pseudo time step, s (scalar or per cell)."""
+    ev = m.evaluate(U, np.log(k), np.log(eps))
+    nut_f = m.interp(ev["nut"])
+    mass = m.dy / dt
+    lo, dg, up = _diffusion_rows((m.nu + nut_f) / m.dist, (m.nu + ev["nutw"]) / m.y_p)
+    dg = dg + mass
+    rhs = mass * U + m.dy * m.drive
+    if explicit_drag:
+        rhs = rhs + m.dy * m.beta * (m.u_p - U)
+    else:
+        dg = dg + m.dy * m.beta
+        rhs = rhs + m.dy * m.beta * m.u_p
+    U_new = thomas(lo, dg, up, rhs)
+    ev = m.evaluate(U_new, np.log(k), np.log(eps))
+    prod, g_b = ev["prod"], ev["g_b"]
+    gp, gn = np.maximum(g_b, 0.0), np.maximum(-g_b, 0.0)
+    ek = eps / k
+    amb_k = m.c_kd * m.beta * m.k_amb + m.eps_amb
+    amb_e = (m.c2 * m.eps_amb + m.c4 * m.c_kd * m.beta * m.k_amb) * m.eps_amb / m.k_amb
+    # epsilon, the wall cell imposed
+    lo, dg, up = _diffusion_rows((m.nu + nut_f / m.sigma_e) / m.dist)
+    dg = dg + mass + m.dy * (m.c2 * ek + m.c4 * m.c_kd * m.beta
+                             + m.c1 * (1.0 - m.c3) * gn / k)
+    rhs = mass * eps + m.dy * (ek * m.c1 * (prod + (1.0 - m.c3) * gp) + amb_e)
+    rhs[1] -= lo[1] * ev["eps_w"]
+    lo[1] = 0.0
+    dg[0], up[0], rhs[0] = 1.0, 0.0, ev["eps_w"]
+    eps_new = thomas(lo, dg, up, rhs)
+    # k, no wall flux
+    lo, dg, up = _diffusion_rows((m.nu + nut_f / m.sigma_k) / m.dist)
+    dg = dg + mass + m.dy * (eps_new / k + m.c_kd * m.beta + gn / k)
+    k_new = thomas(lo, dg, up, mass * k + m.dy * (prod + gp + amb_k))
+    return U_new, k_new, eps_new

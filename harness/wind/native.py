@@ -29,7 +29,7 @@ from scipy.linalg import solve_banded
 from ..errors import SolverError
 from ..scene.model import Scene
 from .base import GrainSources, WindProfile, WindSolver
-from .fv_column import ColumnModel
+from .fv_column import ColumnModel, segregated_sweep
 from .grid import column
 
 BANDS = 5          # interleaved 3 unknowns per cell, neighbours only: |row - col| <= 5
@@ -62,7 +62,10 @@ class NativeWind(WindSolver):
             return src.nu_t_frozen_m2_per_s
         return self._last_nu_t   # previous solve's nu_t, or live if there was none
 
-    def _initial(self, initial: WindProfile | None) -> np.ndarray:
+    def _initial(self, initial: WindProfile | None, model: ColumnModel) -> np.ndarray:
+        """The given profile, or the log law with k = u*^2/sqrt(Cmu) (1 - y/h) and
+        eps = Cmu^3/4 k^1.5/(kappa (y + y0)), both damped inside drag layers by the
+        cell-to-cell decay of a diffusion-sink balance, D/(D + c_kd beta dy d)."""
         n, w, f = self.column.n, self.scene.wind, self.scene.fluid
         x = np.empty((n, 3))
         if initial is not None and initial.column.n == n:
@@ -74,16 +77,23 @@ class NativeWind(WindSolver):
         h = self.scene.domain.height
         y0 = w.roughness_length
         ya = np.maximum(y, 0.0)
-        x[:, 0] = w.u_star / w.von_karman * np.log((ya + y0) / y0)
+        U = w.u_star / w.von_karman * np.log((ya + y0) / y0)
         k = w.u_star ** 2 / math.sqrt(f.c_mu) * np.maximum(1.0 - y / h, 0.05)
         k *= np.exp(np.minimum(y, 0.0) / (2.0 * f.first_cell_height))
-        x[:, 1] = np.log(k)
-        x[:, 2] = np.log(f.c_mu ** 0.75 * k ** 1.5 /
-                         (w.von_karman * (ya + max(y0, 0.5 * f.first_cell_height))))
+        eps = f.c_mu ** 0.75 * k ** 1.5 / (w.von_karman * (ya + max(y0, 0.5 * f.first_cell_height)))
+        nut = f.c_mu * k ** 2 / eps
+        diff = model.nu + nut
+        d = np.concatenate([model.dist, [model.dy[-1]]])
+        ratio = diff / (diff + (f.k_drag_closure * model.beta + eps / k) * model.dy * d)
+        ratio = np.where(model.beta > 0, ratio, 1.0)
+        damp = np.cumprod(ratio[::-1])[::-1]
+        x[:, 0] = np.where(model.beta > 0, model.u_p + (U - model.u_p) * damp, U)
+        x[:, 1] = np.log(np.maximum(k * damp, model.k_amb))
+        x[:, 2] = np.log(np.maximum(eps * damp, model.eps_amb))
         return x.ravel()
 
     # ------------------------------------------------------------------ Newton
-    def _jacobian(self, model: ColumnModel, x, r0, s0, U_drag):
+    def _jacobian(self, model: ColumnModel, x, r0, s0):
         """Banded (ab form, 5+5 bands) Jacobian of R/S0 by coloured differences."""
         m = x.size
         h = np.full(m, FD_STEP)
@@ -91,7 +101,7 @@ class NativeWind(WindSolver):
         cols = np.arange(m)
         xb = np.repeat(x[None, :], COLOURS, axis=0)
         xb[cols % COLOURS, cols] += h
-        rb, _ = model.residual(xb, U_drag)
+        rb, _ = model.residual(xb)
         d = (rb - r0) / s0
         ab = np.zeros((2 * BANDS + 1, m))
         for o in range(-BANDS, BANDS + 1):
@@ -114,61 +124,80 @@ class NativeWind(WindSolver):
             raise SolverError("sources need beta >= 0 and 0 <= C < 1", solver=self.name,
                               where="input")
         model = ColumnModel.build(self.scene, self.column, src, self._frozen_nu_t(src))
-        x, iters, res, converged = self._iterate(model, self._initial(initial))
+        x, iters, res, converged = self._iterate(model, self._initial(initial, model))
         prof = self._profile(model, x, src, iters, res, converged, time.perf_counter() - t0)
         self._last_nu_t = prof.nu_t_m2_per_s.copy()
         return prof
 
+    def _sweep(self, model: ColumnModel, x, cfl: float = 10.0):
+        xs = x.reshape(-1, 3)
+        k, eps = np.exp(xs[:, 1]), np.exp(xs[:, 2])
+        U, k, eps = segregated_sweep(model, xs[:, 0], k, eps, cfl * k / eps)
+        return np.stack([U, np.log(k), np.log(eps)], axis=-1).ravel()
+
+    def _march(self, model: ColumnModel, x):
+        """Fixed pseudo time step: segregated implicit sweeps (drag semi-implicit or,
+        with explicit_drag, lagged). Diverges for explicit drag once beta dt > ~2."""
+        f, w = self.scene.fluid, self.scene.wind
+        u_cap = 100.0 * w.u_star / w.von_karman * math.log(self.scene.domain.height /
+                                                           w.roughness_length)
+        xs = x.reshape(-1, 3)
+        U, k, eps = xs[:, 0], np.exp(xs[:, 1]), np.exp(xs[:, 2])
+        res = math.inf
+        for it in range(1, f.max_iterations + 1):
+            with np.errstate(all="ignore"):
+                U, k, eps = segregated_sweep(model, U, k, eps, self.dt, self.explicit_drag)
+                x = np.stack([U, np.log(k), np.log(eps)], axis=-1).ravel()
+                r, s = model.residual(x)
+                res = float(np.max(np.abs(r / s)))
+            if not (math.isfinite(res) and np.all(np.isfinite(x))) or np.max(np.abs(U)) > u_cap:
+                raise SolverError(f"diverged (|U| up to {np.nanmax(np.abs(U)):.3e} m/s, "
+                                  f"pseudo time step {self.dt:g} s)", solver=self.name,
+                                  where=f"iteration {it}, residual {res:.3e}")
+            if res < f.tolerance:
+                return x, it, res, True
+        raise SolverError(f"not converged within fluid.max_iterations = {f.max_iterations}",
+                          solver=self.name, where=f"iteration {f.max_iterations}, "
+                                                  f"residual {res:.3e}")
+
     def _iterate(self, model: ColumnModel, x):
+        if self.dt is not None:
+            return self._march(model, x)
         f = self.scene.fluid
         tol, max_it = f.tolerance, f.max_iterations
-        mass = np.stack([model.dy, model.dy, model.dy], axis=-1).ravel()
-        U_drag = (lambda xx: xx[0::3]) if self.explicit_drag else (lambda xx: None)
-        r, s = model.residual(x, U_drag(x))
-        res0 = res = float(np.max(np.abs(r / s)))
-        dtau, it = 1.0, 0
+        r, s = model.residual(x)
+        res = float(np.max(np.abs(r / s)))
+        cfl, it = 1.0, 0
         while it < max_it:
-            if not math.isfinite(res) or res > 1e8 * max(res0, 1.0):
-                raise SolverError(f"diverged (relative residual {res:.3e})", solver=self.name,
+            if not math.isfinite(res):
+                raise SolverError("diverged (non-finite residual)", solver=self.name,
                                   where=f"iteration {it}, residual {res:.3e}")
             if res < tol:
                 return x, it, res, True
             it += 1
-            ud = U_drag(x)
-            ab = self._jacobian(model, x, r, s, ud)
-            ab = -ab
-            if self.dt is None:
-                diag = np.abs(ab[BANDS])
-                ab[BANDS] += diag / dtau
-            else:
-                xs = x.reshape(-1, 3)
-                mm = mass.reshape(-1, 3).copy()
-                mm[:, 1] *= np.exp(xs[:, 1])
-                mm[:, 2] *= np.exp(xs[:, 2])
-                mm[0, 2] = 0.0   # the wall cell's epsilon is an algebraic constraint
-                ab[BANDS] += mm.ravel() / (self.dt * s)
+            ab = -self._jacobian(model, x, r, s)
+            ab[BANDS] += np.abs(ab[BANDS]) / cfl   # implicit relaxation (pseudo time)
             try:
                 dx = solve_banded((BANDS, BANDS), ab, r / s, check_finite=False)
             except (np.linalg.LinAlgError, ValueError) as exc:
                 raise SolverError(f"singular Newton matrix ({exc})", solver=self.name,
                                   where=f"iteration {it}, residual {res:.3e}") from None
-            if self.dt is None:
-                big = float(np.max(np.abs(dx.reshape(-1, 3)[:, 1:])))
-                if big > 2.0:
-                    dx *= 2.0 / big
+            xs_dx = dx.reshape(-1, 3)   # at most a factor e^3 on k or eps per step
+            np.clip(xs_dx[:, 1:], -3.0, 3.0, out=xs_dx[:, 1:])
             xn = x + dx
             with np.errstate(all="ignore"):
-                rn, sn = model.residual(xn, U_drag(xn))
+                rn, sn = model.residual(xn)
                 resn = float(np.max(np.abs(rn / sn)))
-            if self.dt is not None or (math.isfinite(resn) and resn < res):
-                if self.dt is None:
-                    dtau = min(dtau * max(2.0, min(10.0, res / max(resn, 1e-300))), 1e12)
+            if math.isfinite(resn) and (resn < res or _l2(rn / sn) < _l2(r / s)):
+                cfl = min(cfl * max(2.0, min(10.0, res / max(resn, 1e-300))), 1e12)
                 x, r, s, res = xn, rn, sn, resn
             else:
-                dtau /= 5.0
-                if dtau < 1e-10:
-                    raise SolverError("pseudo time step collapsed", solver=self.name,
-                                      where=f"iteration {it}, residual {res:.3e}")
+                # rejected: one positivity-preserving segregated sweep instead, and a
+                # smaller relaxation step for the next Newton try
+                x = self._sweep(model, x)
+                r, s = model.residual(x)
+                res = float(np.max(np.abs(r / s)))
+                cfl = max(cfl / 10.0, 1e-2)
         raise SolverError(f"not converged within fluid.max_iterations = {max_it}",
                           solver=self.name, where=f"iteration {it}, residual {res:.3e}")
 
@@ -214,6 +243,10 @@ class NativeWind(WindSolver):
                 "solve_seconds": seconds, "explicit_drag": self.explicit_drag,
                 "pseudo_time_step_s": self.dt,
             })
+
+
+def _l2(a) -> float:
+    return float(np.sqrt(np.mean(a * a)))
 
 
 def recover_u_star(y_m, reynolds, drag_per_mass, drive_per_mass, h_m):
