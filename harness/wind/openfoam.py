@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import launch
-from ..errors import SolverError
+from ..errors import SceneError, SolverError
 from ..scene.model import Scene
 from . import foam_case, profile_tools
 from .base import GrainSources, WindProfile, WindSolver
@@ -110,6 +110,11 @@ class OpenFOAMWind(WindSolver):
                  timeout_s: float | None = 600.0):
         if int(np) < 1:
             raise ValueError("np must be >= 1")
+        try:
+            import PyFoam  # noqa: F401  (reads the fields back)
+        except ImportError:
+            raise SceneError("--fluid openfoam: PyFoam is not installed; install: "
+                             ".venv/bin/pip install PyFoam", "--fluid", "openfoam") from None
         self.scene = scene
         self.column = build_column(scene)
         self.nprocs = int(np)
@@ -167,9 +172,11 @@ class OpenFOAMWind(WindSolver):
         case = Path(workdir) if workdir is not None else Path(
             tempfile.mkdtemp(prefix="sandflow-openfoam-"))
         previous = initial
-        rows = foam_case.row_sources(self.scene, self.column, sources, previous)
-        if previous is None and np.any(rows.buoyancy_G != 0):
-            # the epsilon buoyancy term needs eps/k: take it from a predictor solve
+        stratified = sources is not None and np.any(
+            profile_tools.gauss_gradient(sources.concentration, self.column) != 0)
+        if previous is None and stratified:
+            # the buoyancy terms are linearised about a previous profile (foam_case):
+            # without one, take it from a predictor solve without buoyancy
             previous = self._solve_case(case / "predictor", sources, initial, None)
         return self._solve_case(case, sources, initial, previous)
 
@@ -180,7 +187,7 @@ class OpenFOAMWind(WindSolver):
                                      previous=previous, nprocs=self.nprocs)
         foam_case.write_case(files, case)
         log = self.run_case(case)
-        segment, logs, previous_U = 1, [log], None
+        segment, logs = 1, [log]
         while True:
             try:
                 profile = self.read_results(case, sources, previous, logs)
