@@ -100,7 +100,7 @@ def slot_values(scene: Scene, column: Column, wind_U_m_per_s, run: RunSpec) -> d
         "buoyant_gravity_m_per_s2": GRAVITY_M_PER_S2 * (s.density - a.density) / inertial_density,
         "wind_U_m_per_s": tab.U_m_per_s, "wind_slope_per_s": tab.slope_per_s,
         "wind_centre_m": tab.centre_m,
-        "bed_bottom_m": tab.bed_bottom_m, "bed_cell_m": tab.bed_cell_m,
+        "bed_offset_m": -tab.bed_bottom_m, "bed_cell_m": tab.bed_cell_m,
         "bed_cells": tab.bed_cells, "air_cells": tab.air_cells,
         "uniform_air": tab.uniform_air, "first_cell_m": tab.first_cell_m,
         "air_p_m": tab.air_p_m, "air_q_m": tab.air_q_m,

@@ -1,0 +1,194 @@
+"""LammpsDEM: the native DEM's grain problem run by LAMMPS (``--dem lammps``).
+
+- prepare: the native pour's initial positions (harness.grains.native.bed.pour, the same
+  seeded rules), settled by LAMMPS with the native schedule: dem.settle_time, the first
+  half with the extra damping -c m v (c = bed.POUR_DAMPING_PER_S), no wind.
+- run_stage: the native stage loop: samples every dem.sample_every steps into the shared
+  statistics (harness.grains.stats), intervals of dem.check_interval judged by the shared
+  rule (harness.grains.convergence), the last two intervals averaged into the result.
+- advance: a fresh LAMMPS run of a given state (no statistics): the cross-checks use it.
+- mode 'library': one in-process LAMMPS kept between stages (drag by fix external and a
+  NumPy callback); 'standalone': lmp as a child process per interval (np ranks under the
+  mpich wheel's mpirun), state carried in a restart file with its contact histories.
+"""
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import SceneError
+from ...scene.derived import contact_parameters
+from ...scene.model import Scene
+from ...wind.base import WindProfile
+from ...wind.grid import Column
+from ..base import GrainSolver, GrainStageResult, GrainState, Progress
+from ..convergence import IntervalSummary, judge
+from ..stats import Accumulator, Geometry
+from .contacts import OnsetCounter
+from .session import LibrarySession, StandaloneSession
+
+MODES = ("library", "standalone")
+MAX_SNAPSHOTS = 12
+SETTLE_CHUNK_STEPS = 20000
+
+
+class LammpsDEM(GrainSolver):
+    name = "lammps"
+
+    def __init__(self, scene: Scene, column: Column, mode: str = "library", np: int = 1):
+        if mode not in MODES:
+            raise SceneError(f"--dem lammps: mode must be one of {MODES}, got {mode!r}",
+                             "mode", mode)
+        if int(np) < 1 or (mode == "library" and int(np) != 1):
+            raise SceneError("--dem lammps: the library mode runs on one rank (the wheel "
+                             "has no mpi4py); use mode='standalone' for np > 1", "np", np)
+        self.scene, self.column, self.mode, self.np = scene, column, mode, int(np)
+        self.cp = contact_parameters(scene)
+        b, s = scene.bed, scene.sand
+        self.geom = Geometry(width_m=float(b.width), thickness_m=s.diameter,
+                             bed_depth_m=b.depth, top_m=scene.domain.height,
+                             bin_height_m=scene.dem.bin_height * s.diameter,
+                             grain_density_kg_m3=s.density,
+                             air_density_kg_m3=scene.air.density, column=column)
+        self._session = None
+        self._home: Path | None = None   # the session's own directory (restart, logs)
+
+    # ------------------------------------------------------------------ sessions
+    def _new_session(self, workdir: Path, state: GrainState, wind_U, *, drag=True,
+                     damping=0.0):
+        if self.mode == "library":
+            return LibrarySession(self.scene, self.column, workdir, state, wind_U,
+                                  pour_damping_per_s=damping, drag=drag)
+        return StandaloneSession(self.scene, self.column, workdir, state, wind_U,
+                                 np_=self.np, pour_damping_per_s=damping, drag=drag)
+
+    def _ensure_home(self, workdir: Path | None) -> Path:
+        if self._home is None:
+            self._home = Path(workdir) / "lammps" if workdir is not None else \
+                Path(tempfile.mkdtemp(prefix="sandflow-lammps-"))
+        return self._home
+
+    # ------------------------------------------------------------------ interface
+    def prepare(self, workdir: Path | None = None, progress: Progress | None = None
+                ) -> GrainState:
+        from ..native import bed   # the pour's rules live with the native backend
+        home = self._ensure_home(workdir)
+        state = bed.pour(self.scene)
+        dt = self.cp.time_step_s
+        total = int(math.ceil(self.scene.dem.settle_time / dt))
+        half = total // 2
+        # drag on (library: the callback is registered) but no wind until the first stage
+        s = self._new_session(home, state, None, drag=True, damping=bed.POUR_DAMPING_PER_S)
+        done = 0
+        while done < total:
+            k = min(SETTLE_CHUNK_STEPS, (half if done < half else total) - done)
+            s.run(k)
+            done += k
+            if done == half:
+                s.stop_pour_damping()
+            if progress is not None:
+                progress(done * dt, total * dt, "settling the bed (LAMMPS)")
+        self._session = s
+        return self.state
+
+    @property
+    def state(self) -> GrainState:
+        if self._session is None:
+            raise RuntimeError("LammpsDEM.prepare() has not been called")
+        return self._session.state
+
+    def advance(self, state: GrainState, wind: WindProfile | None, steps: int) -> GrainState:
+        with tempfile.TemporaryDirectory(prefix="sandflow-lammps-advance-") as td:
+            U = None if wind is None else wind.U_m_per_s
+            s = self._new_session(Path(td), state, U, drag=wind is not None)
+            try:
+                s.run(int(steps))
+                return s.state
+            finally:
+                s.close()
+
+    def run_stage(self, wind: WindProfile | None, *, workdir: Path | None = None,
+                  progress: Progress | None = None) -> GrainStageResult:
+        if self._session is None:
+            self.prepare(workdir, progress)
+        s = self._session
+        s.set_wind(None if wind is None else wind.U_m_per_s)
+        dem, dt = self.scene.dem, self.cp.time_step_s
+        depth = self.scene.bed.depth
+        wall0 = time.perf_counter()
+        every = int(dem.sample_every)
+        chunks = max(1, int(round(dem.check_interval / (every * dt))))
+        interval_s = chunks * every * dt
+        max_intervals = max(1, int(math.floor(dem.max_time / interval_s + 1e-3)))
+        snap_dt = self.scene.output.snapshot_interval
+        t0, step0 = s.state.time_s, s.state.step
+        onsets = OnsetCounter(self.scene.bed.width, depth)
+        onsets.update(s.state)
+        summaries, accs, records, snapshots = [], [], [], []
+        converged, reason = False, ""
+        for k in range(max_intervals):
+            acc = Accumulator(self.geom)
+            samples = s.run(chunks * every, sample_every=every)
+            snaps, next_snap = [], 0.0
+            for c, smp in enumerate(samples):
+                st = smp.state
+                acc.add_sample(st.y_m - depth, st.vx_m_per_s, st.diameter_m,
+                               smp.drag_c_kg_per_s)
+                heights, nfloor = onsets.update(st)
+                acc.add_onsets(heights, floor=nfloor)
+                if (c + 1) * every * dt >= next_snap - 1e-12 and len(snaps) < MAX_SNAPSHOTS:
+                    snaps.append(st)
+                    next_snap += snap_dt
+            acc.add_time(chunks * every * dt)
+            u, n = acc.velocity_profile()
+            tnow = s.state.time_s - t0
+            summaries.append(IntervalSummary(time_s=tnow, flux_kg_per_m_s=acc.flux_kg_per_m_s,
+                                             u_p_m_per_s=u, samples=n, n_samples=acc.samples))
+            accs.append(acc)
+            snapshots = snaps
+            converged, dp, dq = judge(summaries, dem.tolerance, dem.min_intervals)
+            records.append({"time_s": tnow, "flux_kg_per_m_s": acc.flux_kg_per_m_s,
+                            "profile_change": dp, "flux_change": dq})
+            if progress is not None:
+                progress(tnow, max_intervals * interval_s,
+                         f"DEM interval {k + 1} (LAMMPS): q = {acc.flux_kg_per_m_s:.4g} "
+                         f"kg/(m s), profile change {dp:.3g}, flux change {dq:.3g}")
+            if converged:
+                reason = (f"converged after {k + 1} intervals of {interval_s:.4g} s: profile "
+                          f"change {dp:.3g} and flux change {dq:.3g} < {dem.tolerance}")
+                break
+        if not converged:
+            last = records[-1]
+            reason = (f"not converged: reached dem.max_time = {dem.max_time} s "
+                      f"({len(records)} intervals); last profile change "
+                      f"{last['profile_change']:.3g}, flux change {last['flux_change']:.3g} "
+                      f"(tolerance {dem.tolerance})")
+        final = accs[-1] + accs[-2] if len(accs) >= 2 else accs[-1]
+        extra = {"steps": s.state.step - step0, "time_step_s": dt, "grains": s.state.n,
+                 "averaged_intervals": min(2, len(accs)), "lammps_mode": self.mode,
+                 "lammps_ranks": self.np,
+                 "collisions_sampled_every_steps": every}
+        if workdir is not None:
+            Path(workdir).mkdir(parents=True, exist_ok=True)
+            s.write_restart(Path(workdir) / "state.restart")
+            log = getattr(s, "log", None)
+            if log is not None and Path(log).exists() and self.mode == "standalone":
+                shutil.copy(log, Path(workdir) / "log.lammps")
+        return GrainStageResult(stats=final.statistics(extra), sources=final.sources(),
+                                converged=converged, reason=reason,
+                                simulated_time_s=s.state.time_s - t0, intervals=records,
+                                snapshots=snapshots, wall_time_s=time.perf_counter() - wall0)
+
+    def versions(self) -> dict:
+        from .. import lammps_env
+        return {**lammps_env.versions(), "lammps_mode": self.mode, "lammps_ranks": self.np}
+
+    def close(self) -> None:
+        if self._session is not None:
+            self._session.close()
+            self._session = None

@@ -1,0 +1,133 @@
+"""LAMMPS backend against the native DEM: deterministic micro-checks (seconds)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness.errors import SolverError
+from harness.grains.base import GrainState
+from harness.scene import load
+from harness.wind.base import WindProfile
+from harness.wind.grid import column
+
+pytestmark = pytest.mark.lammps
+FIELDS = ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s")
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return load("quick")
+
+
+@pytest.fixture(scope="module")
+def col(scene):
+    return column(scene)
+
+
+def _state(scene, x, y, vx, vy, om):
+    a = lambda v: np.array(v, dtype=float)  # noqa: E731
+    return GrainState(a(x), a(y), a(vx), a(vy), a(om), np.full(len(x), scene.sand.diameter))
+
+
+def _sheared_wind(col):
+    y = col.centers_m
+    U = np.where(y > 0.0, 8.0 * y / (y + 0.01), 0.0)
+    z = np.zeros(col.n)
+    return WindProfile(col, U, z, z, z, z, z, z, 0.0, 0.0, 0.0, 0, True, "test")
+
+
+def _cases(scene, col):
+    d = scene.sand.diameter
+    return {
+        "head-on": (_state(scene, [1e-3, 1e-3 + 1.05 * d], [5e-3, 5e-3], [0.5, -0.5], [0, 0],
+                           [0, 0]), None, 400),
+        "oblique": (_state(scene, [1e-3, 1e-3 + 1.05 * d], [5e-3, 5e-3 + 0.6 * d], [0.7, -0.3],
+                           [0.1, -0.2], [50.0, -20.0]), None, 400),
+        "floor": (_state(scene, [1e-3], [0.6 * d], [0.3], [-0.8], [10.0]), None, 400),
+        "lone grain in shear": (_state(scene, [1e-3], [scene.bed.depth + 2e-4], [0.0], [0.9],
+                                       [0.0]), _sheared_wind(col), 10000),
+    }
+
+
+def _assert_same(a: GrainState, b: GrainState, width: float, rel: float = 1e-6):
+    for f in FIELDS:
+        u, v = getattr(a, f), getattr(b, f)
+        if f == "x_m":   # periodic: compare the shortest separation
+            diff = (u - v + 0.5 * width) % width - 0.5 * width
+        else:
+            diff = u - v
+        scale = np.maximum(np.abs(u), 1e-12 if f != "omega_rad_per_s" else 1e-6)
+        assert np.all(np.abs(diff) <= rel * scale), (f, u, v)
+
+
+@pytest.mark.parametrize("case", ["head-on", "oblique", "floor", "lone grain in shear"])
+def test_library_mode_matches_native(scene, col, case):
+    from harness.grains.lammps import LammpsDEM
+    from harness.grains.native import NativeDEM
+    st0, wind, steps = _cases(scene, col)[case]
+    ref = NativeDEM(scene, col).advance(st0, wind, steps)
+    got = LammpsDEM(scene, col, mode="library").advance(st0, wind, steps)
+    assert got.step == steps
+    # the contact really happened / the grain really moved through the shear
+    assert not np.allclose(ref.vx_m_per_s, st0.vx_m_per_s)
+    _assert_same(ref, got, scene.bed.width)
+
+
+@pytest.mark.parametrize("case", ["floor", "lone grain in shear"])
+def test_standalone_mode_matches_native(scene, col, case):
+    """Pure input script: drag from the wind table (atom-style variables + addforce)."""
+    from harness.grains.lammps import LammpsDEM
+    from harness.grains.native import NativeDEM
+    st0, wind, steps = _cases(scene, col)[case]
+    ref = NativeDEM(scene, col).advance(st0, wind, steps)
+    got = LammpsDEM(scene, col, mode="standalone").advance(st0, wind, steps)
+    _assert_same(ref, got, scene.bed.width)
+
+
+def test_head_on_restitution_converges_to_the_scene_s(scene, col):
+    """With a fine step, a head-on impact rebounds with the scene's restitution (the
+    analytic spring-dashpot value; 10 steps per contact give a few per cent more)."""
+    from harness.grains.lammps import LammpsDEM
+    fine = load("quick", ["dem.steps_per_contact=400"])
+    d = fine.sand.diameter
+    st0 = _state(fine, [1e-3, 1e-3 + 1.02 * d], [5e-3, 5e-3], [0.5, -0.5], [0, 0], [0, 0])
+    out = LammpsDEM(fine, col, mode="library").advance(st0, None, 1600)
+    e = (out.vx_m_per_s[1] - out.vx_m_per_s[0]) / 1.0
+    assert e == pytest.approx(fine.contact.restitution, rel=2e-3)
+
+
+def test_lost_atoms_become_solver_error(scene, col):
+    from harness.grains.lammps import LammpsDEM
+    st0 = _state(scene, [1e-3], [scene.bed.depth], [0.0], [-3000.0], [0.0])
+    with pytest.raises(SolverError) as info:
+        LammpsDEM(scene, col, mode="library").advance(st0, None, 2000)
+    assert "Lost atoms" in str(info.value) and "log tail" in str(info.value)
+    assert info.value.exit_code == 3
+
+
+def test_missing_style_is_reported(monkeypatch):
+    from harness.grains.lammps import session
+    monkeypatch.setattr(session, "REQUIRED_STYLES",
+                        session.REQUIRED_STYLES + (("pair", "no/such/style"),))
+    import harness.grains.lammps_env as env
+    lmp = env.import_lammps().lammps(cmdargs=["-log", "none", "-screen", "none"])
+    try:
+        with pytest.raises(SolverError, match="no/such/style"):
+            session.check_styles(lmp)
+    finally:
+        lmp.close()
+
+
+def test_standalone_mpi_two_ranks_equals_serial(scene, col):
+    """mpirun -np 2 on a dense patch of grains gives the serial answer."""
+    from harness.grains.lammps import LammpsDEM
+    d = scene.sand.diameter
+    rng = np.random.default_rng(5)
+    n = 40
+    x = (np.arange(n) % 8 + 0.5) * scene.bed.width / 8
+    y = 0.6 * d + (np.arange(n) // 8) * 1.02 * d
+    st0 = _state(scene, x, y, rng.normal(0, 0.05, n), rng.normal(0, 0.05, n), np.zeros(n))
+    wind = _sheared_wind(col)
+    serial = LammpsDEM(scene, col, mode="standalone", np=1).advance(st0, wind, 2000)
+    mpi = LammpsDEM(scene, col, mode="standalone", np=2).advance(st0, wind, 2000)
+    _assert_same(serial, mpi, scene.bed.width, rel=1e-9)
