@@ -15,7 +15,9 @@ mirrors what simpleFoam (kEpsilon, Gauss linear) does on the same mesh:
 
 Sources per unit mass of air, per cell: drive g_x/(1-C); drag beta (u_p - U); k sink
 -c_kd beta k; epsilon drag term -C4 (eps/k) c_kd beta k; buoyancy G_b = ((sigma-rho)/rho)
-g (nu_t,b/Sc) dC/dy in k and C1 (1-C3) (eps/k) G_b in epsilon (eq. 5).
+g (nu_t,b/Sc) dC/dy in k and C1 (1-C3) (eps/k) G_b in epsilon (eq. 5); nu_t,b is the live
+nu_t or a frozen field, and a negative frozen G_b is applied as the sink (G_b/k_b) k with
+k_b the k of the same frozen state (a constant sink could drive k through zero).
 
 Residuals are cell integrals (per unit area, i.e. multiplied by the cell height) and come
 with a per-row scale: the sum of the magnitudes of that row's terms, so R/S is the
@@ -54,6 +56,7 @@ class ColumnModel:
     u_p: np.ndarray         # (N,) m/s
     buoy: np.ndarray        # (N,) ((sigma-rho)/rho) g dC/dy / Sc, 1/s^2 (times nu_t -> G_b)
     nut_b: np.ndarray | None  # (N,) frozen nu_t for G_b, or None (live)
+    k_b: np.ndarray | None    # (N,) frozen k: negative frozen G_b -> (G_b/k_b) k
     nu: float
     c_mu: float
     c1: float
@@ -75,7 +78,8 @@ class ColumnModel:
         return len(self.dy)
 
     @staticmethod
-    def build(scene: Scene, col: Column, src: GrainSources, nut_frozen) -> "ColumnModel":
+    def build(scene: Scene, col: Column, src: GrainSources, nut_frozen,
+              k_frozen=None) -> "ColumnModel":
         f, faces = scene.fluid, col.faces_m
         yc, dy = col.centers_m, col.heights_m
         conc = np.asarray(src.concentration, dtype=float)
@@ -90,6 +94,8 @@ class ColumnModel:
             u_p=np.asarray(src.u_p_m_per_s, dtype=float),
             buoy=(sig - rho) / rho * GRAVITY_M_PER_S2 * dcdy / f.schmidt,
             nut_b=None if nut_frozen is None else np.asarray(nut_frozen, dtype=float),
+            k_b=None if (nut_frozen is None or k_frozen is None)
+            else np.asarray(k_frozen, dtype=float),
             nu=scene.air.kinematic_viscosity, c_mu=f.c_mu, c1=f.c1, c2=f.c2, c3=f.c3,
             c4=f.c4, sigma_k=f.sigma_k, sigma_e=f.sigma_epsilon, kappa=scene.wind.von_karman,
             ks=f.roughness_height, cs=f.roughness_constant, c_kd=f.k_drag_closure,
@@ -125,12 +131,20 @@ class ColumnModel:
         grad_u = np.diff(uf, axis=-1) / self.dy
         prod = nut * grad_u ** 2
         prod[..., 0] = g_w
-        nut_b = nut if self.nut_b is None else self.nut_b
-        g_b = self.buoy * nut_b
+        if self.nut_b is None:
+            g_b = self.buoy * nut
+            rate_amb = self.buoy * self.c_mu * self.k_amb / self.eps_amb   # G_b/k at ambient
+        else:
+            g_b = self.buoy * self.nut_b
+            rate_amb = g_b / self.k_b if self.k_b is not None else 0.0 * g_b
+            if self.k_b is not None:
+                g_b = np.where(g_b < 0, g_b * k / self.k_b, g_b)
         sink_k = self.c_kd * self.beta * k
-        amb_k = self.c_kd * self.beta * self.k_amb + self.eps_amb
-        amb_e = (self.c2 * self.eps_amb + self.c4 * self.c_kd * self.beta * self.k_amb) \
-            * self.eps_amb / self.k_amb
+        # ambient terms: balance every sink (drag, dissipation, buoyancy) at the floor
+        gb_amb = np.maximum(-rate_amb, 0.0) * self.k_amb
+        amb_k = self.c_kd * self.beta * self.k_amb + self.eps_amb + gb_amb
+        amb_e = (self.c2 * self.eps_amb + self.c4 * self.c_kd * self.beta * self.k_amb
+                 + self.c1 * (1.0 - self.c3) * gb_amb) * self.eps_amb / self.k_amb
         # k
         fk = (self.nu + nut_f / self.sigma_k) * np.diff(k, axis=-1) / self.dist
         top_k = np.concatenate([fk, z], axis=-1)
@@ -152,6 +166,7 @@ class ColumnModel:
         s_e[..., 0] = eps_w
         return dict(k=k, eps=eps, nut=nut, nutw=nutw, eps_w=eps_w, tau_f=tau_f, tau_w=tau_w,
                     drag=drag, prod=prod, g_b=g_b, sink_k=sink_k, grad_u=grad_u,
+                    amb_k=amb_k, amb_e=amb_e,
                     r=np.stack([r_u, r_k, r_e], axis=-1), s=np.stack([s_u, s_k, s_e], axis=-1))
 
     def residual(self, x, U_drag=None):
@@ -220,8 +235,7 @@ def segregated_sweep(m: ColumnModel, U, k, eps, dt, explicit_drag: bool = False)
     prod, g_b = ev["prod"], ev["g_b"]
     gp, gn = np.maximum(g_b, 0.0), np.maximum(-g_b, 0.0)
     ek = eps / k
-    amb_k = m.c_kd * m.beta * m.k_amb + m.eps_amb
-    amb_e = (m.c2 * m.eps_amb + m.c4 * m.c_kd * m.beta * m.k_amb) * m.eps_amb / m.k_amb
+    amb_k, amb_e = ev["amb_k"], ev["amb_e"]
     # epsilon, the wall cell imposed
     lo, dg, up = _diffusion_rows((m.nu + nut_f / m.sigma_e) / m.dist)
     dg = dg + mass + m.dy * (m.c2 * ek + m.c4 * m.c_kd * m.beta
@@ -230,9 +244,9 @@ def segregated_sweep(m: ColumnModel, U, k, eps, dt, explicit_drag: bool = False)
     rhs[1] -= lo[1] * ev["eps_w"]
     lo[1] = 0.0
     dg[0], up[0], rhs[0] = 1.0, 0.0, ev["eps_w"]
-    eps_new = thomas(lo, dg, up, rhs)
+    eps_new = np.maximum(thomas(lo, dg, up, rhs), 1e-300)
     # k, no wall flux
     lo, dg, up = _diffusion_rows((m.nu + nut_f / m.sigma_k) / m.dist)
     dg = dg + mass + m.dy * (eps_new / k + m.c_kd * m.beta + gn / k)
-    k_new = thomas(lo, dg, up, mass * k + m.dy * (prod + gp + amb_k))
+    k_new = np.maximum(thomas(lo, dg, up, mass * k + m.dy * (prod + gp + amb_k)), 1e-300)
     return U_new, k_new, eps_new

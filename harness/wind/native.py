@@ -49,18 +49,25 @@ class NativeWind(WindSolver):
         self.explicit_drag = explicit_drag
         self.dt = pseudo_time_step_s
         self._last_nu_t: np.ndarray | None = None
+        self._last_k: np.ndarray | None = None
 
     def versions(self) -> dict:
         import scipy
         return {"numpy": np.__version__, "scipy": scipy.__version__}
 
     # ------------------------------------------------------------------ setup
-    def _frozen_nu_t(self, src: GrainSources):
+    def _frozen(self, src: GrainSources):
+        """(nu_t, k) of the frozen buoyancy state, or (None, None) for live."""
         if self.scene.fluid.buoyancy != "frozen":
-            return None
+            return None, None
+        n = self.column.n
+        last_k = self._last_k if self._last_k is not None and len(self._last_k) == n else None
         if src.nu_t_frozen_m2_per_s is not None:
-            return src.nu_t_frozen_m2_per_s
-        return self._last_nu_t   # previous solve's nu_t, or live if there was none
+            k = src.k_frozen_m2_per_s2 if src.k_frozen_m2_per_s2 is not None else last_k
+            return src.nu_t_frozen_m2_per_s, k
+        if self._last_nu_t is not None and len(self._last_nu_t) == n:
+            return self._last_nu_t, last_k
+        return None, None   # nothing to freeze yet: live
 
     def _initial(self, initial: WindProfile | None, model: ColumnModel) -> np.ndarray:
         """The given profile, or the log law with k = u*^2/sqrt(Cmu) (1 - y/h) and
@@ -123,10 +130,11 @@ class NativeWind(WindSolver):
                 or np.any(np.asarray(src.concentration) < 0):
             raise SolverError("sources need beta >= 0 and 0 <= C < 1", solver=self.name,
                               where="input")
-        model = ColumnModel.build(self.scene, self.column, src, self._frozen_nu_t(src))
+        model = ColumnModel.build(self.scene, self.column, src, *self._frozen(src))
         x, iters, res, converged = self._iterate(model, self._initial(initial, model))
         prof = self._profile(model, x, src, iters, res, converged, time.perf_counter() - t0)
         self._last_nu_t = prof.nu_t_m2_per_s.copy()
+        self._last_k = prof.k_m2_per_s2.copy()
         return prof
 
     def _sweep(self, model: ColumnModel, x, cfl: float = 10.0):
@@ -179,9 +187,8 @@ class NativeWind(WindSolver):
             ab[BANDS] += np.abs(ab[BANDS]) / cfl   # implicit relaxation (pseudo time)
             try:
                 dx = solve_banded((BANDS, BANDS), ab, r / s, check_finite=False)
-            except (np.linalg.LinAlgError, ValueError) as exc:
-                raise SolverError(f"singular Newton matrix ({exc})", solver=self.name,
-                                  where=f"iteration {it}, residual {res:.3e}") from None
+            except (np.linalg.LinAlgError, ValueError):
+                dx = np.full_like(x, np.nan)   # singular: falls through to a sweep
             xs_dx = dx.reshape(-1, 3)   # at most a factor e^3 on k or eps per step
             np.clip(xs_dx[:, 1:], -3.0, 3.0, out=xs_dx[:, 1:])
             xn = x + dx
@@ -256,7 +263,8 @@ def recover_u_star(y_m, reynolds, drag_per_mass, drive_per_mass, h_m):
     top of the transport layer: the highest centre whose drag |beta (u_p - U)| exceeds
     1e-3 of the local drive. If fewer than 3 cells remain the window is [0.5 h, 0.9 h].
     A straight line tau = a + b y is fitted by least squares; u* = sqrt(a) (tau at the
-    initial bed surface y = 0). Returns (u*, (y_lo, y_hi)).
+    initial bed surface y = 0); 0 if that intercept is not positive.
+    Returns (u*, (y_lo, y_hi)).
     """
     active = drag_per_mass > 1e-3 * drive_per_mass
     y_tl = float(np.max(y_m[active])) if np.any(active) else 0.0
@@ -266,4 +274,4 @@ def recover_u_star(y_m, reynolds, drag_per_mass, drive_per_mass, h_m):
         lo = 0.5 * h_m
         sel = (y_m >= lo) & (y_m <= hi)
     b, a = np.polyfit(y_m[sel], reynolds[sel], 1)
-    return (math.sqrt(a) if a > 0 else float("nan")), (lo, hi)
+    return (math.sqrt(a) if a > 0 else 0.0), (lo, hi)
