@@ -27,6 +27,9 @@ class GrainSources:
     u_p_m_per_s: np.ndarray       # (N,) drag-weighted grain velocity, m/s
     concentration: np.ndarray     # (N,) grain volume fraction C, 1
     nu_t_frozen_m2_per_s: np.ndarray | None = None  # (N,) for 'frozen' buoyancy, m^2/s
+    # (N,) k of the same frozen state, m^2/s^2: a negative frozen G_b acts as the sink
+    # (G_b / k_frozen) k, so k stays positive (native: defaults to its previous solve's k)
+    k_frozen_m2_per_s2: np.ndarray | None = None
 
     @staticmethod
     def none(n: int) -> "GrainSources":
