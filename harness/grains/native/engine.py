@@ -57,7 +57,8 @@ class Engine:
         dmin, dmax = float(d.min()), float(d.max())
         nx, cx, cy, rows = cell_grid(self.width_m, self.top_m, dmax)
         self.nslot = slots_per_grain(dmin, dmax)
-        self.cell_start = np.zeros(nx * rows + 1, dtype=np.int64)
+        self.row_map = np.zeros(rows + 1, dtype=np.int64)
+        self.cell_start = np.zeros(min(n, rows) * nx + 1, dtype=np.int64)
         self.cellof = np.zeros(n, dtype=np.int64)
         self.order = np.zeros(n, dtype=np.int64)
         self.slot_j = np.zeros((n, self.nslot), dtype=np.int64)
@@ -155,7 +156,7 @@ class Engine:
                               self.drag_b, self.drag_c, self.wind_y, self.wind_u,
                               self.has_wind, self.slot_j, self.slot_stamp, self.slot_sx,
                               self.slot_sy, self.wtouch, self.wsx, self.wsy, self.coll,
-                              self.cell_start, self.cellof, self.order, self.par, self.cnt,
+                              self.row_map, self.cell_start, self.cellof, self.order, self.par, self.cnt,
                               self.err)
         self._check(st, 0)
         self.forces_valid = True
@@ -169,7 +170,7 @@ class Engine:
                                self.dtirot, self.weight, self.drag_a, self.drag_b, self.drag_c,
                                self.wind_y, self.wind_u, self.has_wind, self.slot_j,
                                self.slot_stamp, self.slot_sx, self.slot_sy, self.wtouch,
-                               self.wsx, self.wsy, self.coll, self.cell_start, self.cellof,
+                               self.wsx, self.wsy, self.coll, self.row_map, self.cell_start, self.cellof,
                                self.order, self.par, self.cnt, self.err)
         self.step_count += int(done)
         self.time_s += int(done) * self.cp.time_step_s

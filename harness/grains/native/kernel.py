@@ -35,8 +35,8 @@ OK, BAD_OVERLAP, BAD_FLOOR_OVERLAP, BAD_SPEED, BAD_POSITION, BAD_SLOTS = range(6
 def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot,
                    weight, drag_a,
                    drag_b, drag_c, wind_y, wind_u, has_wind, slot_j, slot_stamp, slot_sx,
-                   slot_sy, wtouch, wsx, wsy, coll, cell_start, cellof, order, par, cnt,
-                   err):
+                   slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order, par,
+                   cnt, err):
     """All forces and torques at the current positions and velocities (one evaluation).
     update: advance the tangential histories (False for a LAMMPS-style setup call);
     count: record contact onsets. Returns a status code."""
@@ -49,8 +49,8 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
         fy[i] = 0.0
         tq[i] = 0.0
     nx = cnt[C_NX]
-    rows = bin_grains(x, y, par[P_CELLX], par[P_CELLY], nx, cnt[C_ROWCAP], cell_start,
-                      cellof, order)
+    rows = bin_grains(x, y, par[P_CELLX], par[P_CELLY], nx, cnt[C_ROWCAP], row_map,
+                      cell_start, cellof, order)
     kn, kt, gn, gt, mu = par[P_KN], par[P_KT], par[P_GN], par[P_GT], par[P_MU]
     dt = par[P_DT]
     w = par[P_WIDTH]
@@ -64,13 +64,17 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
     # candidates are collected first, then one inlined loop computes the contacts
     # (numba passes arrays to non-inlined calls expensively)
     for row in range(rows):
-        up = row + 1 < rows
+        cr = row_map[row]
+        if cr < 0:
+            continue
+        ra = row_map[row + 1]
+        up = ra >= 0
         for col in range(nx):
-            c = row * nx + col
-            ce = row * nx + (col + 1) % nx
-            cn = (row + 1) * nx + col
-            cnw = (row + 1) * nx + (col - 1 + nx) % nx
-            cne = (row + 1) * nx + (col + 1) % nx
+            c = cr * nx + col
+            ce = cr * nx + (col + 1) % nx
+            cn = ra * nx + col
+            cnw = ra * nx + (col - 1 + nx) % nx
+            cne = ra * nx + (col + 1) % nx
             if col == 0:
                 b0, b1, e0, e1 = cn, cne + 1, cnw, cnw + 1
             elif col == nx - 1:
@@ -284,7 +288,8 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
 @njit(cache=True)
 def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot, weight,
               drag_a, drag_b, drag_c, wind_y, wind_u, has_wind, slot_j, slot_stamp, slot_sx,
-              slot_sy, wtouch, wsx, wsy, coll, cell_start, cellof, order, par, cnt, err):
+              slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order, par, cnt,
+              err):
     """nsteps velocity-Verlet steps (fix nve/sphere). Forces fx, fy, tq must hold the
     forces of the current state on entry. Returns (status, steps done)."""
     n = x.shape[0]
@@ -314,7 +319,7 @@ def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtir
                             dtirot, weight,
                             drag_a, drag_b, drag_c, wind_y, wind_u, has_wind, slot_j,
                             slot_stamp, slot_sx, slot_sy, wtouch, wsx, wsy, coll,
-                            cell_start, cellof, order, par, cnt, err)
+                            row_map, cell_start, cellof, order, par, cnt, err)
         if st != OK:
             return st, step
         for i in range(n):

@@ -1,7 +1,7 @@
 """Cell binning and the per-grain contact table of the native DEM (numba).
 
 Neighbour search: every force evaluation bins the grains into cells at least one
-largest diameter wide (counting sort, O(N)); each pair is then examined once through a
+largest diameter wide (counting sort, O(N); only rows that hold grains get cells); each pair is then examined once through a
 half stencil (own cell, east, and the three cells of the row above; periodic in x).
 There is no skin and no rebuild criterion, so the cost per grain-step does not depend
 on how fast the fastest grain moves or on how many grains there are.
@@ -29,6 +29,7 @@ def slots_per_grain(d_min_m: float, d_max_m: float) -> int:
 
 def cell_grid(width_m: float, top_m: float, d_max_m: float) -> tuple[int, float, float, int]:
     """(columns, cell width, cell height, row capacity) of the binning grid."""
+    # (cell_start needs min(grains, rows) * columns + 1 entries)
     nx = max(3, int(math.floor(width_m / d_max_m)))
     if width_m / nx < d_max_m * (1.0 - 1e-12):
         raise ValueError(f"bed width {width_m} m is narrower than 3 grain diameters")
@@ -38,33 +39,49 @@ def cell_grid(width_m: float, top_m: float, d_max_m: float) -> tuple[int, float,
 
 
 @njit(cache=True)
-def bin_grains(x, y, cell_x, cell_y, nx, rows_cap, cell_start, cellof, order):
-    """Counting sort of grains into cells (row-major, rows up to the highest grain + 1).
-    Fills cell_start (ncell + 1 entries), cellof (cell of each grain) and order (grains
-    by cell, ascending within a cell); returns the number of rows used."""
+def bin_grains(x, y, cell_x, cell_y, nx, rows_cap, row_map, cell_start, cellof, order):
+    """Counting sort of grains into cells, row-compressed: only rows holding grains get
+    cells, so a grain flying high costs one row, not a column of empty cells.
+
+    Fills row_map (rows + 1 entries: compact index of each row, -1 if empty; the extra
+    entry is an empty sentinel), cell_start (cells + 1), cellof and order (grains by
+    cell, ascending within a cell). Returns the number of rows spanned."""
     n = x.shape[0]
     ymax = 0.0
     for i in range(n):
         if y[i] > ymax:
             ymax = y[i]
-    rows = int(ymax / cell_y) + 2
-    if rows > rows_cap:
-        rows = rows_cap
-    ncell = rows * nx
+    rows = int(ymax / cell_y) + 1
+    if rows > rows_cap - 1:
+        rows = rows_cap - 1
+    for r in range(rows + 1):
+        row_map[r] = 0
+    for i in range(n):
+        r = int(y[i] / cell_y)
+        if r < 0:
+            r = 0
+        elif r >= rows:
+            r = rows - 1
+        cellof[i] = r
+        row_map[r] = 1
+    nact = 0
+    for r in range(rows):
+        if row_map[r] != 0:
+            row_map[r] = nact
+            nact += 1
+        else:
+            row_map[r] = -1
+    row_map[rows] = -1
+    ncell = nact * nx
     for c in range(ncell + 1):
         cell_start[c] = 0
     for i in range(n):
-        row = int(y[i] / cell_y)
-        if row < 0:
-            row = 0
-        elif row >= rows:
-            row = rows - 1
         col = int(x[i] / cell_x)
         if col < 0:
             col = 0
         elif col >= nx:
             col = nx - 1
-        c = row * nx + col
+        c = row_map[cellof[i]] * nx + col
         cellof[i] = c
         cell_start[c + 1] += 1
     for c in range(ncell):

@@ -103,7 +103,7 @@ class NativeDEM(GrainSolver):
         every = int(dem.sample_every)
         chunks = max(1, int(round(dem.check_interval / (every * dt))))
         interval_s = chunks * every * dt
-        max_intervals = max(1, int(math.floor(dem.max_time / interval_s + 1e-3)))
+        max_intervals = max(1, int(math.floor(dem.max_time / dem.check_interval * (1 + 1e-9))))
         snap_dt = self.scene.output.snapshot_interval
         depth = self.scene.bed.depth
         t0, top0, steps0 = e.time_s, e.top_hits, e.step_count

@@ -1,0 +1,186 @@
+"""Micro-checks of the native DEM against analytic results (contacts, drag, energy)."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from harness.errors import SolverError
+from harness.grains.base import GrainState
+from harness.grains.native import NativeDEM
+from harness.grains.native import kernel as K
+from harness.grains.native.engine import INERTIA_FACTOR, Engine
+from harness.grains.native.loglaw import log_law_wind
+from harness.physics import contact as pc
+from harness.physics.drag import terminal_velocity_m_per_s
+from harness.scene import contact_parameters, load
+from harness.wind.grid import column
+
+D = 3.0e-4
+
+
+def state(x, y, vx=0.0, vy=0.0, om=0.0, d=D):
+    n = len(x)
+    f = lambda v: np.broadcast_to(np.asarray(v, dtype=float), (n,)).copy()
+    return GrainState(x_m=f(x), y_m=f(y), vx_m_per_s=f(vx), vy_m_per_s=f(vy),
+                      omega_rad_per_s=f(om), diameter_m=f(d))
+
+
+def fine(cp, steps_per_contact=2000.0, **changes):
+    cp = dataclasses.replace(cp, **changes)
+    tc = pc.contact_time_s(cp.kn_n_per_m, cp.m_eff_kg, cp.gamma_n_per_s)
+    if math.isinf(tc):
+        tc = math.pi / math.sqrt(cp.kn_n_per_m / cp.m_eff_kg)
+    return dataclasses.replace(cp, time_step_s=tc / steps_per_contact)
+
+
+@pytest.fixture(scope="module")
+def quick():
+    return load("quick")
+
+
+def run_contact(e, touching, max_steps=200000):
+    """Step until a contact has started and ended; return the steps taken."""
+    started, n = False, 0
+    while n < max_steps:
+        e.step(1)
+        n += 1
+        t = touching(e)
+        if t:
+            started = True
+        elif started:
+            return n
+    raise AssertionError("contact did not end")
+
+
+def test_head_on_grain_grain_restitution(quick):
+    cp = fine(contact_parameters(quick))
+    w = quick.bed.width
+    v0 = 1.0
+    gap = 0.5 * v0 * cp.time_step_s
+    e = Engine(quick, cp, state([0.5 * w - 0.5 * D - gap, 0.5 * w + 0.5 * D + gap], 0.1,
+                                vx=[0.5 * v0, -0.5 * v0]))
+    run_contact(e, lambda e: e.cnt[K.C_CONTACTS] > 0)
+    e_meas = -(e.vx[0] - e.vx[1]) / v0
+    e_theory = pc.restitution(cp.kn_n_per_m, cp.m_eff_kg, cp.gamma_n_per_s)
+    assert abs(e_meas - e_theory) < 1e-3
+    assert abs(e.vy[0] - e.vy[1]) < 1e-12          # uniform gravity, no relative motion
+
+
+def test_head_on_floor_restitution(quick):
+    cp = fine(contact_parameters(quick))
+    v0 = 3.0
+    e = Engine(quick, cp, state([1e-3], [0.5 * D + 2 * v0 * cp.time_step_s], vy=-v0))
+    vin = []
+    while not e.wtouch[0]:
+        vin.append(e.vy[0])
+        e.step(1)
+    run_contact(e, lambda e: e.wtouch[0] > 0)
+    e_meas = -e.vy[0] / vin[-1]
+    assert abs(e_meas - cp.wall_restitution) < 1e-3
+    assert cp.wall_restitution == pytest.approx(
+        pc.restitution(cp.kn_n_per_m, cp.mass_kg, cp.gamma_n_per_s))
+
+
+def oblique(quick, ratio):
+    """Impulse ratio |dp_t| / dp_n of a disc hitting the floor at vt/vn = ratio, and the
+    spin check I dw = r m dvx."""
+    cp = fine(contact_parameters(quick), 1000.0)
+    vn = 1.0
+    e = Engine(quick, cp, state([1e-3], [0.5 * D + 2 * vn * cp.time_step_s], vx=ratio * vn,
+                                vy=-vn))
+    while not e.wtouch[0]:
+        vx0, vy0 = e.vx[0], e.vy[0]
+        e.step(1)
+    run_contact(e, lambda e: e.wtouch[0] > 0)
+    dvx, dvy = e.vx[0] - vx0, e.vy[0] - vy0
+    m, r = e.mass[0], e.rad[0]
+    inertia = INERTIA_FACTOR[cp.inertia] * m * r * r
+    assert inertia * e.om[0] == pytest.approx(r * m * dvx, rel=1e-9)
+    return abs(dvx) / dvy, cp
+
+
+def coulomb_impulse_ratio(cp):
+    """mu int |F_n| dt / int F_n dt over a head-on floor contact of the linear
+    spring-dashpot (F_n turns attractive near the end and LAMMPS caps |F_t| by mu |F_n|)."""
+    m, kn, gn = cp.mass_kg, cp.kn_n_per_m, cp.gamma_n_per_s
+    wd = math.sqrt(kn / m - 0.25 * gn * gn)
+    t = np.linspace(0.0, math.pi / wd, 200001)
+    delta = np.exp(-0.5 * gn * t) * np.sin(wd * t)
+    ddelta = np.exp(-0.5 * gn * t) * (wd * np.cos(wd * t) - 0.5 * gn * np.sin(wd * t))
+    fn = kn * delta + m * gn * ddelta
+    return cp.friction * np.trapezoid(np.abs(fn), t) / np.trapezoid(fn, t)
+
+
+def test_oblique_impact_stick_slip(quick):
+    cp = contact_parameters(quick)
+    mu, e_w = cp.friction, cp.wall_restitution
+    # rigid-disc theory: sliding lasts the whole contact iff vt/vn > mu (1+e)(1 + m r^2/I)
+    threshold = mu * (1.0 + e_w) * (1.0 + 1.0 / INERTIA_FACTOR[quick.contact.inertia])
+    slide = coulomb_impulse_ratio(cp)
+    assert mu < slide < 1.1 * mu
+    r_slide, _ = oblique(quick, 3.0 * threshold)
+    r_stick, _ = oblique(quick, 0.3 * threshold)
+    assert abs(r_slide - slide) / slide < 1e-3   # Coulomb limit throughout the contact
+    assert r_stick < 0.8 * mu                    # the contact sticks: below the limit
+    ratios = [oblique(quick, f * threshold)[0] / slide for f in (0.3, 0.6, 1.5, 3.0)]
+    assert all(b >= a - 1e-3 for a, b in zip(ratios, ratios[1:]))
+    assert ratios[-2] > 0.99                     # beyond the threshold: sliding
+
+
+def test_terminal_velocity_in_still_air():
+    scene = load("quick", ["domain.height=6.0"])
+    cp = dataclasses.replace(contact_parameters(scene), time_step_s=1.0e-4)
+    col = column(scene)
+    wind = log_law_wind(scene, col)
+    still = dataclasses.replace(wind, U_m_per_s=np.zeros(col.n))
+    e = Engine(scene, cp, state([1e-3], scene.bed.depth + 5.9))
+    e.set_wind(still)
+    e.step(20000)                              # 2 s, about 9 settling time constants
+    w = terminal_velocity_m_per_s(D, scene.sand.density, scene.air.density,
+                                  scene.air.kinematic_viscosity)
+    assert e.y[0] > 0.01
+    assert abs(-e.vy[0] - w) / w < 1e-3
+    assert abs(e.vx[0]) < 1e-12
+
+
+def energy(e):
+    """Kinetic + potential (buoyant weight) + normal spring energy, J (no friction)."""
+    kn = e.cp.kn_n_per_m
+    pot = float(np.sum(e.weight * e.y))
+    el = 0.5 * kn * float(np.sum(np.clip(e.rad - e.y, 0, None) ** 2))
+    dx = e.x[:, None] - e.x[None, :]
+    dx -= e.width_m * np.round(dx / e.width_m)
+    r = np.hypot(dx, e.y[:, None] - e.y[None, :])
+    ov = np.triu(np.clip(e.rad[:, None] + e.rad[None, :] - r, 0, None), 1)
+    el += 0.5 * kn * float(np.sum(ov ** 2))
+    return e.kinetic_energy_j() + pot + el
+
+
+def test_undamped_collisions_conserve_energy(quick):
+    # velocity Verlet's energy error per collision is first order in dt here (the
+    # contact force switches on between steps): 2000 steps per contact time
+    cp = fine(contact_parameters(quick), 2000.0, gamma_n_per_s=0.0, gamma_t_per_s=0.0,
+              friction=0.0)
+    n = 8
+    x = (np.arange(n) + 0.5) * quick.bed.width / n        # 1.08 d apart, periodic
+    y = 0.5 * D + 0.02 * D + 0.3 * D * (np.arange(n) % 2)
+    vx = 0.8 * (-1.0) ** np.arange(n)
+    e = Engine(quick, cp, state(x, y, vx=vx, vy=-0.3))
+    e0 = energy(e)
+    pair_steps = floor_steps = 0
+    for _ in range(1000):
+        e.step(10)
+        pair_steps += int(e.cnt[K.C_CONTACTS])
+        floor_steps += int(e.wtouch.sum())
+    assert pair_steps > 100 and floor_steps > 100            # collisions happened
+    assert abs(energy(e) - e0) / e0 < 1e-6
+
+
+def test_blow_up_raises_solver_error():
+    scene = load("quick", ["dem.allow_unstable=true", "dem.time_step=2e-4",
+                           "dem.settle_time=0.05"])
+    dem = NativeDEM(scene, column(scene))
+    with pytest.raises(SolverError) as err:
+        dem.prepare()
+    assert "step" in str(err.value) and "grain" in str(err.value)
