@@ -177,11 +177,16 @@ def test_failed_solve_raises_with_iteration_and_residual():
 def test_speed_100_cells_with_sources():
     scene = load("quick", ["bed.depth=0.02", "fluid.cells=80"])
     src, _ = _drag_layer(scene)
+    NativeWind(scene).solve(src)   # warm-up (imports, caches)
     w = NativeWind(scene)
     assert w.column.n == 100
-    w.solve(src)
     t0 = time.perf_counter()
     p = w.solve(src)
     dt = time.perf_counter() - t0
-    print(f"native 100-cell solve with sources: {dt * 1e3:.1f} ms, {p.iterations} iterations")
-    assert p.converged and dt < 0.5
+    # the coupler's next solve: frozen buoyancy from this one, started from it
+    t1 = time.perf_counter()
+    q = w.solve(src, initial=p)
+    dt2 = time.perf_counter() - t1
+    print(f"native 100-cell solve with sources: {dt * 1e3:.1f} ms ({p.iterations} it); "
+          f"frozen re-solve from it: {dt2 * 1e3:.1f} ms ({q.iterations} it)")
+    assert p.converged and q.converged and dt < 0.5 and dt2 < 0.5
