@@ -47,6 +47,12 @@ class LammpsDEM(GrainSolver):
         if int(np) < 1 or (mode == "library" and int(np) != 1):
             raise SceneError("--dem lammps: the library mode runs on one rank (the wheel "
                              "has no mpi4py); use mode='standalone' for np > 1", "np", np)
+        from .. import lammps_env
+        try:
+            lammps_env.import_lammps()
+        except ImportError as exc:
+            raise SceneError(f"--dem lammps: LAMMPS is not available here ({exc})",
+                             "--dem", "lammps") from None
         self.scene, self.column, self.mode, self.np = scene, column, mode, int(np)
         self.cp = contact_parameters(scene)
         b, s = scene.bed, scene.sand
