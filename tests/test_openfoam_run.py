@@ -91,8 +91,9 @@ def test_serial_and_two_processes_agree(wind_only, wind_only_scene, tmp_path):
         assert np.max(np.abs(a - b)) <= 1e-4 * np.max(np.abs(b))
 
 
-def test_dense_bed_drag_converges_and_balances(tmp_path):
-    scene = load("quick")
+def test_dense_bed_drag_converges_balances_and_agrees_with_native(tmp_path):
+    # buoyancy off (Sc huge): the two backends freeze it differently within one solve
+    scene = load("quick", ["fluid.schmidt=1e12"])
     solver = OpenFOAMWind(scene)
     first = solver.solve(None, workdir=tmp_path / "w0")
     src = dense_bed_sources(solver.column, nu_t=first.nu_t_m2_per_s)
@@ -103,6 +104,25 @@ def test_dense_bed_drag_converges_and_balances(tmp_path):
     assert np.all(prof.k_m2_per_s2 > 0) and np.all(np.isfinite(prof.U_m_per_s))
     bed = solver.column.centers_m < 0
     assert np.max(np.abs(prof.U_m_per_s[bed])) < 0.05 * prof.U_m_per_s[-1]
+    try:
+        from harness.wind.native import NativeWind
+    except ImportError:
+        pytest.skip("native wind not yet available")
+    native = NativeWind(scene).solve(src, initial=first)
+    air = ~bed
+    assert np.max(np.abs(prof.U_m_per_s[air] / native.U_m_per_s[air] - 1)) < 0.01
+    assert np.max(np.abs(prof.reynolds_stress_m2_per_s2 - native.reynolds_stress_m2_per_s2)) \
+        < 0.05 * scene.wind.u_star ** 2
+
+
+def test_stratified_sources_without_previous_profile_use_a_predictor(tmp_path):
+    scene = load("quick")
+    solver = OpenFOAMWind(scene)
+    src = dense_bed_sources(solver.column)
+    prof = solver.solve(src, workdir=tmp_path / "w")
+    assert (tmp_path / "w" / "predictor" / "log.simpleFoam").is_file()
+    assert prof.momentum_residual < MOMENTUM_TOLERANCE
+    assert prof.extra["segments"] >= 1 and np.all(prof.k_m2_per_s2 > 0)
 
 
 def test_corrupted_case_raises_with_logs_kept(wind_only_scene, tmp_path, monkeypatch):

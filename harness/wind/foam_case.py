@@ -49,6 +49,8 @@ RELAX_U = 0.99                # backends.md: converged in ~1800 iterations for 8
 RELAX_TURBULENCE = 0.9
 #: OpenFOAM's normalised k/epsilon initial residual at which SIMPLE stops
 RESIDUAL_TOLERANCE = 1.0e-7
+#: SIMPLE iterations of the first run; the solver continues in segments if needed
+FIRST_SEGMENT_ITERATIONS = 1500
 #: k below which the buoyancy linearisation G k / k_prev is not divided by k_prev
 K_FLOOR_M2_PER_S2 = 1.0e-10
 
@@ -222,7 +224,8 @@ def case_files(scene: Scene, column: Column, sources: GrainSources | None, *,
     k_wall = _num(max(float(fields["k"][0]), 1e-12))
     eps_wall = _num(max(float(fields["epsilon"][0]), 1e-12))
     out = {
-        "system/controlDict": _fill("system/controlDict", end_iterations=f.max_iterations),
+        "system/controlDict": _fill("system/controlDict",
+                                    end_iterations=min(f.max_iterations, FIRST_SEGMENT_ITERATIONS)),
         "system/fvSchemes": _fill("system/fvSchemes"),
         "system/fvSolution": _fill("system/fvSolution",
                                    residual_tolerance=_num(RESIDUAL_TOLERANCE),

@@ -25,11 +25,13 @@ from .base import GrainSources, WindProfile, WindSolver
 from .grid import column as build_column
 
 #: |drive - wall - drag| / drive above which a run is declared not converged
-MOMENTUM_TOLERANCE = 1.0e-3
+MOMENTUM_TOLERANCE = 1.0e-4
 #: SIMPLE iterations per continuation segment when residualControl stopped too early
-CONTINUATION_ITERATIONS = 1000
+CONTINUATION_ITERATIONS = 500
 #: in a continuation the final k, epsilon residuals must be below this times their maximum
 RESIDUAL_FALL = 1.0e-3
+#: ... and U must change by less than this (relative to max U) over a segment
+U_CHANGE_TOLERANCE = 1.0e-6
 _RESIDUAL_RE = re.compile(r"Solving for (\w+), Initial residual = ([^,\s]+)")
 _TIME_RE = re.compile(r"^Time = (\S+)\s*$", re.M)
 _CONVERGED_RE = re.compile(r"SIMPLE solution converged in (\S+) iterations")
@@ -186,34 +188,31 @@ class OpenFOAMWind(WindSolver):
         files = foam_case.case_files(self.scene, self.column, sources, initial=initial,
                                      previous=previous, nprocs=self.nprocs)
         foam_case.write_case(files, case)
-        log = self.run_case(case)
-        segment, logs = 1, [log]
+        logs = [self.run_case(case)]
+        previous_U = None
         while True:
-            try:
-                profile = self.read_results(case, sources, previous, logs)
-            except SolverError as exc:
-                # "SIMPLE solution converged" on k/epsilon residuals that bounce
-                # (bounded cells) while U still relaxes: continue without residualControl
-                if getattr(exc, "retry", False) and self._continue_without_residual_control(
-                        case, parse_log(log.read_text(errors="replace"))["iterations"]):
-                    segment += 1
-                    log = self.run_case(case, segment)
-                    logs.append(log)
-                    continue
-                raise
-            return profile
+            profile, problem = self.read_results(case, sources, previous, logs, previous_U)
+            if problem is None:
+                return profile
+            # residualControl never fired (k/epsilon residuals bounce where k is bounded)
+            # or fired too early: continue from the latest time without it
+            if not self._continue_without_residual_control(case, profile.iterations):
+                raise SolverError(problem, solver=self.name, where=logs[-1].name,
+                                  directory=case, log_tail=launch.log_tail(logs[-1]))
+            previous_U = profile.U_m_per_s
+            logs.append(self.run_case(case, len(logs) + 1))
 
-    def read_results(self, case: Path, sources, previous, logs) -> WindProfile:
+    def read_results(self, case: Path, sources, previous, logs, previous_U=None):
+        """(profile, problem): problem is None when the run is accepted, else why not
+        (worth continuing). Raises SolverError for what no continuation can fix."""
         scene, col = self.scene, self.column
         log = logs[-1]
         info = parse_log("\n".join(p.read_text(errors="replace") for p in logs))
         tail = launch.log_tail(log)
 
-        def fail(msg, retry=False):
-            err = SolverError(msg, solver=self.name, where=str(log.name), directory=case,
-                              log_tail=tail)
-            err.retry = retry
-            return err
+        def fail(msg):
+            return SolverError(msg, solver=self.name, where=str(log.name), directory=case,
+                               log_tail=tail)
 
         latest = _latest_time_dir(case)
         try:
@@ -242,26 +241,27 @@ class OpenFOAMWind(WindSolver):
         res_k = info["residuals"].get("k", np.array([]))
         res_e = info["residuals"].get("epsilon", np.array([]))
         tol = foam_case.RESIDUAL_TOLERANCE
-        finite = (len(res_k) > 0 and len(res_e) > 0 and np.all(np.isfinite(res_k))
-                  and np.all(np.isfinite(res_e)))
-        if len(logs) == 1:
-            fell = finite and res_k[-1] < tol and res_e[-1] < tol
-        else:   # continuation: residuals bounce, ask for a fall of RESIDUAL_FALL
+        if len(res_k) == 0 or len(res_e) == 0:
+            raise fail("no k/epsilon residuals in the log")
+        finite = np.all(np.isfinite(res_k)) and np.all(np.isfinite(res_e))
+        mom_ok = budget["residual"] < MOMENTUM_TOLERANCE
+        state = (f"after {info['iterations']} iterations: k, epsilon residuals "
+                 f"{res_k[-1] if len(res_k) else 'n/a'}, {res_e[-1] if len(res_e) else 'n/a'}; "
+                 f"momentum residual {budget['residual']:.3g} (drive {budget['drive']:.6g}, "
+                 f"wall {budget['wall']:.6g}, drag {budget['drag']:.6g} m^2/s^2)")
+        if previous_U is None:
+            ok = (info["simple_converged"] and finite and res_k[-1] < tol and res_e[-1] < tol
+                  and mom_ok)
+            problem = None if ok else ("not converged (SIMPLE's own verdict: "
+                                       f"{'converged' if info['simple_converged'] else 'no'}) "
+                                       + state)
+        else:   # continuation: residuals bounce; ask for a fall and a still U
+            d_U = float(np.max(np.abs(Ux - previous_U)) / np.max(np.abs(Ux)))
             fell = finite and res_k[-1] < RESIDUAL_FALL * res_k.max() \
                 and res_e[-1] < RESIDUAL_FALL * res_e.max()
-        if not info["simple_converged"] and not (len(logs) > 1 and budget["residual"]
-                                                  < MOMENTUM_TOLERANCE):
-            raise fail(f"SIMPLE did not converge in {info['iterations']} iterations "
-                       f"(k, epsilon residuals {res_k[-1] if len(res_k) else 'n/a'}, "
-                       f"{res_e[-1] if len(res_e) else 'n/a'}; momentum residual "
-                       f"{budget['residual']:.3g})")
-        if not fell:
-            raise fail("the k and epsilon residuals did not fall below "
-                       f"{tol:g} although SIMPLE reported convergence", retry=True)
-        if not budget["residual"] < MOMENTUM_TOLERANCE:
-            raise fail(f"momentum balance does not close: drive {budget['drive']:.6g}, "
-                       f"wall {budget['wall']:.6g}, drag {budget['drag']:.6g} m^2/s^2 "
-                       f"(residual {budget['residual']:.3g})", retry=True)
+            ok = fell and mom_ok and d_U < U_CHANGE_TOLERANCE
+            problem = None if ok else (f"not converged (max dU/U over the last segment "
+                                       f"{d_U:.3g}) " + state)
         nu = scene.air.kinematic_viscosity
         rey, visc, total = profile_tools.stresses(col, Ux, nut, nu, nut_wall)
         u_star, window = profile_tools.recover_u_star(
@@ -272,12 +272,12 @@ class OpenFOAMWind(WindSolver):
             reynolds_stress_m2_per_s2=rey, viscous_stress_m2_per_s2=visc,
             total_stress_m2_per_s2=total, wall_shear_m2_per_s2=wall,
             u_star_recovered_m_per_s=u_star, momentum_residual=budget["residual"],
-            iterations=info["iterations"], converged=True, solver=self.name,
+            iterations=info["iterations"], converged=problem is None, solver=self.name,
             extra=dict(case_dir=str(case), nprocs=self.nprocs, drive_m2_per_s2=budget["drive"],
                        drag_m2_per_s2=budget["drag"],
                        final_residual_k=float(res_k[-1]), final_residual_epsilon=float(res_e[-1]),
                        zones=int(rows.active.sum()), u_star_fit_window_m=window,
-                       nut_wall_m2_per_s=nut_wall, segments=len(logs)))
+                       nut_wall_m2_per_s=nut_wall, segments=len(logs))), problem
 
     def versions(self) -> dict:
         return {"openfoam": "v1912 (Debian)", "simpleFoam": launch.find_executable("simpleFoam")}
