@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/bench_wind.py [--scene quick] [--set key=value ...]
                                           [--repeat 5] [--no-openfoam] [--wind-only]
+                                          [--no-concentration]
 
 Prints one JSON line: native time (best of --repeat, s), iterations, and if simpleFoam is
 on PATH and harness.wind.openfoam imports, OpenFOAM's wall time on the same column and
@@ -26,11 +27,13 @@ from harness.wind.grid import column
 from harness.wind.native import NativeWind
 
 
-def bench_sources(scene) -> GrainSources:
+def bench_sources(scene, concentration: bool = True) -> GrainSources:
     y = column(scene).centers_m
     dense = y < -scene.bed.depth + 0.02
     beta = np.where(dense, 1e5, np.where(y < 0.01, 50.0 * np.exp(-np.maximum(y, 0) / 3e-3), 0.0))
     conc = np.where(y < 0, 0.5, 0.5 * np.exp(-np.maximum(y, 0) / 2e-3))
+    if not concentration:
+        conc = np.zeros_like(y)
     return GrainSources(beta, np.where(dense, 0.0, 1.0), conc)
 
 
@@ -41,12 +44,14 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-openfoam", action="store_true")
     ap.add_argument("--wind-only", action="store_true", help="no grain sources")
+    ap.add_argument("--no-concentration", action="store_true",
+                    help="C = 0: drag without buoyancy or 1/(1-C)")
     a = ap.parse_args(argv)
     overrides = a.overrides if a.overrides is not None else ["bed.depth=0.02", "fluid.cells=80"]
     if a.wind_only:
         overrides = overrides + ["bed.grains=0"]
     scene = load(a.scene, overrides)
-    src = None if a.wind_only else bench_sources(scene)
+    src = None if a.wind_only else bench_sources(scene, not a.no_concentration)
     times = []
     for _ in range(max(1, a.repeat)):   # a fresh solver each time: the same problem
         solver = NativeWind(scene)

@@ -1,21 +1,21 @@
 """The built-in NumPy wind solver: the steady k-epsilon column with grain sources.
 
 Discretisation and wall treatment: fv_column.py and wallfunctions.py (OpenFOAM v1912
-simpleFoam/kEpsilon reproduced cell by cell). The steady state is found by a damped
-Newton iteration with pseudo-transient continuation on the coupled system in
+simpleFoam/kEpsilon reproduced cell by cell); docs/wind.md. The steady state is found by
+a damped Newton iteration with pseudo-transient continuation on the coupled system in
 x = (U, ln k, ln eps) per cell (interleaved, so the Jacobian is banded with 5 bands on
 either side; it is built by coloured finite differences, 11 residual evaluations in one
 vectorised batch, and solved by LAPACK's banded solver):
 
-    (D / dtau - J) dx = R(x),
+    (|diag J| / cfl - J) dx = R(x),
 
-with D = |diag J| (an implicit relaxation whose pseudo time step dtau grows as the
-residual falls, shrinks and retries when it rises) or, with a fixed pseudo time step dt
-(``pseudo_time_step_s``), D the cell masses (dy for U, dy k for ln k, dy eps for ln eps) /
-dt: a linearised backward-Euler march. The drag beta (u_p - U) is in R and its -beta on
-the Jacobian's diagonal (semi-implicit: any beta is stable). ``explicit_drag=True`` lags
-it at the previous iterate instead (demonstration only: it diverges once beta dt exceeds
-about 2). Positivity of k and epsilon holds by construction (they are exp of the unknowns).
+cfl growing while the residual falls; a rejected step is replaced by one segregated,
+positivity-preserving (Patankar) sweep. The drag beta (u_p - U) is in R and its -beta on
+the Jacobian's diagonal: semi-implicit, stable for any beta. k, eps > 0 by construction.
+
+With ``pseudo_time_step_s`` (or ``explicit_drag=True``, for the stability demonstration
+only) the solver instead marches segregated sweeps with that fixed pseudo time step;
+explicit drag lags beta (u_p - U) at the previous sweep and diverges once beta dt > ~2.
 """
 from __future__ import annotations
 
