@@ -90,9 +90,7 @@ class Engine:
         self.cnt[K.C_NX], self.cnt[K.C_ROWCAP], self.cnt[K.C_NSLOT] = nx, rows, self.nslot
         self.err = np.zeros(2, dtype=np.int64)
         self.coll = np.zeros(1)
-        self.wind_y = np.zeros(2)
-        self.wind_u = np.zeros(2)
-        self.has_wind = False
+        self.set_wind(None)
         self.forces_valid = False
         self.set_state(state)
 
@@ -135,11 +133,21 @@ class Engine:
     def set_wind(self, wind: WindProfile | None) -> None:
         if wind is None:
             self.has_wind = False
-            self.wind_y, self.wind_u = np.zeros(2), np.zeros(2)
+            self.wind_y, self.wind_u = np.array([0.0, 1.0]), np.zeros(2)
         else:
             self.has_wind = True
             self.wind_y = np.ascontiguousarray(wind.column.centers_m, dtype=float)
             self.wind_u = np.ascontiguousarray(wind.U_m_per_s, dtype=float)
+            if not np.all(np.diff(self.wind_y) > 0):
+                raise ValueError("wind profile heights must increase")
+        # lookup table: interval of wind_y holding each of ~2 points per smallest cell
+        y = self.wind_y
+        step = 0.5 * float(np.min(np.diff(y)))
+        m = max(1, int(np.ceil((y[-1] - y[0]) / step)))
+        self.par[K.P_LUTH] = step
+        grid = y[0] + step * np.arange(m)
+        self.wind_lut = np.clip(np.searchsorted(y, grid, side="right") - 1, 0,
+                                len(y) - 2).astype(np.int64)
         self.drag_c[:] = 0.0
         self.forces_valid = False   # the drag part of the stored forces changed
 
@@ -154,7 +162,7 @@ class Engine:
                               self.fy, self.tq, self.rad, self.mass, self.dtfm, self.dtirot,
                               self.weight, self.drag_a,
                               self.drag_b, self.drag_c, self.wind_y, self.wind_u,
-                              self.has_wind, self.slot_j, self.slot_stamp, self.slot_sx,
+                              self.wind_lut, self.has_wind, self.slot_j, self.slot_stamp, self.slot_sx,
                               self.slot_sy, self.wtouch, self.wsx, self.wsy, self.coll,
                               self.row_map, self.cell_start, self.cellof, self.order, self.par, self.cnt,
                               self.err)
@@ -168,7 +176,7 @@ class Engine:
         st, done = K.run_steps(nsteps, count, self.x, self.y, self.vx, self.vy, self.om,
                                self.fx, self.fy, self.tq, self.rad, self.mass, self.dtfm,
                                self.dtirot, self.weight, self.drag_a, self.drag_b, self.drag_c,
-                               self.wind_y, self.wind_u, self.has_wind, self.slot_j,
+                               self.wind_y, self.wind_u, self.wind_lut, self.has_wind, self.slot_j,
                                self.slot_stamp, self.slot_sx, self.slot_sy, self.wtouch,
                                self.wsx, self.wsy, self.coll, self.row_map, self.cell_start, self.cellof,
                                self.order, self.par, self.cnt, self.err)

@@ -20,8 +20,8 @@ from .neighbours import bin_grains
 
 # float parameters
 P_KN, P_KT, P_GN, P_GT, P_MU, P_DT, P_WIDTH, P_YTOP, P_CELLX, P_CELLY, P_DAMP, \
-    P_DEPTH, P_BINH, P_VCAP2 = range(14)
-NPAR = 14
+    P_DEPTH, P_BINH, P_VCAP2, P_LUTH = range(15)
+NPAR = 15
 # integer counters / settings
 C_EV, C_FLOOR_ONSETS, C_TOP_HITS, C_NX, C_ROWCAP, C_NSLOT, C_STEP, C_PAIR_ONSETS, \
     C_CONTACTS = range(9)
@@ -34,8 +34,8 @@ OK, BAD_OVERLAP, BAD_FLOOR_OVERLAP, BAD_SPEED, BAD_POSITION, BAD_SLOTS = range(6
 @njit(cache=True)
 def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot,
                    weight, drag_a,
-                   drag_b, drag_c, wind_y, wind_u, has_wind, slot_j, slot_stamp, slot_sx,
-                   slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order, par,
+                   drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j, slot_stamp,
+                   slot_sx, slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order, par,
                    cnt, err):
     """All forces and torques at the current positions and velocities (one evaluation).
     update: advance the tangential histories (False for a LAMMPS-style setup call);
@@ -207,6 +207,8 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
     damp_extra = par[P_DAMP]
     depth = par[P_DEPTH]
     nw = wind_y.shape[0]
+    nlut = wind_lut.shape[0]
+    lut_h = par[P_LUTH]
     for i in range(n):
         # fix wall/gran hooke/history yplane 0.0 NULL (GranularModel, classic tangential)
         dy = y[i]
@@ -263,13 +265,16 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
             elif h >= wind_y[nw - 1]:
                 u_air = wind_u[nw - 1]
             else:
-                lo, hi = 0, nw - 1
-                while hi - lo > 1:
-                    mid = (lo + hi) >> 1
-                    if wind_y[mid] <= h:
-                        lo = mid
-                    else:
-                        hi = mid
+                # largest lo with wind_y[lo] <= h: start from the lookup table
+                k = int((h - wind_y[0]) / lut_h)
+                if k >= nlut:
+                    k = nlut - 1
+                lo = wind_lut[k]
+                while lo > 0 and wind_y[lo] > h:
+                    lo -= 1
+                while wind_y[lo + 1] <= h:
+                    lo += 1
+                hi = lo + 1
                 u_air = ((wind_u[hi] - wind_u[lo]) / (wind_y[hi] - wind_y[lo])
                          * (h - wind_y[lo]) + wind_u[lo])
             ur = u_air - vx[i]
@@ -287,8 +292,8 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
 
 @njit(cache=True)
 def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot, weight,
-              drag_a, drag_b, drag_c, wind_y, wind_u, has_wind, slot_j, slot_stamp, slot_sx,
-              slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order, par, cnt,
+              drag_a, drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j, slot_stamp,
+              slot_sx, slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order, par, cnt,
               err):
     """nsteps velocity-Verlet steps (fix nve/sphere). Forces fx, fy, tq must hold the
     forces of the current state on entry. Returns (status, steps done)."""
@@ -317,7 +322,7 @@ def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtir
                 return BAD_POSITION, step
         st = compute_forces(True, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
                             dtirot, weight,
-                            drag_a, drag_b, drag_c, wind_y, wind_u, has_wind, slot_j,
+                            drag_a, drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j,
                             slot_stamp, slot_sx, slot_sy, wtouch, wsx, wsy, coll,
                             row_map, cell_start, cellof, order, par, cnt, err)
         if st != OK:
