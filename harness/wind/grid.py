@@ -22,7 +22,9 @@ def geometric_ratio(total_m: float, first_m: float, n: int) -> float:
     if n == 1 or abs(first_m * n - total_m) <= 1e-12 * total_m:
         return 1.0
     f = lambda r: first_m * (r ** n - 1.0) / (r - 1.0) - total_m
-    return brentq(f, 1.0 + 1e-12, 10.0, xtol=1e-15, rtol=1e-15, maxiter=500)
+    # the last cell cannot exceed the total: r^(n-1) <= total/first bounds r (no overflow)
+    upper = (total_m / first_m) ** (1.0 / (n - 1)) * (1.0 + 1e-9)
+    return brentq(f, 1.0 + 1e-12, upper, xtol=1e-15, rtol=1e-15, maxiter=500)
 
 
 @dataclass(frozen=True)
