@@ -189,6 +189,9 @@ class LibrarySession(_Base):
 
     def write_restart(self, path: Path) -> None:
         self.command(f"write_restart {Path(path).resolve()}")
+        # write_restart re-initialises LAMMPS and migrates atoms: the next run must set
+        # up again (forces, neighbour lists) instead of continuing with 'pre no'
+        self._started = False
 
     def close(self) -> None:
         if getattr(self, "lmp", None) is not None:
