@@ -107,3 +107,36 @@ def test_bit_identical_repeat_and_restart(tmp_path):
     b3 = d3.run_stage(wind)
     assert np.array_equal(d3.state.x_m, d1.state.x_m)
     assert b3.stats.flux_kg_per_m_s == b1.stats.flux_kg_per_m_s
+
+
+def test_resort_keeps_the_state(settled):
+    """Internal renumbering (used on large beds) changes nothing but summation order."""
+    scene, dem, st0 = settled
+    cp = contact_parameters(scene)
+    col = column(scene)
+    wind = log_law_wind(scene, col, -2 * scene.sand.diameter)
+    a, b = Engine(scene, cp, st0), Engine(scene, cp, st0)
+    a.set_wind(wind)
+    b.set_wind(wind)
+    a.step(500)
+    b.step(500)
+    before = b.get_state()
+    b.resort()
+    assert not np.array_equal(b.perm, np.arange(b.n))
+    after = b.get_state()
+    for f in ("x_m", "y_m", "vx_m_per_s", "omega_rad_per_s"):
+        assert np.array_equal(getattr(before, f), getattr(after, f))
+    for k in ("pair_i", "pair_j", "shear_x", "shear_y", "wall_shear_x", "fx"):
+        assert np.array_equal(before.history[k], after.history[k])
+    a.step(300)
+    b.step(300)
+    sa, sb = a.get_state(), b.get_state()
+    np.testing.assert_allclose(sb.x_m, sa.x_m, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sb.vx_m_per_s, sa.vx_m_per_s, rtol=0, atol=1e-9)
+    # a reload keeps the internal order, so it continues bit for bit
+    c = Engine(scene, cp, sb)
+    c.set_wind(wind)
+    b.set_wind(wind)
+    b.step(100)
+    c.step(100)
+    assert np.array_equal(b.get_state().x_m, c.get_state().x_m)

@@ -184,3 +184,38 @@ def test_blow_up_raises_solver_error():
     with pytest.raises(SolverError) as err:
         dem.prepare()
     assert "step" in str(err.value) and "grain" in str(err.value)
+
+
+def test_drag_uses_interpolated_wind_at_each_grain(quick):
+    """F = c(|U_rel|) (U(y) - u, -v) with U(y) = WindProfile.U_at(y - depth), c of eq. 14."""
+    from harness.physics.drag import drag_linear_coefficient
+    col = column(quick)
+    wind = log_law_wind(quick, col, -1e-3)
+    n = 400
+    rng = np.random.default_rng(5)
+    y_dem = np.sort(rng.uniform(0.6 * D, quick.bed.depth + quick.domain.height - D, n))
+    x = rng.uniform(0, quick.bed.width, n)
+    keep = np.ones(n, bool)                    # drop grains that touch another one
+    for i in range(n):
+        dx = np.abs(x - x[i])
+        dx = np.minimum(dx, quick.bed.width - dx)
+        near = np.hypot(dx, y_dem - y_dem[i]) < 1.01 * D
+        near[i] = False
+        if keep[i] and near[keep].any():
+            keep[i] = False
+    x, y_dem = x[keep], y_dem[keep]
+    vx, vy = rng.uniform(-1, 5, x.size), rng.uniform(-1, 1, x.size)
+    e = Engine(quick, contact_parameters(quick), state(x, y_dem, vx=vx, vy=vy))
+    e.set_wind(wind)
+    e.setup()
+    st = e.get_state()
+    U = wind.U_at(y_dem - quick.bed.depth)
+    ur, vr = U - vx, -vy
+    c = drag_linear_coefficient(np.hypot(ur, vr), D, quick.air.density,
+                                quick.air.kinematic_viscosity)
+    floor = y_dem < 0.5 * D
+    assert not floor.any()
+    fx, fy = st.history["fx"], st.history["fy"]
+    w = pc.buoyant_weight_n(D, quick.sand.density, quick.air.density)
+    np.testing.assert_allclose(fx, c * ur, rtol=1e-12, atol=1e-22)
+    np.testing.assert_allclose(fy, c * vr - w, rtol=1e-12, atol=1e-22)

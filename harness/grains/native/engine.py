@@ -21,6 +21,8 @@ from . import kernel as K
 from .neighbours import cell_grid, load_pairs, slots_per_grain, touching_pairs
 
 INERTIA_FACTOR = {"sphere": 0.4, "disc": 0.5}
+RESORT_MIN_GRAINS = 4096     # smaller beds fit in cache: never renumbered
+RESORT_EVERY = 1000          # steps
 
 _STATUS_TEXT = {
     K.BAD_OVERLAP: "grain-grain overlap beyond half a diameter",
@@ -44,16 +46,6 @@ class Engine:
         self.width_m = float(b.width)
         self.depth_m = float(b.depth)
         self.top_m = float(b.depth + scene.domain.height)
-        self.rad = 0.5 * d
-        self.mass = pc.inertial_mass_kg(d, s.density, a.density)
-        self.grain_mass = pc.grain_mass_kg(d, s.density)
-        dtf = 0.5 * cp.time_step_s
-        self.dtfm = dtf / self.mass
-        self.dtirot = (dtf / INERTIA_FACTOR[cp.inertia]) / (self.rad * self.rad * self.mass)
-        self.weight = pc.buoyant_weight_n(d, s.density, a.density, GRAVITY_M_PER_S2)
-        self.drag_a = 0.5 * a.density * A2 * d ** 2 * DRAG_COEFFICIENT_INF
-        self.drag_b = 0.5 * a.density * A2 * d ** 2 * 24.0 * a.kinematic_viscosity / d
-        self.drag_c = np.zeros(n)
         dmin, dmax = float(d.min()), float(d.max())
         nx, cx, cy, rows = cell_grid(self.width_m, self.top_m, dmax)
         self.nslot = slots_per_grain(dmin, dmax)
@@ -65,12 +57,7 @@ class Engine:
         self.slot_stamp = np.zeros((n, self.nslot), dtype=np.int64)
         self.slot_sx = np.zeros((n, self.nslot))
         self.slot_sy = np.zeros((n, self.nslot))
-        self.wtouch = np.zeros(n, dtype=np.uint8)
-        self.wsx = np.zeros(n)
-        self.wsy = np.zeros(n)
-        self.fx = np.zeros(n)
-        self.fy = np.zeros(n)
-        self.tq = np.zeros(n)
+        self.drag_c = np.zeros(n)
         if speed_cap_m_per_s is None:
             g_fall = math.sqrt(2.0 * GRAVITY_M_PER_S2 * self.top_m)
             u_top = scene.wind.u_star / scene.wind.von_karman * math.log(
@@ -95,39 +82,98 @@ class Engine:
         self.set_state(state)
 
     # ------------------------------------------------------------------ state
+    # Grains are stored in an internal order (perm[k] = grain id of internal row k) that
+    # resort() keeps close to the cell traversal order, for memory locality on large beds.
+    PER_GRAIN = ("x", "y", "vx", "vy", "om", "fx", "fy", "tq", "rad", "mass", "grain_mass",
+                 "dtfm", "dtirot", "weight", "drag_a", "drag_b", "drag_c", "wtouch", "wsx",
+                 "wsy", "perm")
+
     def set_state(self, st: GrainState) -> None:
         if st.n != self.n:
             raise ValueError(f"state has {st.n} grains, engine {self.n}")
-        self.x = np.array(st.x_m, dtype=float)
-        self.y = np.array(st.y_m, dtype=float)
-        self.vx = np.array(st.vx_m_per_s, dtype=float)
-        self.vy = np.array(st.vy_m_per_s, dtype=float)
-        self.om = np.array(st.omega_rad_per_s, dtype=float)
-        self.x %= self.width_m
-        self.time_s, self.step_count = float(st.time_s), int(st.step)
         h = st.history or {}
-        ev = int(self.cnt[K.C_EV])
-        load_pairs(h, ev, self.slot_j, self.slot_stamp, self.slot_sx, self.slot_sy)
-        self.wtouch[:] = np.asarray(h.get("wall_touch", np.zeros(self.n)), dtype=np.uint8)
-        self.wsx[:] = np.asarray(h.get("wall_shear_x", np.zeros(self.n)), dtype=float)
-        self.wsy[:] = 0.0
+        n = self.n
+        perm = np.asarray(h.get("internal_order", np.arange(n)), dtype=np.int64)
+        if perm.shape != (n,) or not np.array_equal(np.sort(perm), np.arange(n)):
+            raise ValueError("history['internal_order'] is not a permutation of the grains")
+        inv = np.empty(n, dtype=np.int64)
+        inv[perm] = np.arange(n)
+        self.perm = perm
+        s, a, cp = self.scene.sand, self.scene.air, self.cp
+        d = np.asarray(st.diameter_m, dtype=float)[perm]
+        self.rad = 0.5 * d
+        self.mass = pc.inertial_mass_kg(d, s.density, a.density)
+        self.grain_mass = pc.grain_mass_kg(d, s.density)
+        dtf = 0.5 * cp.time_step_s
+        self.dtfm = dtf / self.mass
+        self.dtirot = (dtf / INERTIA_FACTOR[cp.inertia]) / (self.rad * self.rad * self.mass)
+        self.weight = pc.buoyant_weight_n(d, s.density, a.density, GRAVITY_M_PER_S2)
+        self.drag_a = 0.5 * a.density * A2 * d ** 2 * DRAG_COEFFICIENT_INF
+        self.drag_b = 0.5 * a.density * A2 * d ** 2 * 24.0 * a.kinematic_viscosity / d
+        self.drag_c = np.zeros(n)
+        take = lambda v, dtype=float: np.ascontiguousarray(np.asarray(v, dtype=dtype)[perm])
+        self.x = take(st.x_m) % self.width_m
+        self.y = take(st.y_m)
+        self.vx, self.vy = take(st.vx_m_per_s), take(st.vy_m_per_s)
+        self.om = take(st.omega_rad_per_s)
+        self.time_s, self.step_count = float(st.time_s), int(st.step)
+        pi = np.asarray(h.get("pair_i", []), dtype=np.int64)
+        pj = np.asarray(h.get("pair_j", []), dtype=np.int64)
+        load_pairs(inv[pi], inv[pj], h.get("shear_x", []), h.get("shear_y", []),
+                   int(self.cnt[K.C_EV]), self.slot_j, self.slot_stamp, self.slot_sx,
+                   self.slot_sy)
+        self.wtouch = take(h.get("wall_touch", np.zeros(n)), np.uint8)
+        self.wsx = take(h.get("wall_shear_x", np.zeros(n)))
+        self.wsy = np.zeros(n)
         if all(k in h for k in ("fx", "fy", "torque")):
-            self.fx[:], self.fy[:], self.tq[:] = h["fx"], h["fy"], h["torque"]
+            self.fx, self.fy, self.tq = take(h["fx"]), take(h["fy"]), take(h["torque"])
             self.forces_valid = True
         else:
+            self.fx, self.fy, self.tq = np.zeros(n), np.zeros(n), np.zeros(n)
             self.forces_valid = False
 
     def get_state(self) -> GrainState:
-        ev = int(self.cnt[K.C_EV])
-        hist = touching_pairs(ev, self.slot_j, self.slot_stamp, self.slot_sx, self.slot_sy)
-        hist.update({"wall_touch": self.wtouch.astype(bool).copy(),
-                     "wall_shear_x": self.wsx.copy()})
+        """The state in grain-id order. History: contacts (pair_i, pair_j, shear_x/y for
+        del = x_i - x_j), floor contacts, the forces of the last evaluation and the
+        internal order (so a reload sums forces in the same order, bit for bit)."""
+        p = self.perm
+
+        def out(v):
+            r = np.empty_like(v)
+            r[p] = v
+            return r
+
+        lo, hi, sx, sy = touching_pairs(int(self.cnt[K.C_EV]), self.slot_j, self.slot_stamp,
+                                        self.slot_sx, self.slot_sy)
+        gi, gj = p[lo], p[hi]
+        flip = gi > gj                     # report i < j; history of (j, i) is minus (i, j)
+        gi, gj = np.where(flip, gj, gi), np.where(flip, gi, gj)
+        sx, sy = np.where(flip, -sx, sx), np.where(flip, -sy, sy)
+        key = np.lexsort((gj, gi))
+        hist = {"pair_i": gi[key], "pair_j": gj[key], "shear_x": sx[key], "shear_y": sy[key],
+                "wall_touch": out(self.wtouch).astype(bool), "wall_shear_x": out(self.wsx),
+                "internal_order": p.copy()}
         if self.forces_valid:
-            hist.update({"fx": self.fx.copy(), "fy": self.fy.copy(), "torque": self.tq.copy()})
-        return GrainState(x_m=self.x.copy(), y_m=self.y.copy(), vx_m_per_s=self.vx.copy(),
-                          vy_m_per_s=self.vy.copy(), omega_rad_per_s=self.om.copy(),
-                          diameter_m=2.0 * self.rad, time_s=self.time_s,
+            hist.update({"fx": out(self.fx), "fy": out(self.fy), "torque": out(self.tq)})
+        return GrainState(x_m=out(self.x), y_m=out(self.y), vx_m_per_s=out(self.vx),
+                          vy_m_per_s=out(self.vy), omega_rad_per_s=out(self.om),
+                          diameter_m=out(2.0 * self.rad), time_s=self.time_s,
                           step=self.step_count, history=hist)
+
+    def resort(self) -> None:
+        """Renumber the grains internally in cell traversal order (rows, then x). Only the
+        summation order of the forces changes; get_state() is unaffected."""
+        o = np.lexsort((self.x, np.floor(self.y / self.par[K.P_CELLY])))
+        if np.array_equal(o, np.arange(self.n)):
+            return
+        inv = np.empty(self.n, dtype=np.int64)
+        inv[o] = np.arange(self.n)
+        lo, hi, sx, sy = touching_pairs(int(self.cnt[K.C_EV]), self.slot_j, self.slot_stamp,
+                                        self.slot_sx, self.slot_sy)
+        for name in self.PER_GRAIN:
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[o]))
+        load_pairs(inv[lo], inv[hi], sx, sy, int(self.cnt[K.C_EV]), self.slot_j,
+                   self.slot_stamp, self.slot_sx, self.slot_sy)
 
     # ------------------------------------------------------------------ wind
     def set_wind(self, wind: WindProfile | None) -> None:
@@ -170,16 +216,30 @@ class Engine:
         self.forces_valid = True
 
     def step(self, nsteps: int, count: bool = False, extra_damping_per_s: float = 0.0) -> None:
+        """Advance nsteps steps. Beds of RESORT_MIN_GRAINS or more are renumbered every
+        RESORT_EVERY steps of the absolute step count (deterministic)."""
         if not self.forces_valid:
             self.setup()
         self.par[K.P_DAMP] = extra_damping_per_s
+        left = int(nsteps)
+        while left > 0:
+            k = left
+            if self.n >= RESORT_MIN_GRAINS:
+                k = min(k, RESORT_EVERY - self.step_count % RESORT_EVERY)
+            self._run(k, count)
+            left -= k
+            if self.n >= RESORT_MIN_GRAINS and self.step_count % RESORT_EVERY == 0:
+                self.resort()
+
+    def _run(self, nsteps: int, count: bool) -> None:
         st, done = K.run_steps(nsteps, count, self.x, self.y, self.vx, self.vy, self.om,
                                self.fx, self.fy, self.tq, self.rad, self.mass, self.dtfm,
                                self.dtirot, self.weight, self.drag_a, self.drag_b, self.drag_c,
-                               self.wind_y, self.wind_u, self.wind_lut, self.has_wind, self.slot_j,
-                               self.slot_stamp, self.slot_sx, self.slot_sy, self.wtouch,
-                               self.wsx, self.wsy, self.coll, self.row_map, self.cell_start, self.cellof,
-                               self.order, self.par, self.cnt, self.err)
+                               self.wind_y, self.wind_u, self.wind_lut, self.has_wind,
+                               self.slot_j, self.slot_stamp, self.slot_sx, self.slot_sy,
+                               self.wtouch, self.wsx, self.wsy, self.coll, self.row_map,
+                               self.cell_start, self.cellof, self.order, self.par, self.cnt,
+                               self.err)
         self.step_count += int(done)
         self.time_s += int(done) * self.cp.time_step_s
         self._check(st, done)
@@ -188,7 +248,8 @@ class Engine:
         if status == K.OK:
             return
         self.forces_valid = False
-        i, j = int(self.err[0]), int(self.err[1])
+        i, j = int(self.perm[self.err[0]]), int(self.err[1])
+        j = int(self.perm[j]) if j >= 0 else -1
         who = f"grain {i}" + (f" and grain {j}" if j >= 0 else "")
         raise SolverError(
             f"{_STATUS_TEXT.get(status, 'unknown failure')} ({who}; dt = "

@@ -98,30 +98,34 @@ def bin_grains(x, y, cell_x, cell_y, nx, rows_cap, row_map, cell_start, cellof, 
 
 
 def touching_pairs(ev: int, slot_j: np.ndarray, slot_stamp: np.ndarray, slot_sx: np.ndarray,
-                   slot_sy: np.ndarray) -> dict:
-    """The contacts of evaluation ``ev`` as sorted arrays (i < j), for a GrainState."""
+                   slot_sy: np.ndarray):
+    """The contacts of evaluation ``ev``: (lo, hi, shear_x, shear_y), sorted, lo < hi."""
     lo, s = np.nonzero(slot_stamp == ev)
     hi = slot_j[lo, s]
     key = np.lexsort((hi, lo))
     lo, s, hi = lo[key], s[key], hi[key]
-    return {"pair_i": lo.astype(np.int64), "pair_j": hi.astype(np.int64),
-            "shear_x": slot_sx[lo, s].copy(), "shear_y": slot_sy[lo, s].copy()}
+    return (lo.astype(np.int64), hi.astype(np.int64), slot_sx[lo, s].copy(),
+            slot_sy[lo, s].copy())
 
 
-def load_pairs(history: dict, ev: int, slot_j, slot_stamp, slot_sx, slot_sy) -> None:
-    """Put saved contacts back into an empty table, stamped as seen by evaluation ev."""
+def load_pairs(pair_i, pair_j, shear_x, shear_y, ev: int, slot_j, slot_stamp, slot_sx,
+               slot_sy) -> None:
+    """Fill an emptied table with contacts (i, j, history for del = x_i - x_j), stamped as
+    seen by evaluation ev; each goes to its lower index (history negated if i > j)."""
     slot_stamp[:] = np.iinfo(np.int64).min // 2
-    pi = np.asarray(history.get("pair_i", []), dtype=np.int64)
-    pj = np.asarray(history.get("pair_j", []), dtype=np.int64)
-    sx = np.asarray(history.get("shear_x", []), dtype=float)
-    sy = np.asarray(history.get("shear_y", []), dtype=float)
-    fill = np.zeros(slot_j.shape[0], dtype=np.int64)
-    for a, b, hx, hy in zip(pi, pj, sx, sy):
-        lo, hi = (a, b) if a < b else (b, a)
-        sgn = 1.0 if a < b else -1.0   # history of (j, i) is minus that of (i, j)
-        k = fill[lo]
-        if k >= slot_j.shape[1]:
-            raise ValueError(f"grain {lo} has more than {slot_j.shape[1]} contacts")
-        slot_j[lo, k], slot_stamp[lo, k] = hi, ev
-        slot_sx[lo, k], slot_sy[lo, k] = sgn * hx, sgn * hy
-        fill[lo] = k + 1
+    pi = np.asarray(pair_i, dtype=np.int64)
+    pj = np.asarray(pair_j, dtype=np.int64)
+    if pi.size == 0:
+        return
+    sgn = np.where(pi < pj, 1.0, -1.0)
+    lo, hi = np.minimum(pi, pj), np.maximum(pi, pj)
+    key = np.lexsort((hi, lo))
+    lo, hi = lo[key], hi[key]
+    sx = (sgn * np.asarray(shear_x, dtype=float))[key]
+    sy = (sgn * np.asarray(shear_y, dtype=float))[key]
+    k = np.arange(lo.size) - np.searchsorted(lo, lo, side="left")
+    if k.max() >= slot_j.shape[1]:
+        g = int(lo[np.argmax(k)])
+        raise ValueError(f"grain {g} has more than {slot_j.shape[1]} contacts")
+    slot_j[lo, k], slot_stamp[lo, k] = hi, ev
+    slot_sx[lo, k], slot_sy[lo, k] = sx, sy
