@@ -80,6 +80,8 @@ class Engine:
         self.set_wind(None)
         self.forces_valid = False
         self.set_state(state)
+        if self.n >= RESORT_MIN_GRAINS and "internal_order" not in (state.history or {}):
+            self.resort()
 
     # ------------------------------------------------------------------ state
     # Grains are stored in an internal order (perm[k] = grain id of internal row k) that
