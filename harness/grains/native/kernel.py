@@ -16,7 +16,6 @@ import math
 import numpy as np
 from numba import njit
 
-from .neighbours import bin_grains
 
 # float parameters
 P_KN, P_KT, P_GN, P_GT, P_MU, P_DT, P_WIDTH, P_YTOP, P_CELLX, P_CELLY, P_DAMP, \
@@ -29,6 +28,65 @@ NCNT = 9
 
 # status codes
 OK, BAD_OVERLAP, BAD_FLOOR_OVERLAP, BAD_SPEED, BAD_POSITION, BAD_SLOTS = range(6)
+
+
+@njit(cache=True)
+def bin_grains(x, y, cell_x, cell_y, nx, rows_cap, row_map, cell_start, cellof, order):
+    """Counting sort of grains into cells, row-compressed: only rows holding grains get
+    cells, so a grain flying high costs one row, not a column of empty cells.
+
+    Fills row_map (rows + 1 entries: compact index of each row, -1 if empty; the extra
+    entry is an empty sentinel), cell_start (cells + 1), cellof and order (grains by
+    cell, ascending within a cell). Returns the number of rows spanned."""
+    n = x.shape[0]
+    ymax = 0.0
+    for i in range(n):
+        if y[i] > ymax:
+            ymax = y[i]
+    rows = int(ymax / cell_y) + 1
+    if rows > rows_cap - 1:
+        rows = rows_cap - 1
+    for r in range(rows + 1):
+        row_map[r] = 0
+    for i in range(n):
+        r = int(y[i] / cell_y)
+        if r < 0:
+            r = 0
+        elif r >= rows:
+            r = rows - 1
+        cellof[i] = r
+        row_map[r] = 1
+    nact = 0
+    for r in range(rows):
+        if row_map[r] != 0:
+            row_map[r] = nact
+            nact += 1
+        else:
+            row_map[r] = -1
+    row_map[rows] = -1
+    ncell = nact * nx
+    for c in range(ncell + 1):
+        cell_start[c] = 0
+    for i in range(n):
+        col = int(x[i] / cell_x)
+        if col < 0:
+            col = 0
+        elif col >= nx:
+            col = nx - 1
+        c = row_map[cellof[i]] * nx + col
+        cellof[i] = c
+        cell_start[c + 1] += 1
+    for c in range(ncell):
+        cell_start[c + 1] += cell_start[c]
+    # scatter using cell_start[c] as a cursor, then shift back
+    for i in range(n):
+        c = cellof[i]
+        order[cell_start[c]] = i
+        cell_start[c] += 1
+    for c in range(ncell, 0, -1):
+        cell_start[c] = cell_start[c - 1]
+    cell_start[0] = 0
+    return rows
 
 
 @njit(cache=True)

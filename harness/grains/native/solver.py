@@ -21,7 +21,7 @@ from ..base import GrainSolver, GrainStageResult, GrainState, Progress
 from ..convergence import IntervalSummary, judge
 from ..stats import Accumulator, Geometry
 from . import bed
-from .engine import Engine
+from .engine import INERTIA_FACTOR, Engine
 from .state_io import load_state, save_state
 
 SETTLED_FILE = "dem_settled.npz"
@@ -45,10 +45,16 @@ class NativeDEM(GrainSolver):
 
     # ------------------------------------------------------------------ helpers
     def _meta(self) -> dict:
-        b, s = self.scene.bed, self.scene.sand
+        """What the settled bed depends on (a saved bed is reused only if all match)."""
+        b, s, a, cp = self.scene.bed, self.scene.sand, self.scene.air, self.cp
         return {"grains": b.grains, "seed": b.seed, "diameter_m": s.diameter,
-                "polydispersity": s.polydispersity, "width_m": b.width, "depth_m": b.depth,
-                "time_step_s": self.cp.time_step_s, "kn_n_per_m": self.cp.kn_n_per_m,
+                "polydispersity": s.polydispersity, "sand_density": s.density,
+                "air_density": a.density, "width_m": b.width, "depth_m": b.depth,
+                "top_m": b.depth + self.scene.domain.height,
+                "time_step_s": cp.time_step_s, "kn_n_per_m": cp.kn_n_per_m,
+                "kt_n_per_m": cp.kt_n_per_m, "gamma_n_per_s": cp.gamma_n_per_s,
+                "gamma_t_per_s": cp.gamma_t_per_s, "friction": cp.friction,
+                "inertia_factor": INERTIA_FACTOR[cp.inertia],
                 "settle_time_s": self.scene.dem.settle_time}
 
     def _meta_matches(self, meta: dict) -> bool:
