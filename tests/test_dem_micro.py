@@ -219,3 +219,12 @@ def test_drag_uses_interpolated_wind_at_each_grain(quick):
     w = pc.buoyant_weight_n(D, quick.sand.density, quick.air.density)
     np.testing.assert_allclose(fx, c * ur, rtol=1e-12, atol=1e-22)
     np.testing.assert_allclose(fy, c * vr - w, rtol=1e-12, atol=1e-22)
+
+
+def test_reflecting_top_counts_hits(quick):
+    cp = contact_parameters(quick)
+    top = quick.bed.depth + quick.domain.height
+    e = Engine(quick, cp, state([1e-3], top - 1e-5, vy=5.0))
+    e.step(10)
+    assert e.top_hits == 1
+    assert e.vy[0] < -4.9 and e.y[0] < top
