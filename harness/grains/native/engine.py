@@ -53,6 +53,7 @@ class Engine:
         self.cell_start = np.zeros(min(n, rows) * nx + 1, dtype=np.int64)
         self.cellof = np.zeros(n, dtype=np.int64)
         self.order = np.zeros(n, dtype=np.int64)
+        self.cand = np.zeros(n + 64, dtype=np.int64)   # candidates of one grain
         self.slot_j = np.zeros((n, self.nslot), dtype=np.int64)
         self.slot_stamp = np.zeros((n, self.nslot), dtype=np.int64)
         self.slot_sx = np.zeros((n, self.nslot))
@@ -206,14 +207,14 @@ class Engine:
     def setup(self) -> None:
         """Forces of the current state without advancing the histories (what LAMMPS
         does at the start of every ``run``)."""
-        st = K.compute_forces(False, False, self.x, self.y, self.vx, self.vy, self.om, self.fx,
-                              self.fy, self.tq, self.rad, self.mass, self.dtfm, self.dtirot,
-                              self.weight, self.drag_a,
-                              self.drag_b, self.drag_c, self.wind_y, self.wind_u,
-                              self.wind_lut, self.has_wind, self.slot_j, self.slot_stamp, self.slot_sx,
+        st = K.compute_forces(False, False, self.x, self.y, self.vx, self.vy, self.om,
+                              self.fx, self.fy, self.tq, self.rad, self.mass, self.dtfm,
+                              self.dtirot, self.weight, self.drag_a, self.drag_b,
+                              self.drag_c, self.wind_y, self.wind_u, self.wind_lut,
+                              self.has_wind, self.slot_j, self.slot_stamp, self.slot_sx,
                               self.slot_sy, self.wtouch, self.wsx, self.wsy, self.coll,
-                              self.row_map, self.cell_start, self.cellof, self.order, self.par, self.cnt,
-                              self.err)
+                              self.row_map, self.cell_start, self.cellof, self.order,
+                              self.cand, self.par, self.cnt, self.err)
         self._check(st, 0)
         self.forces_valid = True
 
@@ -240,8 +241,8 @@ class Engine:
                                self.wind_y, self.wind_u, self.wind_lut, self.has_wind,
                                self.slot_j, self.slot_stamp, self.slot_sx, self.slot_sy,
                                self.wtouch, self.wsx, self.wsy, self.coll, self.row_map,
-                               self.cell_start, self.cellof, self.order, self.par, self.cnt,
-                               self.err)
+                               self.cell_start, self.cellof, self.order, self.cand, self.par,
+                               self.cnt, self.err)
         self.step_count += int(done)
         self.time_s += int(done) * self.cp.time_step_s
         self._check(st, done)

@@ -93,8 +93,8 @@ def bin_grains(x, y, cell_x, cell_y, nx, rows_cap, row_map, cell_start, cellof, 
 def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot,
                    weight, drag_a,
                    drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j, slot_stamp,
-                   slot_sx, slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order, par,
-                   cnt, err):
+                   slot_sx, slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order,
+                   cand, par, cnt, err):
     """All forces and torques at the current positions and velocities (one evaluation).
     update: advance the tangential histories (False for a LAMMPS-style setup call);
     count: record contact onsets. Returns a status code."""
@@ -117,7 +117,6 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
     ncoll = coll.shape[0]
     nslot = cnt[C_NSLOT]
     prev = ev - 1
-    cand = np.empty(4 * n + 64, dtype=np.int64)
     # pair gran/hooke/history over a half stencil of cells: for each grain the
     # candidates are collected first, then one inlined loop computes the contacts
     # (numba passes arrays to non-inlined calls expensively)
@@ -351,8 +350,8 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
 @njit(cache=True)
 def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot, weight,
               drag_a, drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j, slot_stamp,
-              slot_sx, slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order, par, cnt,
-              err):
+              slot_sx, slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order, cand,
+              par, cnt, err):
     """nsteps velocity-Verlet steps (fix nve/sphere). Forces fx, fy, tq must hold the
     forces of the current state on entry. Returns (status, steps done)."""
     n = x.shape[0]
@@ -382,7 +381,7 @@ def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtir
                             dtirot, weight,
                             drag_a, drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j,
                             slot_stamp, slot_sx, slot_sy, wtouch, wsx, wsy, coll,
-                            row_map, cell_start, cellof, order, par, cnt, err)
+                            row_map, cell_start, cellof, order, cand, par, cnt, err)
         if st != OK:
             return st, step
         for i in range(n):
