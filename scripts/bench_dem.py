@@ -115,9 +115,8 @@ def main() -> None:
     base = per_step[min(per_step)]
     for n, v in per_step.items():
         scaling[str(n)]["relative_time_per_grain_step"] = v / base
-    out = {"timing": "CPU seconds of this process", "scene": args.scene, "grains": e.n, "wind": args.wind,
-           "settled_surface_m": surface,
-           "airborne_grains": airborne, "time_step_s": cp.time_step_s,
+    out = {"timing": "CPU seconds of this process", "scene": args.scene, "grains": e.n,
+           "wind": args.wind, "settled_surface_m": surface, "airborne_grains": airborne, "time_step_s": cp.time_step_s,
            "native_grain_steps_per_s": native, "stage_grain_steps_per_s": stage,
            "scaling": scaling, "wall_s": time.perf_counter() - t_all}
     print(json.dumps(out))

@@ -2,8 +2,9 @@
 kernel.bin_grains, lives with the kernel so numba's cache sees every change).
 
 Neighbour search: every force evaluation bins the grains into cells at least one
-largest diameter wide (counting sort, O(N); only rows that hold grains get cells); each pair is then examined once through a
-half stencil (own cell, east, and the three cells of the row above; periodic in x).
+largest diameter wide (counting sort, O(N); only rows that hold grains get cells); each
+pair is then examined once through a half stencil (own cell, east, and the three cells
+of the row above; periodic in x).
 There is no skin and no rebuild criterion, so the cost per grain-step does not depend
 on how fast the fastest grain moves or on how many grains there are.
 
