@@ -1,6 +1,7 @@
 """The paper's alternating iteration to the coupled steady state.
 
-1. wind with no sand; 2. DEM with that wind frozen until the grain velocity profile stops
+1. wind with no moving sand (the settled bed's drag at rest shelters it, see
+bed_sources.py); 2. DEM with that wind frozen until the grain velocity profile stops
 changing; 3. the time-averaged drag per fluid cell becomes the fluid's sources (under-
 relaxed); 4. wind with the sources frozen; 5. stop when the wind and the flux no longer
 change, else back to 2. The DEM continues from its last state.
@@ -26,6 +27,7 @@ from ..errors import SolverError
 from ..grains.base import GrainSolver, GrainStageResult
 from ..scene.model import Scene
 from ..wind.base import GrainSources, WindProfile, WindSolver
+from .bed_sources import resting_bed_sources
 
 
 def relax_sources(old: GrainSources, new: GrainSources, w: float,
@@ -70,20 +72,24 @@ class Coupler:
 
     def run(self) -> CouplingResult:
         sc = self.scene
-        self._say("wind with no sand")
         t0 = time.monotonic()
-        wind = self.wind.solve(None, workdir=self.stage_dir(0, "wind"))
+        bed = None
+        if self.grains is not None and sc.has_grains:
+            self._say("pouring and settling the bed")
+            state = self.grains.prepare(workdir=self.stage_dir(0, "dem"), progress=self.progress)
+            column = self._column()
+            bed = resting_bed_sources(sc, column, state)
+        self._say("wind with no moving sand" + (" (over the resting bed)" if bed else ""))
+        wind = self.wind.solve(bed, workdir=self.stage_dir(0, "wind"))
         clear = wind
-        self.history.append(self._row(0, wind, None, None, time.monotonic() - t0))
+        self.history.append(self._row(0, wind, None, bed, time.monotonic() - t0))
         self.on_iteration(self.history)
-        self.on_wind(0, wind, None)
-        if self.grains is None or not sc.has_grains:
+        self.on_wind(0, wind, bed)
+        if bed is None:
             return CouplingResult(wind.converged, "wind-only run: no grains"
                                   if wind.converged else "wind solve did not converge",
                                   0, clear, wind, None, None, self.history)
-        self._say("pouring and settling the bed")
-        self.grains.prepare(workdir=self.stage_dir(0, "dem"), progress=self.progress)
-        applied = GrainSources.none(wind.column.n)
+        applied = bed
         stage = stage_wind = None
         prev_flux = None
         converged, reason = False, f"not converged in {sc.coupling.max_iterations} iterations"
@@ -125,6 +131,10 @@ class Coupler:
                           "direction three times with no decay); lower coupling.relaxation")
         return CouplingResult(converged, reason, len(self.history) - 1, clear, wind, stage,
                               applied, self.history, stage_wind)
+
+    def _column(self):
+        from ..wind.grid import column
+        return column(self.scene)
 
     @staticmethod
     def _row(it, wind: WindProfile, stage, applied, wall_s, du=math.nan, dq=math.nan) -> dict:
