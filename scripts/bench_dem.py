@@ -25,7 +25,7 @@ import numpy as np
 from harness.grains.base import GrainState
 from harness.grains.native import NativeDEM
 from harness.grains.native.engine import Engine
-from harness.grains.native.loglaw import log_law_wind
+from harness.wind.loglaw import log_law_wind
 from harness.scene import contact_parameters, load
 from harness.wind.grid import column
 

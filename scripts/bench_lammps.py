@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from harness.grains.native import NativeDEM
-from harness.grains.native.loglaw import log_law_wind
+from harness.wind.loglaw import log_law_wind
 from harness.scene import load
 from harness.scene.derived import contact_parameters
 from harness.wind.grid import column

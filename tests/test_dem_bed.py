@@ -4,7 +4,7 @@ import pytest
 
 from harness.grains.native import NativeDEM
 from harness.grains.native.engine import Engine
-from harness.grains.native.loglaw import log_law_wind
+from harness.wind.loglaw import log_law_wind
 from harness.scene import contact_parameters, load, report
 from harness.wind.grid import column
 

@@ -10,7 +10,7 @@ from harness.grains.base import GrainState
 from harness.grains.native import NativeDEM
 from harness.grains.native import kernel as K
 from harness.grains.native.engine import INERTIA_FACTOR, Engine
-from harness.grains.native.loglaw import log_law_wind
+from harness.wind.loglaw import log_law_wind
 from harness.physics import contact as pc
 from harness.physics.drag import terminal_velocity_m_per_s
 from harness.scene import contact_parameters, load

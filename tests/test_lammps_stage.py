@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.grains.native.loglaw import log_law_wind
+from harness.wind.loglaw import log_law_wind
 from harness.scene import load
 from harness.wind.grid import column
 

@@ -1,7 +1,7 @@
 """The paper's alternating iteration to the coupled steady state.
 
-1. wind with no moving sand (the settled bed's drag at rest shelters it, see
-bed_sources.py); 2. DEM with that wind frozen until the grain velocity profile stops
+1. wind with no sand: the paper's initial log law over the initial bed surface, U = 0
+below it (a log law from the bed floor would fluidise the whole bed at once); 2. DEM with that wind frozen until the grain velocity profile stops
 changing; 3. the time-averaged drag per fluid cell becomes the fluid's sources (under-
 relaxed); 4. wind with the sources frozen; 5. stop when the wind and the flux no longer
 change, else back to 2. The DEM continues from its last state.
@@ -27,18 +27,30 @@ from ..errors import SolverError
 from ..grains.base import GrainSolver, GrainStageResult
 from ..scene.model import Scene
 from ..wind.base import GrainSources, WindProfile, WindSolver
-from .bed_sources import resting_bed_sources
+from ..wind.loglaw import log_law_wind
+
+
+def _save_sources(folder, applied: GrainSources, raw: GrainSources) -> None:
+    """Keep the sources a wind stage was given (and the DEM's unrelaxed ones) on disk, so
+    the stage can be rerun by hand."""
+    if folder is None:
+        return
+    arrays = {f"applied_{k}": v for k, v in vars(applied).items() if v is not None}
+    arrays.update({f"dem_{k}": v for k, v in vars(raw).items() if v is not None})
+    tmp = Path(folder) / ".sources.tmp.npz"
+    np.savez(tmp, **arrays)
+    tmp.replace(Path(folder) / "sources.npz")
 
 
 def relax_sources(old: GrainSources, new: GrainSources, w: float,
-                  nu_t: np.ndarray | None) -> GrainSources:
+                  nu_t: np.ndarray | None, k: np.ndarray | None = None) -> GrainSources:
     """applied = old + w (new - old) for beta, the drag momentum beta*u_p and C."""
     beta = (1.0 - w) * old.beta_per_s + w * new.beta_per_s
     mom = (1.0 - w) * old.beta_per_s * old.u_p_m_per_s + w * new.beta_per_s * new.u_p_m_per_s
     u_p = np.divide(mom, beta, out=np.zeros_like(beta), where=beta > 0)
     conc = np.clip((1.0 - w) * old.concentration + w * new.concentration, 0.0, 0.95)
     beta = np.maximum(beta, 0.0)
-    return GrainSources(beta, u_p, conc, nu_t_frozen_m2_per_s=nu_t)
+    return GrainSources(beta, u_p, conc, nu_t_frozen_m2_per_s=nu_t, k_frozen_m2_per_s2=k)
 
 
 @dataclass
@@ -73,23 +85,25 @@ class Coupler:
     def run(self) -> CouplingResult:
         sc = self.scene
         t0 = time.monotonic()
-        bed = None
-        if self.grains is not None and sc.has_grains:
-            self._say("pouring and settling the bed")
-            state = self.grains.prepare(workdir=self.stage_dir(0, "dem"), progress=self.progress)
-            column = self._column()
-            bed = resting_bed_sources(sc, column, state)
-        self._say("wind with no moving sand" + (" (over the resting bed)" if bed else ""))
-        wind = self.wind.solve(bed, workdir=self.stage_dir(0, "wind"))
-        clear = wind
-        self.history.append(self._row(0, wind, None, bed, time.monotonic() - t0))
-        self.on_iteration(self.history)
-        self.on_wind(0, wind, bed)
-        if bed is None:
+        if self.grains is None or not sc.has_grains:
+            self._say("wind with no sand")
+            wind = self.wind.solve(None, workdir=self.stage_dir(0, "wind"))
+            self.history.append(self._row(0, wind, None, None, time.monotonic() - t0))
+            self.on_iteration(self.history)
+            self.on_wind(0, wind, None)
             return CouplingResult(wind.converged, "wind-only run: no grains"
                                   if wind.converged else "wind solve did not converge",
-                                  0, clear, wind, None, None, self.history)
-        applied = bed
+                                  0, wind, wind, None, None, self.history)
+        self._say("pouring and settling the bed")
+        self.grains.prepare(workdir=self.stage_dir(0, "dem"), progress=self.progress)
+        # Step 1: the wind with no sand over the initial bed surface, the paper's initial
+        # log law (u*, kappa, y0); grains below the surface are sheltered (U = 0 there).
+        wind = log_law_wind(sc, self._column())
+        clear = wind
+        self.history.append(self._row(0, wind, None, None, time.monotonic() - t0))
+        self.on_iteration(self.history)
+        self.on_wind(0, wind, None)
+        applied = GrainSources.none(wind.column.n)
         stage = stage_wind = None
         prev_flux = None
         converged, reason = False, f"not converged in {sc.coupling.max_iterations} iterations"
@@ -101,7 +115,8 @@ class Coupler:
             stage = self.grains.run_stage(wind, workdir=self.stage_dir(it, "dem"),
                                           progress=self.progress)
             applied = relax_sources(applied, stage.sources, sc.coupling.relaxation,
-                                    wind.nu_t_m2_per_s)
+                                    wind.nu_t_m2_per_s, wind.k_m2_per_s2)
+            _save_sources(self.stage_dir(it, "wind"), applied, stage.sources)
             self._say(f"coupling iteration {it}: wind with the grains' sources")
             new_wind = self.wind.solve(applied, initial=wind, workdir=self.stage_dir(it, "wind"))
             du = _wind_change(wind, new_wind)

@@ -31,6 +31,7 @@ from ..scene.model import Scene
 from .base import GrainSources, WindProfile, WindSolver
 from .fv_column import ColumnModel, segregated_sweep
 from .grid import column
+from .profile_tools import recover_u_star, stresses
 
 BANDS = 5          # interleaved 3 unknowns per cell, neighbours only: |row - col| <= 5
 COLOURS = 2 * BANDS + 1
@@ -214,19 +215,13 @@ class NativeWind(WindSolver):
         U = xs[:, 0]
         ev = model.evaluate(U, xs[:, 1], xs[:, 2])
         nu, nutw = model.nu, float(ev["nutw"])
-        grad_f = np.diff(U) / model.dist
-        nut_f = model.interp(ev["nut"])
-        # face stresses (wall face, internal faces, stress-free top), centre = face mean
-        rey_f = np.concatenate([[nutw * U[0] / model.y_p], nut_f * grad_f, [0.0]])
-        vis_f = np.concatenate([[nu * U[0] / model.y_p], nu * grad_f, [0.0]])
-        rey = 0.5 * (rey_f[1:] + rey_f[:-1])
-        vis = 0.5 * (vis_f[1:] + vis_f[:-1])
+        rey, vis, rey_f, vis_f = stresses(self.column, U, ev["nut"], nu, nutw, faces=True)
         wall = float(ev["tau_w"])
         drive = float(np.sum(model.drive * model.dy))
         drag_total = float(np.sum(-ev["drag"] * model.dy))   # integral beta (U - u_p) dy
         mom = abs(drive - wall - drag_total) / drive
         u_rec, window = recover_u_star(self.column.centers_m, rey, model.beta * np.abs(
-            src.u_p_m_per_s - U), model.drive, self.scene.domain.height)
+            src.u_p_m_per_s - U), self.column.heights_m, self.scene.domain.height)
         for name, a in (("U", U), ("k", ev["k"]), ("epsilon", ev["eps"])):
             if not np.all(np.isfinite(a)):
                 raise SolverError(f"non-finite {name} after the solve", solver=self.name,
@@ -254,24 +249,3 @@ class NativeWind(WindSolver):
 
 def _l2(a) -> float:
     return float(np.sqrt(np.mean(a * a)))
-
-
-def recover_u_star(y_m, reynolds, drag_per_mass, drive_per_mass, h_m):
-    """u* from the linear part of the Reynolds stress (the paper's method).
-
-    Window: cell centres with y >= max(0.1 h, 2 y_tl) and y <= 0.9 h, where y_tl is the
-    top of the transport layer: the highest centre whose drag |beta (u_p - U)| exceeds
-    1e-3 of the local drive. If fewer than 3 cells remain the window is [0.5 h, 0.9 h].
-    A straight line tau = a + b y is fitted by least squares; u* = sqrt(a) (tau at the
-    initial bed surface y = 0); 0 if that intercept is not positive.
-    Returns (u*, (y_lo, y_hi)).
-    """
-    active = drag_per_mass > 1e-3 * drive_per_mass
-    y_tl = float(np.max(y_m[active])) if np.any(active) else 0.0
-    lo, hi = max(0.1 * h_m, 2.0 * y_tl), 0.9 * h_m
-    sel = (y_m >= lo) & (y_m <= hi)
-    if np.count_nonzero(sel) < 3:
-        lo = 0.5 * h_m
-        sel = (y_m >= lo) & (y_m <= hi)
-    b, a = np.polyfit(y_m[sel], reynolds[sel], 1)
-    return (math.sqrt(a) if a > 0 else 0.0), (lo, hi)

@@ -265,7 +265,7 @@ class OpenFOAMWind(WindSolver):
         nu = scene.air.kinematic_viscosity
         rey, visc, total = profile_tools.stresses(col, Ux, nut, nu, nut_wall)
         u_star, window = profile_tools.recover_u_star(
-            col.centers_m, rey, rows.beta_per_s * np.abs(rows.u_p_m_per_s - Ux), rows.body_x,
+            col.centers_m, rey, rows.beta_per_s * np.abs(rows.u_p_m_per_s - Ux), col.heights_m,
             scene.domain.height)
         return WindProfile(
             column=col, U_m_per_s=Ux, k_m2_per_s2=k, epsilon_m2_per_s3=eps, nu_t_m2_per_s=nut,

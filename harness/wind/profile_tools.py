@@ -30,9 +30,10 @@ def gauss_gradient(a, column: Column) -> np.ndarray:
 
 
 def stresses(column: Column, U_m_per_s, nu_t_m2_per_s, nu_m2_per_s: float,
-             nu_t_wall_m2_per_s: float):
+             nu_t_wall_m2_per_s: float, faces: bool = False):
     """(reynolds, viscous, total) at cell centres: face stresses (wall face
-    nu_t_wall U0 / y_p, internal faces nu_t_f dU/dy, stress-free top) averaged to centres."""
+    nu_t_wall U0 / y_p, internal faces nu_t_f dU/dy, stress-free top) averaged to centres.
+    With ``faces``: (reynolds, viscous, reynolds_faces, viscous_faces) instead."""
     U = np.asarray(U_m_per_s, float)
     yc = column.centers_m
     y_p = yc[0] - column.faces_m[0]
@@ -42,23 +43,39 @@ def stresses(column: Column, U_m_per_s, nu_t_m2_per_s, nu_m2_per_s: float,
     vis_f = np.concatenate([[nu_m2_per_s * U[0] / y_p], nu_m2_per_s * grad_f, [0.0]])
     rey = 0.5 * (rey_f[1:] + rey_f[:-1])
     vis = 0.5 * (vis_f[1:] + vis_f[:-1])
+    if faces:
+        return rey, vis, rey_f, vis_f
     return rey, vis, rey + vis
 
 
-def recover_u_star(y_m, reynolds, drag_per_mass, drive_per_mass, h_m):
-    """u* from the linear part of the Reynolds stress (the paper's method), the rule of
-    harness.wind.native.recover_u_star: window y >= max(0.1 h, 2 y_tl), y <= 0.9 h (y_tl
-    the highest centre whose |drag| exceeds 1e-3 of the local drive; with fewer than 3
-    cells, [0.5 h, 0.9 h]); least-squares line tau = a + b y; u* = sqrt(a).
-    Returns (u*, (y_lo, y_hi))."""
+def transport_top_m(y_m, drag_per_mass, dy_m, fraction: float = 1e-3) -> float:
+    """Top of the transport layer: the lowest face above which less than ``fraction`` of
+    the column's total |drag| lies (0 when there is no drag), m."""
+    drag = np.abs(np.asarray(drag_per_mass, float)) * np.asarray(dy_m, float)
+    total = float(drag.sum())
+    if total <= 0.0:
+        return 0.0
+    above = np.cumsum(drag[::-1])[::-1]          # drag in this cell and above
+    inside = np.nonzero(above >= fraction * total)[0]
+    k = int(inside[-1])
+    return float(np.asarray(y_m)[k] + 0.5 * np.asarray(dy_m)[k])
+
+
+def recover_u_star(y_m, reynolds, drag_per_mass, dy_m, h_m):
+    """u* from the linear part of the Reynolds stress (the paper's method).
+
+    Window: cell centres with max(0.1 h, 2 y_tl) <= y <= 0.9 h, y_tl the top of the
+    transport layer (``transport_top_m``: 99.9% of the drag lies below it). A straight
+    line tau = a + b y is fitted by least squares and extrapolated to the initial bed
+    surface: u* = sqrt(a). Where fewer than 3 cells are left above the transport layer,
+    or the intercept is not positive, u* is undefined (NaN): the grains reach too close
+    to the top of the domain for a linear part to exist. Returns (u*, (y_lo, y_hi))."""
     y_m, reynolds = np.asarray(y_m, float), np.asarray(reynolds, float)
-    active = np.asarray(drag_per_mass) > 1e-3 * np.asarray(drive_per_mass)
-    y_tl = float(np.max(y_m[active])) if np.any(active) else 0.0
+    y_tl = transport_top_m(y_m, drag_per_mass, dy_m)
     lo, hi = max(0.1 * h_m, 2.0 * y_tl), 0.9 * h_m
     sel = (y_m >= lo) & (y_m <= hi)
     if np.count_nonzero(sel) < 3:
-        lo = 0.5 * h_m
-        sel = (y_m >= lo) & (y_m <= hi)
+        return float("nan"), (lo, hi)
     b, a = np.polyfit(y_m[sel], reynolds[sel], 1)
     return (math.sqrt(a) if a > 0 else float("nan")), (lo, hi)
 

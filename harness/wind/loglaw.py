@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...scene.model import Scene
-from ...wind.base import WindProfile
-from ...wind.grid import Column
+from ..scene.model import Scene
+from .base import WindProfile
+from .grid import Column
 
 
 def log_law_wind(scene: Scene, column: Column, surface_m: float = 0.0) -> WindProfile:
