@@ -110,6 +110,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
             "backends": {"fluid": fluid, "dem": dem}, "versions": vers})
         raise
     tables.write_wind_profile(rd, scene, result.wind, result.wind_clear, result.sources)
+    vtk.wind(result.iterations + 1, result.wind, result.sources, name="wind_result.vtu")
     if result.stage is not None:
         tables.write_grain_profile(rd, scene, result.stage.stats)
         vtk.grains(result.stage.snapshots, result.stage_wind)

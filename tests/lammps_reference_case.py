@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from reference import REFERENCE_SCENE
 from harness.grains.lammps.writer import RunSpec, input_text
 from harness.scene import load
 from harness.wind.grid import column
@@ -19,7 +20,7 @@ RUN = RunSpec(standalone=True, from_restart=True, drag=True, start_step=1000, st
 
 
 def case_text() -> str:
-    scene = load("quick")
+    scene = load(REFERENCE_SCENE)
     col = column(scene)
     # a sheared profile built from exactly representable arithmetic (no libm calls)
     y = col.centers_m

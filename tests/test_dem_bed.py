@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from reference import REFERENCE_SCENE
 from harness.grains.native import NativeDEM
 from harness.grains.native.engine import Engine
 from harness.wind.loglaw import log_law_wind
@@ -14,7 +15,7 @@ SHORT = ["dem.check_interval=0.02", "dem.max_time=0.06", "dem.sample_every=10",
 
 @pytest.fixture(scope="module")
 def settled():
-    scene = load("quick")
+    scene = load(REFERENCE_SCENE)
     dem = NativeDEM(scene, column(scene))
     return scene, dem, dem.prepare()
 
@@ -47,7 +48,7 @@ def test_settled_bed_stays_at_rest(settled):
 
 def test_saltation_statistics(settled):
     scene, dem, st0 = settled
-    scene = load("quick", ["dem.max_time=0.3", "dem.check_interval=0.1"])
+    scene = load(REFERENCE_SCENE, ["dem.max_time=0.3", "dem.check_interval=0.1"])
     col = column(scene)
     dem = NativeDEM(scene, col)
     dem.load(st0)
@@ -79,7 +80,7 @@ def test_saltation_statistics(settled):
 
 
 def test_bit_identical_repeat_and_restart(tmp_path):
-    scene = load("quick", ["bed.grains=120", "bed.depth=0.004", "dem.settle_time=0.03"]
+    scene = load(REFERENCE_SCENE, ["bed.grains=120", "bed.depth=0.004", "dem.settle_time=0.03"]
                  + SHORT)
     col = column(scene)
     wind = log_law_wind(scene, col, -2 * scene.sand.diameter)

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from reference import REFERENCE_SCENE
 from harness.errors import SolverError
 from harness.grains.base import GrainState
 from harness.grains.native import NativeDEM
@@ -36,7 +37,7 @@ def fine(cp, steps_per_contact=2000.0, **changes):
 
 @pytest.fixture(scope="module")
 def quick():
-    return load("quick")
+    return load(REFERENCE_SCENE)
 
 
 def run_contact(e, touching, max_steps=200000):
@@ -129,7 +130,7 @@ def test_oblique_impact_stick_slip(quick):
 
 
 def test_terminal_velocity_in_still_air():
-    scene = load("quick", ["domain.height=6.0"])
+    scene = load(REFERENCE_SCENE, ["domain.height=6.0"])
     cp = dataclasses.replace(contact_parameters(scene), time_step_s=1.0e-4)
     col = column(scene)
     wind = log_law_wind(scene, col)
@@ -178,7 +179,7 @@ def test_undamped_collisions_conserve_energy(quick):
 
 
 def test_blow_up_raises_solver_error():
-    scene = load("quick", ["dem.allow_unstable=true", "dem.time_step=2e-4",
+    scene = load(REFERENCE_SCENE, ["dem.allow_unstable=true", "dem.time_step=2e-4",
                            "dem.settle_time=0.05"])
     dem = NativeDEM(scene, column(scene))
     with pytest.raises(SolverError) as err:

@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 
+from reference import REFERENCE_SCENE
 from harness.grains.convergence import IntervalSummary, flux_change, judge, profile_change
 from harness.grains.stats import Accumulator, Geometry, bed_surface_m
 from harness.scene import load
@@ -14,7 +15,7 @@ D = 3.0e-4
 
 @pytest.fixture(scope="module")
 def geom():
-    s = load("quick")
+    s = load(REFERENCE_SCENE)
     return Geometry(width_m=s.bed.width, thickness_m=D, bed_depth_m=s.bed.depth,
                     top_m=s.domain.height, bin_height_m=D, grain_density_kg_m3=2650.0,
                     air_density_kg_m3=1.2, column=column(s))

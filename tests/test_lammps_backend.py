@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from reference import REFERENCE_SCENE
 from harness.errors import SolverError
 from harness.grains.base import GrainState
 from harness.scene import load
@@ -16,7 +17,7 @@ FIELDS = ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s")
 
 @pytest.fixture(scope="module")
 def scene():
-    return load("quick")
+    return load(REFERENCE_SCENE)
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +89,7 @@ def test_head_on_restitution_converges_to_the_scene_s(scene, col):
     """With a fine step, a head-on impact rebounds with the scene's restitution (the
     analytic spring-dashpot value; 10 steps per contact give a few per cent more)."""
     from harness.grains.lammps import LammpsDEM
-    fine = load("quick", ["dem.steps_per_contact=400"])
+    fine = load(REFERENCE_SCENE, ["dem.steps_per_contact=400"])
     d = fine.sand.diameter
     st0 = _state(fine, [1e-3, 1e-3 + 1.02 * d], [5e-3, 5e-3], [0.5, -0.5], [0, 0], [0, 0])
     out = LammpsDEM(fine, col, mode="library").advance(st0, None, 1600)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from reference import REFERENCE_SCENE
 from harness.wind.loglaw import log_law_wind
 from harness.scene import load
 from harness.wind.grid import column
@@ -17,7 +18,7 @@ SHORT = ["dem.settle_time=0.02", "dem.check_interval=0.005", "dem.max_time=0.011
 @pytest.mark.parametrize("mode", ["library", "standalone"])
 def test_stage_runs_and_state_carries_over(tmp_path, mode):
     from harness.grains.lammps import LammpsDEM
-    scene = load("quick", SHORT)
+    scene = load(REFERENCE_SCENE, SHORT)
     col = column(scene)
     dem = LammpsDEM(scene, col, mode=mode)
     settled = dem.prepare(workdir=tmp_path)
@@ -42,7 +43,7 @@ def test_stage_runs_and_state_carries_over(tmp_path, mode):
 def test_library_and_standalone_pour_the_same_bed(tmp_path):
     """Settling has no wind and runs as one LAMMPS run per half in both modes."""
     from harness.grains.lammps import LammpsDEM
-    scene = load("quick", SHORT)
+    scene = load(REFERENCE_SCENE, SHORT)
     col = column(scene)
     a = LammpsDEM(scene, col, mode="library").prepare(workdir=tmp_path / "a")
     b = LammpsDEM(scene, col, mode="standalone").prepare(workdir=tmp_path / "b")

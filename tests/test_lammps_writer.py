@@ -6,6 +6,7 @@ import re
 import numpy as np
 import pytest
 
+from reference import REFERENCE_SCENE
 from harness.errors import SceneError
 from harness.grains.lammps import writer
 from harness.grains.lammps.wind_table import table
@@ -34,7 +35,7 @@ def test_writer_matches_stored_reference():
 
 
 def test_writer_uses_the_derived_contact_coefficients():
-    scene = load("quick")
+    scene = load(REFERENCE_SCENE)
     cp = contact_parameters(scene)
     text = writer.input_text(scene, column(scene), None, RUN)
     pair = next(c for c in writer.commands(text) if c.startswith("pair_style"))
@@ -52,7 +53,7 @@ def test_writer_uses_the_derived_contact_coefficients():
 
 
 def test_library_text_stops_before_the_run_section():
-    scene = load("quick")
+    scene = load(REFERENCE_SCENE)
     text = writer.input_text(scene, column(scene), None, writer.RunSpec(standalone=False))
     assert "run " not in text and "write_restart" not in text
     assert "read_data ${statedir}/state.data" in text
@@ -86,7 +87,7 @@ def test_wind_table_is_np_interp_exactly(scene_name):
 
 
 def test_wind_table_refuses_a_column_it_cannot_index():
-    scene = load("quick")
+    scene = load(REFERENCE_SCENE)
     col = column(scene)
     faces = col.faces_m.copy()
     faces[col.bed_cells + 3] += 0.3 * (faces[col.bed_cells + 4] - faces[col.bed_cells + 3])

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from reference import REFERENCE_SCENE
 from harness import launch
 from harness.errors import SolverError
 from harness.scene import load
@@ -21,7 +22,7 @@ pytestmark = pytest.mark.openfoam
 
 @pytest.fixture(scope="module")
 def wind_only_scene():
-    return load("quick", ["bed.grains=0"])
+    return load(REFERENCE_SCENE, ["bed.grains=0"])
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +61,7 @@ def test_wind_only_recovers_u_star_and_balances_momentum(wind_only, wind_only_sc
 
 
 def test_mesh_faces_are_the_column_faces(tmp_path):
-    scene = load("quick")                  # bed block + graded air block
+    scene = load(REFERENCE_SCENE)                  # bed block + graded air block
     col = column(scene)
     foam_case.write_case(foam_case.case_files(scene, col, None), tmp_path)
     launch.run(["blockMesh"], cwd=tmp_path, env=launch.openfoam_environment(), solver="t")
@@ -93,7 +94,7 @@ def test_serial_and_two_processes_agree(wind_only, wind_only_scene, tmp_path):
 
 def test_dense_bed_drag_converges_balances_and_agrees_with_native(tmp_path):
     # buoyancy off (Sc huge): the two backends freeze it differently within one solve
-    scene = load("quick", ["fluid.schmidt=1e12"])
+    scene = load(REFERENCE_SCENE, ["fluid.schmidt=1e12"])
     solver = OpenFOAMWind(scene)
     first = solver.solve(None, workdir=tmp_path / "w0")
     src = dense_bed_sources(solver.column, nu_t=first.nu_t_m2_per_s)
@@ -116,7 +117,7 @@ def test_dense_bed_drag_converges_balances_and_agrees_with_native(tmp_path):
 
 
 def test_stratified_sources_without_previous_profile_use_a_predictor(tmp_path):
-    scene = load("quick")
+    scene = load(REFERENCE_SCENE)
     solver = OpenFOAMWind(scene)
     src = dense_bed_sources(solver.column)
     prof = solver.solve(src, workdir=tmp_path / "w")

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from reference import REFERENCE_SCENE
 from harness.errors import SolverError
 from harness.scene import load
 from harness.wind import foam_case
@@ -24,7 +25,7 @@ NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
 
 
 def small_scene():
-    return load("quick", ["fluid.cells=12", "bed.depth=0.004", "fluid.bed_cells=4"])
+    return load(REFERENCE_SCENE, ["fluid.cells=12", "bed.depth=0.004", "fluid.bed_cells=4"])
 
 
 def small_sources(col):
@@ -104,7 +105,7 @@ def _blockmesh_faces(text: str) -> np.ndarray:
 
 @pytest.mark.parametrize("overrides", [[], ["bed.grains=0"], ["fluid.cells=80"]])
 def test_block_mesh_grading_reproduces_the_column_faces(overrides):
-    scene = load("quick", overrides)
+    scene = load(REFERENCE_SCENE, overrides)
     col = column(scene)
     text = foam_case.case_files(scene, col, None)["system/blockMeshDict"]
     faces = _blockmesh_faces(text)
@@ -143,7 +144,7 @@ def test_row_sources_carry_the_physics():
 
 
 def test_kepsilon_coefficients_come_from_the_scene():
-    scene = load("quick", ["fluid.c_mu=0.1", "fluid.c2=1.9", "fluid.sigma_epsilon=1.2"])
+    scene = load(REFERENCE_SCENE, ["fluid.c_mu=0.1", "fluid.c2=1.9", "fluid.sigma_epsilon=1.2"])
     text = foam_case.case_files(scene, column(scene), None)["constant/turbulenceProperties"]
     assert re.search(r"Cmu\s+0\.1;", text) and re.search(r"C2\s+1\.9;", text)
     assert re.search(r"sigmaEps\s+1\.2;", text) and re.search(r"C3\s+0;", text)

@@ -124,9 +124,16 @@ def test_derived_contact_parameters_reproduce_restitution_and_step():
     cp = contact_parameters(s)
     assert math.isclose(pc.restitution(cp.kn_n_per_m, cp.m_eff_kg, cp.gamma_n_per_s),
                         s.contact.restitution, rel_tol=1e-12)
-    assert math.isclose(cp.steps_per_contact, s.dem.steps_per_contact, rel_tol=1e-12)
+    # the step resolves the contact of the smallest pair (d (1 - p)) by steps_per_contact
+    d_min = s.sand.diameter * (1 - s.sand.polydispersity)
+    m_min = 0.5 * pc.inertial_mass_kg(d_min, s.sand.density, s.air.density)
+    tc_min = pc.contact_time_s(cp.kn_n_per_m, m_min, cp.gamma_n_per_s)
+    assert math.isclose(tc_min / cp.time_step_s, s.dem.steps_per_contact, rel_tol=1e-12)
     # backends.md's working set: kn = 148 N/m, e = 0.7 -> gamma_n ~ 2.0e4 1/s
-    assert abs(cp.gamma_n_per_s - 2.0e4) / 2.0e4 < 0.01
+    mono = contact_parameters(load("paper", ["contact.restitution=0.7",
+                                             "sand.polydispersity=0"]))
+    assert abs(mono.gamma_n_per_s - 2.0e4) / 2.0e4 < 0.01
+    assert math.isclose(mono.steps_per_contact, 10.0, rel_tol=1e-12)
     # the paper's own step is refused
     with pytest.raises(SceneError):
         load("paper", ["dem.time_step=2e-4"])

@@ -6,6 +6,7 @@ import time
 import numpy as np
 import pytest
 
+from reference import REFERENCE_SCENE
 from harness.errors import SolverError
 from harness.scene import load
 from harness.wind.base import GrainSources
@@ -115,7 +116,7 @@ def test_strong_drag_layer(ref, overrides):
 
 
 def test_frozen_buoyancy_uses_given_nu_t_and_damps_turbulence():
-    scene = load("quick", ["bed.depth=0.02"])
+    scene = load(REFERENCE_SCENE, ["bed.depth=0.02"])
     src, _ = _drag_layer(scene, beta_weak=5.0)
     clear_src, _ = _drag_layer(scene, beta_weak=5.0, c_scale=0.0)
     w = NativeWind(scene)
@@ -132,7 +133,7 @@ def test_frozen_buoyancy_uses_given_nu_t_and_damps_turbulence():
                        * base.nu_t_m2_per_s[neg] / scene.fluid.schmidt)
                       * p.k_m2_per_s2[neg] / base.k_m2_per_s2[neg])
     assert np.all(dcdy < 0)
-    live = NativeWind(load("quick", ["bed.depth=0.02", 'fluid.buoyancy="live"'])).solve(src)
+    live = NativeWind(load(REFERENCE_SCENE, ["bed.depth=0.02", 'fluid.buoyancy="live"'])).solve(src)
     assert not np.allclose(live.U_m_per_s, p.U_m_per_s, rtol=1e-9)
     near = (p.column.centers_m > 0) & (p.column.centers_m < 0.004)
     assert np.all(p.k_m2_per_s2[near] < base.k_m2_per_s2[near])
@@ -140,7 +141,7 @@ def test_frozen_buoyancy_uses_given_nu_t_and_damps_turbulence():
 
 # ---------------------------------------------------------------- stability, failure
 def _demo_scene(max_it=300):
-    return load("quick", ["bed.grains=0", "fluid.cells=20", f"fluid.max_iterations={max_it}"])
+    return load(REFERENCE_SCENE, ["bed.grains=0", "fluid.cells=20", f"fluid.max_iterations={max_it}"])
 
 
 def test_explicit_drag_diverges_beyond_its_limit_semi_implicit_does_not():
@@ -164,18 +165,18 @@ def test_explicit_drag_diverges_beyond_its_limit_semi_implicit_does_not():
 
 
 def test_failed_solve_raises_with_iteration_and_residual():
-    scene = load("quick", ["fluid.max_iterations=2"])
+    scene = load(REFERENCE_SCENE, ["fluid.max_iterations=2"])
     src, _ = _drag_layer(scene)
     with pytest.raises(SolverError, match=r"iteration 2, residual [0-9.e+-]+") as e:
         NativeWind(scene).solve(src)
     assert e.value.exit_code == 3
     with pytest.raises(SolverError):
         bad = GrainSources(src.beta_per_s, src.u_p_m_per_s, np.full_like(src.concentration, 1.0))
-        NativeWind(load("quick")).solve(bad)
+        NativeWind(load(REFERENCE_SCENE)).solve(bad)
 
 
 def test_speed_100_cells_with_sources():
-    scene = load("quick", ["bed.depth=0.02", "fluid.cells=80"])
+    scene = load(REFERENCE_SCENE, ["bed.depth=0.02", "fluid.cells=80"])
     src, _ = _drag_layer(scene)
     NativeWind(scene).solve(src)   # warm-up (imports, caches)
     w = NativeWind(scene)

@@ -8,10 +8,13 @@ change, else back to 2. The DEM continues from its last state.
 
 Only the WindSolver and GrainSolver interfaces are used here.
 
-Convergence (documented in the README): after iteration i (i >= 2) the run is converged when
-  max_y |U_i(y) - U_{i-1}(y)| / U_i(top) < coupling.wind_tolerance   and
-  |q_i - q_{i-1}| / max(q_i, q_{i-1}) < coupling.grain_tolerance      and
-  the DEM stage itself converged (its grain velocity profile stopped changing).
+Convergence (documented in the README): stages are short (dem.max_time), so one stage's
+flux is noisy; after iteration i >= 2K (K = coupling.window) the run is converged when the
+mean of the last K iterations differs from the mean of the K before by
+  max_y |dU(y)| / U(top) < coupling.wind_tolerance   and
+  |dq| / q < coupling.grain_tolerance.
+The result is the average over the last K stages, with the wind re-solved once from the
+mean applied sources of that window.
 """
 from __future__ import annotations
 
@@ -25,6 +28,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ..grains.base import GrainSolver, GrainStageResult
+from .averaging import average_sources, average_statistics
 from ..scene.model import Scene
 from ..wind.base import GrainSources, WindProfile, WindSolver
 from ..wind.loglaw import log_law_wind
@@ -105,8 +109,10 @@ class Coupler:
         self.on_wind(0, wind, None)
         applied = GrainSources.none(wind.column.n)
         stage = stage_wind = None
-        prev_flux = None
-        converged, reason = False, f"not converged in {sc.coupling.max_iterations} iterations"
+        K = sc.coupling.window
+        stages, applied_hist, winds = [], [], []
+        converged = False
+        reason = f"not converged in {sc.coupling.max_iterations} iterations"
         for it in range(1, sc.coupling.max_iterations + 1):
             t0 = time.monotonic()
             self._say(f"coupling iteration {it}/{sc.coupling.max_iterations}: DEM with "
@@ -117,35 +123,52 @@ class Coupler:
             applied = relax_sources(applied, stage.sources, sc.coupling.relaxation,
                                     wind.nu_t_m2_per_s, wind.k_m2_per_s2)
             _save_sources(self.stage_dir(it, "wind"), applied, stage.sources)
-            self._say(f"coupling iteration {it}: wind with the grains' sources")
             new_wind = self.wind.solve(applied, initial=wind, workdir=self.stage_dir(it, "wind"))
-            du = _wind_change(wind, new_wind)
-            q = stage.stats.flux_kg_per_m_s
-            dq = abs(q - prev_flux) / max(abs(q), abs(prev_flux), 1e-30) if prev_flux is not None \
-                else math.nan
+            if not np.isfinite(new_wind.U_m_per_s).all():
+                raise SolverError("wind became non-finite", solver="coupler",
+                                  where=f"iteration {it}")
+            stages.append(stage)
+            applied_hist.append(applied)
+            winds.append(new_wind.U_m_per_s)
+            du, dq = _window_change(winds, [s.stats.flux_kg_per_m_s for s in stages], K)
             row = self._row(it, new_wind, stage, applied, time.monotonic() - t0, du, dq)
             self.history.append(row)
             self.on_iteration(self.history)
             self.on_wind(it, new_wind, applied)
             if self.progress is not None:
-                self.progress.say(f"    iteration {it}: flux {q:.4g} kg/(m s), u* "
-                                  f"{new_wind.u_star_recovered_m_per_s:.4g} m/s, "
-                                  f"max dU/U_top {du:.3g}, dq/q {dq:.3g}")
-            wind, prev_flux = new_wind, q
-            if not np.isfinite(new_wind.U_m_per_s).all():
-                raise SolverError("wind became non-finite", solver="coupler",
-                                  where=f"iteration {it}")
-            if it >= 2 and du < sc.coupling.wind_tolerance and dq < sc.coupling.grain_tolerance:
-                if stage.converged:
-                    converged = True
-                    reason = (f"wind change {du:.3g} < {sc.coupling.wind_tolerance} and flux "
-                              f"change {dq:.3g} < {sc.coupling.grain_tolerance} at iteration {it}")
-                    break
-            if it >= 3 and _oscillating(self.history):
-                reason = ("the alternating iteration oscillates (flux changes sign of "
-                          "direction three times with no decay); lower coupling.relaxation")
-        return CouplingResult(converged, reason, len(self.history) - 1, clear, wind, stage,
-                              applied, self.history, stage_wind)
+                self.progress.say(f"    iteration {it}: flux {stage.stats.flux_kg_per_m_s:.4g} "
+                                  f"kg/(m s), u* {new_wind.u_star_recovered_m_per_s:.4g} m/s; "
+                                  f"window means: dU/U_top {du:.3g}, dq/q {dq:.3g}")
+            wind = new_wind
+            if du < sc.coupling.wind_tolerance and dq < sc.coupling.grain_tolerance:
+                converged = True
+                reason = (f"window means of the last {K} iterations against the {K} before: "
+                          f"wind change {du:.3g} < {sc.coupling.wind_tolerance}, flux change "
+                          f"{dq:.3g} < {sc.coupling.grain_tolerance} (iteration {it})")
+                break
+            if it >= 2 * K and _collapsed(stages, K):
+                reason = (f"transport died out: the mean flux of the last {K} iterations is "
+                          "below 1% of its peak; the wind over the resting bed cannot "
+                          "re-entrain grains, so the iteration stays in the no-transport "
+                          "state (a wider bed, more grains in flight, helps)")
+                break
+        # the result: statistics averaged over the last window, wind re-solved with the
+        # mean applied sources of that window
+        n = min(K, len(stages))
+        stats = average_statistics([s.stats for s in stages[-n:]], sc.bed.depth,
+                                   sc.sand.diameter)
+        mean_sources = average_sources(applied_hist[-n:])
+        final_wind = self.wind.solve(mean_sources, initial=wind,
+                                     workdir=self.stage_dir(len(stages), "wind_mean"))
+        snapshots = [snap for s in stages[-n:] for snap in s.snapshots]
+        final_stage = GrainStageResult(
+            stats=stats, sources=stage.sources, converged=all(s.converged for s in stages[-n:]),
+            reason=f"averaged over the last {n} stages; last: {stage.reason}",
+            simulated_time_s=float(sum(s.simulated_time_s for s in stages[-n:])),
+            intervals=[r for s in stages[-n:] for r in s.intervals], snapshots=snapshots,
+            wall_time_s=float(sum(s.wall_time_s for s in stages[-n:])))
+        return CouplingResult(converged, reason, len(self.history) - 1, clear, final_wind,
+                              final_stage, mean_sources, self.history, stage_wind)
 
     def _column(self):
         from ..wind.grid import column
@@ -173,15 +196,21 @@ class Coupler:
         }
 
 
-def _wind_change(a: WindProfile, b: WindProfile) -> float:
-    top = max(abs(float(b.U_m_per_s[-1])), 1e-12)
-    return float(np.max(np.abs(b.U_m_per_s - a.U_m_per_s)) / top)
+def _window_change(winds: list, fluxes: list, K: int) -> tuple[float, float]:
+    """Change between the mean of the last K iterations and of the K before them: max
+    |dU| / U_top of the wind and the relative change of the flux (NaN before 2K)."""
+    if len(winds) < 2 * K:
+        return math.nan, math.nan
+    a = np.mean(winds[-K:], axis=0)
+    b = np.mean(winds[-2 * K:-K], axis=0)
+    du = float(np.max(np.abs(a - b)) / max(abs(float(a[-1])), 1e-12))
+    qa, qb = float(np.mean(fluxes[-K:])), float(np.mean(fluxes[-2 * K:-K]))
+    dq = abs(qa - qb) / max(abs(qa), abs(qb), 1e-30)
+    return du, dq
 
 
-def _oscillating(history: list) -> bool:
-    q = [r["flux_kg_per_m_s"] for r in history[1:]]
-    if len(q) < 4:
-        return False
-    d = np.diff(q[-4:])
-    flips = np.sum(np.sign(d[1:]) != np.sign(d[:-1]))
-    return flips >= 2 and abs(d[-1]) >= 0.8 * abs(d[0])
+def _collapsed(stages: list, K: int) -> bool:
+    """Transport has died: the last window's mean flux is below 1% of the largest
+    stage flux seen (what is left is the creep of a bed at rest, jiggling about zero)."""
+    q = np.array([s.stats.flux_kg_per_m_s for s in stages])
+    return bool(abs(np.mean(q[-K:])) < 0.01 * np.max(np.abs(q)))

@@ -59,7 +59,6 @@ def render(run_dir, png=None, time_s: float | None = None,
     scene = tomllib.loads((run_dir / "scene.toml").read_text())
     d = scene["sand"]["diameter"]
     sphere = pv.Sphere(radius=1.0, theta_resolution=12, phi_resolution=12)
-    grains.point_data.set_active_scalars("radius")
     glyphs = grains.glyph(geom=sphere, scale="radius", orient=False)
     plotter = pv.Plotter(off_screen=True, shape=(1, 2), window_size=list(size),
                          border=False)

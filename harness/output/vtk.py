@@ -3,6 +3,7 @@
 vtk/wind_iter_NN.vtu   the fluid column as quad cells (x over the bed width, y the cell
                        faces from the initial bed surface), cell data U, k, epsilon, nu_t,
                        reynolds_stress, C, beta, u_p_drag, drag_source; one per iteration;
+vtk/wind_result.vtu    the run's result: the wind of the window-mean sources (last entry);
 vtk/wind.pvd           the wind files as a series over coupling iterations;
 vtk/grains_NNNN.vtu    grain snapshots of the final DEM stage as vertex cells with point
                        data radius, velocity, spin, speed, contact_count, drag_force;
@@ -125,8 +126,9 @@ class VtkWriter:
         self.dir.mkdir(exist_ok=True)
         self.wind_entries: list[tuple[float, str]] = []
 
-    def wind(self, iteration: int, wind, sources) -> None:
-        name = f"wind_iter_{iteration:02d}.vtu"
+    def wind(self, iteration: int, wind, sources, name: str | None = None) -> None:
+        """One wind file; the series index is the coupling iteration."""
+        name = name or f"wind_iter_{iteration:02d}.vtu"
         _write(self.dir / name, wind_mesh(self.scene, wind, sources))
         self.wind_entries = [e for e in self.wind_entries if e[1] != name] + [(iteration, name)]
         write_pvd(self.dir / "wind.pvd", self.wind_entries)

@@ -38,9 +38,11 @@ class Air:
 class Sand:
     diameter: float = spec(3.0e-4, "m", "mean grain diameter d")
     density: float = spec(2650.0, "kg/m^3", "grain density sigma", source="quartz (paper silent)")
-    polydispersity: float = spec(0.0, "1", "relative half-width of a uniform diameter "
+    polydispersity: float = spec(0.2, "1", "relative half-width of a uniform diameter "
                                  "distribution: d_i in d*(1 +- p); 0 = uniform grains",
-                                 rule="unit_interval", source="paper (uniform grains)")
+                                 rule="unit_interval",
+                                 source="departure: uniform discs crystallise and the bed "
+                                        "slides as a plug (README)")
 
 
 @dataclass(frozen=True)
@@ -67,9 +69,9 @@ class Bed:
     depth: float = spec(0.04, "m", "depth of the initial bed below its surface (y = 0)")
     width: float | None = spec(None, "m", "periodic width of the DEM slab; default derived "
                                "from grains, depth and packing_fraction", source="derived")
-    packing_fraction: float = spec(0.82, "1", "2-D area fraction of the poured bed used to "
+    packing_fraction: float = spec(0.80, "1", "2-D area fraction of the poured bed used to "
                                    "derive width from grains (or grains from width)",
-                                   rule="fraction", source="random close packing of discs")
+                                   rule="fraction", source="measured: settled pour of +-20% discs")
     seed: int = spec(1, "1", "random seed of the pour", rule="int_nonneg", source="arbitrary")
 
 
@@ -85,9 +87,10 @@ class Contact:
                                         "this fraction of d", rule="fraction", source="option")
     impact_speed: float = spec(3.0, "m/s", "impact speed used for target_overlap and for "
                                "the reported impact overlap", source="typical saltation impact")
-    restitution: float = spec(0.7, "1", "normal coefficient of restitution e of a "
+    restitution: float = spec(0.9, "1", "normal coefficient of restitution e of a "
                               "grain-grain impact (sets gamma_n)", rule="fraction",
-                              source="quartz grains (paper silent)")
+                              source="paper silent; quartz grains ~0.9; with 0.7 saltation "
+                                     "died out on quick (README)")
     friction: float = spec(0.5, "1", "Coulomb friction coefficient mu (grain-grain and "
                            "grain-floor)", rule="nonneg", source="quartz (paper silent)")
     stiffness_ratio: float = spec(2.0 / 7.0, "1", "k_t / k_n (LAMMPS default for kt NULL)",
@@ -110,15 +113,17 @@ class Dem:
                                 "(for stability studies only)", rule="bool", source="safety")
     settle_time: float = spec(0.3, "s", "simulated time to let the poured bed settle "
                               "before the wind acts", source="measured: bed at rest by then")
-    check_interval: float = spec(0.25, "s", "simulated time of one averaging interval of "
-                                 "the DEM convergence check (paper: 'every fixed interval')")
+    check_interval: float = spec(0.05, "s", "simulated time of one averaging interval of "
+                                 "the DEM convergence check (paper: 'every fixed interval')",
+                                 source="chosen (short stages, see README)")
     tolerance: float = spec(0.05, "1", "DEM stage converged when the interval-averaged "
                             "grain velocity profile and flux change by less than this "
                             "(relative) between intervals", rule="fraction", source="chosen")
     min_intervals: int = spec(2, "1", "minimum averaging intervals per DEM stage",
                               rule="int_positive", source="chosen")
-    max_time: float = spec(3.0, "s", "cap on simulated time of one DEM stage",
-                           source="chosen (cost)")
+    max_time: float = spec(0.1, "s", "cap on simulated time of one DEM stage",
+                           source="departure: the paper runs each stage to convergence; long "
+                                  "frozen-wind stages let saltation die (README)")
     bin_height: float = spec(1.0, "d", "height of the statistics bins, in grain diameters",
                              source="chosen")
     sample_every: int = spec(20, "1", "steps between statistics samples", rule="int_positive",
@@ -163,12 +168,16 @@ class Fluid:
 class Coupling:
     relaxation: float = spec(0.5, "1", "under-relaxation of the drag sources between "
                              "coupling iterations (1 = none)", source="chosen")
-    wind_tolerance: float = spec(0.01, "1", "converged when max |dU| / U_top between "
-                                 "iterations is below this", rule="fraction", source="chosen")
-    grain_tolerance: float = spec(0.10, "1", "... and the flux changes by less than this "
-                                  "(relative)", rule="fraction", source="chosen")
-    max_iterations: int = spec(8, "1", "cap on coupling iterations", rule="int_positive",
+    wind_tolerance: float = spec(0.05, "1", "converged when max |dU| / U_top between the "
+                                 "window means of the wind is below this", rule="fraction",
+                                 source="chosen")
+    grain_tolerance: float = spec(0.15, "1", "... and the window-mean flux changes by less "
+                                  "than this (relative)", rule="fraction", source="chosen")
+    max_iterations: int = spec(60, "1", "cap on coupling iterations", rule="int_positive",
                                source="chosen (cost)")
+    window: int = spec(8, "1", "iterations averaged for the result and compared with the "
+                       "previous as many to judge convergence", rule="int_positive",
+                       source="chosen (noise of short stages)")
 
 
 @dataclass(frozen=True)

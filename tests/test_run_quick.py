@@ -1,0 +1,150 @@
+"""The main job end to end: `sandflow run quick` on the native backends, once per session.
+
+Checks the run directory (summary, tables, units, figures, VTK, resolved scene), the
+eq. 10 identity, and the structure of the profiles that the paper reports.
+"""
+from __future__ import annotations
+
+import json
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from harness.cli import main
+from harness.output.rundir import read_table
+from harness.scene import load
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("quick") / "run"
+    rc = main(["run", "quick", "--out", str(out), "--quiet"])
+    assert rc == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def summary(run):
+    return json.loads((run / "summary.json").read_text())
+
+
+def test_summary_has_the_promised_fields(summary):
+    for key in ("converged", "reason", "coupling_iterations", "flux_kg_per_m_s",
+                "u_star_m_per_s", "kawamura_flux_kg_per_m_s", "threshold_u_star_m_per_s",
+                "wall_time_s", "backends", "versions"):
+        assert key in summary, key
+    assert isinstance(summary["converged"], bool)
+    assert summary["backends"] == {"fluid": "native", "dem": "native"}
+    for name in ("sandflow", "python", "numpy", "numba"):
+        assert name in summary["versions"]
+    assert summary["coupling_iterations"] >= 1
+    assert summary["flux_kg_per_m_s"] > 0
+    assert summary["wind"]["momentum_residual"] < 1e-6
+
+
+def test_tables_have_columns_and_units(run, summary):
+    units = json.loads((run / "columns.json").read_text())
+    wind = read_table(run / "wind_profile.csv")
+    grains = read_table(run / "grain_profile.csv")
+    hist = read_table(run / "history.csv")
+    for col in ("y_m", "y_over_d", "U", "k", "epsilon", "nu_t", "reynolds_stress", "C",
+                "beta", "u_p_drag", "drag_source", "viscous_stress", "total_stress"):
+        assert col in wind and col in units["wind_profile.csv"], col
+    for col in ("y_m", "y_over_d", "C", "u_p", "f_B", "collision_rate"):
+        assert col in grains and col in units["grain_profile.csv"], col
+    assert len(hist["iteration"]) == summary["coupling_iterations"] + 1
+    for table, cols in units.items():
+        assert set(read_table(run / table)) == set(cols), table
+    assert np.all(np.isfinite(wind["U"])) and np.all(wind["k"] > 0)
+    # f_B integrates to one over height
+    dy = np.diff(grains["y_m"])[0]
+    assert abs(np.sum(grains["f_B"]) * dy - 1.0) < 1e-9
+
+
+def test_counted_concentration_obeys_eq10_for_uniform_grains():
+    """Eq. 10, C = q f_B / int f_B u_p dy, is an identity of the counted statistics for
+    uniform grains (for a polydisperse bed the counted flux weights velocities by grain
+    volume, so the two differ; the run reports the difference in summary.json)."""
+    from reference import REFERENCE_SCENE
+    from harness.grains.native import NativeDEM
+    from harness.output.tables import eq10_concentration
+    from harness.wind.grid import column
+    from harness.wind.loglaw import log_law_wind
+    scene = load(REFERENCE_SCENE, ["dem.max_time=0.04", "dem.check_interval=0.02"])
+    col = column(scene)
+    dem = NativeDEM(scene, col)
+    dem.prepare()
+    st = dem.run_stage(log_law_wind(scene, col, dem.settled_surface_m())).stats
+    c10 = eq10_concentration(st, scene.sand.density)
+    m = st.C > 1e-6
+    assert m.sum() > 10
+    assert np.max(np.abs(c10[m] - st.C[m]) / st.C[m]) < 1e-9
+
+
+def test_summary_reports_the_eq10_difference(summary):
+    assert summary["grains"]["eq10_max_relative_difference"] is not None
+
+
+def test_resolved_scene_reproduces_the_inputs(run):
+    assert load(run / "scene.toml") == load("quick")
+
+
+def test_figures_exist_with_their_data(run):
+    for name in ("fig1_wind", "fig2_snapshot", "fig3_grain_velocity", "fig4_existence",
+                 "fig5_collisions", "convergence"):
+        png = run / "figures" / f"{name}.png"
+        assert png.exists() and png.stat().st_size > 10_000, name
+    for name in ("fig1_wind", "fig2_snapshot", "fig3_grain_velocity", "fig4_existence",
+                 "fig5_collisions"):
+        assert (run / "figures" / f"{name}.csv").exists(), name
+
+
+def test_vtk_files_match_the_profiles(run, summary):
+    meshio = pytest.importorskip("meshio")
+    vtk = run / "vtk"
+    wind = read_table(run / "wind_profile.csv")
+    entries = [e for e in ET.parse(vtk / "wind.pvd").getroot().iter("DataSet")]
+    # iterations 0..N, then the result (the wind of the window-mean sources)
+    assert len(entries) == summary["coupling_iterations"] + 2
+    assert entries[-1].get("file") == "wind_result.vtu"
+    last = meshio.read(vtk / entries[-1].get("file"))
+    for field, col in (("U", "U"), ("k", "k"), ("nu_t", "nu_t"), ("C", "C"), ("beta", "beta")):
+        np.testing.assert_allclose(last.cell_data[field][0], wind[col], rtol=1e-12, atol=0)
+    ycells = last.points[last.cells_dict["quad"]][:, :, 1].mean(axis=1)
+    np.testing.assert_allclose(ycells, wind["y_m"], rtol=0, atol=1e-12)
+    grains = [e for e in ET.parse(vtk / "grains.pvd").getroot().iter("DataSet")]
+    times = [float(e.get("timestep")) for e in grains]
+    assert len(grains) >= 2 and times == sorted(times)
+    snap = meshio.read(vtk / grains[-1].get("file"))
+    fig2 = read_table(run / "figures" / "fig2_snapshot.csv")
+    np.testing.assert_allclose(snap.points[:, 1], fig2["y_m"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(snap.point_data["speed"], fig2["speed"], rtol=1e-12)
+    np.testing.assert_allclose(snap.point_data["radius"], 0.5 * fig2["diameter_m"], rtol=1e-12)
+    assert snap.point_data["velocity"].shape == (len(fig2["y_m"]), 3)
+    cc = snap.point_data["contact_count"]
+    deep = fig2["y_m"] < -0.5 * load("quick").bed.depth
+    assert np.mean(cc[deep]) > 2.0          # packed bed: grains touch their neighbours
+    total = sum(p.stat().st_size for p in vtk.iterdir())
+    assert total < 50e6
+
+
+def test_view_renders_a_png(run, tmp_path):
+    pytest.importorskip("pyvista")
+    png = tmp_path / "view.png"
+    assert main(["view", str(run), "--png", str(png), "--size", "800x600"]) == 0
+    import matplotlib.image as mpimg
+    img = mpimg.imread(png)
+    assert img.shape[:2] == (600, 800)
+    rgb = img[..., :3]
+    assert rgb.std() > 0.05                       # not blank
+    non_white = np.mean(np.any(rgb < 0.9, axis=-1))
+    assert 0.01 < non_white < 0.9
+
+
+def test_view_errors(tmp_path, capsys):
+    assert main(["view", str(tmp_path)]) == 2
+    assert "not a sandflow run directory" in capsys.readouterr().err
