@@ -148,3 +148,60 @@ def test_view_renders_a_png(run, tmp_path):
 def test_view_errors(tmp_path, capsys):
     assert main(["view", str(tmp_path)]) == 2
     assert "not a sandflow run directory" in capsys.readouterr().err
+
+
+# --- the structure the paper reports, checked on the quick run's profiles -------------
+
+def test_reynolds_stress_is_linear_above_the_transport_layer(run, summary):
+    from harness.wind.profile_tools import transport_top_m
+    w = read_table(run / "wind_profile.csv")
+    scene = load("quick")
+    h = scene.domain.height
+    top = transport_top_m(w["y_m"], w["beta"] * np.abs(w["u_p_drag"] - w["U"]),
+                          w["cell_height_m"])
+    sel = (w["y_m"] >= max(0.1 * h, 2 * top)) & (w["y_m"] <= 0.9 * h)
+    assert sel.sum() >= 5
+    u = summary["u_star_m_per_s"]
+    line = u * u * (1 - w["y_m"][sel] / h)
+    assert np.max(np.abs(w["reynolds_stress"][sel] - line)) < 0.03 * u * u
+    # with the body-force drive, the linear part extrapolates to the driving u*
+    assert abs(u - scene.wind.u_star) < 0.02 * scene.wind.u_star
+
+
+def test_wind_near_the_bed_falls_below_the_initial_log_law(run):
+    w = read_table(run / "wind_profile.csv")
+    near = (w["y_over_d"] > 0) & (w["y_over_d"] < 50)
+    assert near.sum() >= 3
+    assert np.all(w["U"][near] < w["U_log_law"][near])
+
+
+def test_wind_profile_has_an_inflection_point_near_the_bed(run):
+    w = read_table(run / "wind_profile.csv")
+    y, U = w["y_m"], w["U"]
+    curv = np.gradient(np.gradient(U, y), y)
+    yd = w["y_over_d"]
+    # convex (U'' > 0) at the surface, concave (U'' < 0) above: one sign change, below
+    # y/d = 50 (the paper's inflection is near y/d = 50; ours is lower, see docs)
+    band = (yd > -5) & (yd < 100)
+    c, h = curv[band], yd[band]
+    assert c[0] > 0
+    last_convex = np.nonzero(c > 0)[0][-1]
+    inflection = 0.5 * (h[last_convex] + h[last_convex + 1])
+    assert -5 < inflection < 50
+    assert np.all(c[last_convex + 1:] < 0)
+
+
+def test_grains_below_the_initial_surface_creep(run):
+    g = read_table(run / "grain_profile.csv")
+    creep = (g["y_over_d"] > -8) & (g["y_over_d"] < 0)
+    salt = g["y_over_d"] > 10
+    u_creep = np.nanmean(g["u_p"][creep])
+    u_salt = np.nanmax(g["u_p"][salt])
+    assert u_creep > 0
+    assert u_creep < 0.05 * u_salt
+
+
+def test_collision_frequency_peaks_near_the_initial_surface(run):
+    g = read_table(run / "grain_profile.csv")
+    peak = g["y_over_d"][np.argmax(g["collision_rate"])]
+    assert -30 < peak < 30

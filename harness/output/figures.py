@@ -49,7 +49,8 @@ def fig1_wind(rd, scene, result, plt):
     for a, lim, title in ((ax[0], (yd.min(), yd.max()), "whole column"),
                           (ax[1], zoom, "near the bed")):
         a.plot(w.U_m_per_s, yd, "k-", lw=1.8, label="coupled (with grains)")
-        a.plot(clear.U_m_per_s, yd, "b--", lw=1.2, label="clear air (no grains)")
+        if not np.allclose(clear.U_m_per_s, ulog):
+            a.plot(clear.U_m_per_s, yd, "b--", lw=1.2, label="clear air (no grains)")
         a.plot(ulog, yd, "r:", lw=1.2, label="initial log law")
         m = (yd >= lim[0]) & (yd <= lim[1])
         a.set_ylim(*lim)
@@ -61,7 +62,8 @@ def fig1_wind(rd, scene, result, plt):
         a.legend(loc="upper left", fontsize=8)
     a = ax[2]
     a.plot(w.reynolds_stress_m2_per_s2, yd, "k-", lw=1.8, label="coupled")
-    a.plot(clear.reynolds_stress_m2_per_s2, yd, "b--", lw=1.2, label="clear air")
+    a.plot(clear.reynolds_stress_m2_per_s2, yd, "b--", lw=1.2,
+           label="clear air" if not np.allclose(clear.U_m_per_s, ulog) else "initial log law")
     a.plot(lin, yd, "g:", lw=1.2, label=f"linear fit, u* = {w.u_star_recovered_m_per_s:.3f} m/s")
     a.set_ylim(y.min() / d, min(1000.0, yd.max()))
     a.axhline(0, color="0.6", lw=0.8)
@@ -76,7 +78,7 @@ def fig1_wind(rd, scene, result, plt):
 def _zones(scene, y_m):
     """Windows (bottom, top) in m for the zones A-D of the paper's Fig. 2."""
     d, w = scene.sand.diameter, scene.bed.width
-    hwin = 2.0 * w
+    hwin = float(np.clip(2.0 * w, 8.0 * d, 0.5 * scene.bed.depth))
     floor = -scene.bed.depth
     above = np.sort(y_m[y_m > 5 * d])
     c_mid = above[len(above) // 2] if len(above) else 20 * d
@@ -103,24 +105,23 @@ def fig2_snapshot(rd, scene, result, plt):
         "x_m": s.x_m, "y_m": y, "diameter_m": s.diameter_m, "speed": speed},
         {"x_m": "m", "y_m": "m", "diameter_m": "m", "speed": "m/s"})
     zones = _zones(scene, y)
-    fig = plt.figure(figsize=(13, 7))
-    gs = fig.add_gridspec(1, 6, width_ratios=[1.2, 1, 1, 1, 1, 0.08])
+    fig, axes = plt.subplots(1, 5, figsize=(15, 5.5), constrained_layout=True,
+                             gridspec_kw=dict(width_ratios=[1.3, 1, 1, 1, 1]))
     vmax = max(float(np.percentile(speed, 99)), 1e-3)
     norm = plt.Normalize(0, vmax)
     cmap = plt.get_cmap("viridis")
-    a0 = fig.add_subplot(gs[0])
+    a0 = axes[0]
     a0.scatter(s.x_m / d, y / d, s=2, c=speed, cmap=cmap, norm=norm)
     for name, (lo, hi) in zones.items():
-        a0.axhspan(lo / d, hi / d, color="r", alpha=0.15)
+        a0.axhspan(lo / d, hi / d, color="r", alpha=0.12)
         a0.text(scene.bed.width / d * 1.02, 0.5 * (lo + hi) / d, name[0], color="r",
                 va="center", fontsize=9)
     a0.set_xlim(0, scene.bed.width / d)
     a0.set_ylim(-scene.bed.depth / d, max(np.max(y) / d * 1.05, 50))
     a0.set_xlabel("x/d")
     a0.set_ylabel("y/d (from the initial bed surface)")
-    a0.set_title("whole depth\n(vertically compressed)", fontsize=10)
-    for k, (name, (lo, hi)) in enumerate(zones.items()):
-        a = fig.add_subplot(gs[k + 1])
+    a0.set_title("whole depth (vertically compressed)", fontsize=10)
+    for a, (name, (lo, hi)) in zip(axes[1:], zones.items()):
         sel = (y + s.diameter_m / 2 > lo) & (y - s.diameter_m / 2 < hi)
         circles = [Circle((xi / d, yi / d), di / d / 2) for xi, yi, di in
                    zip(s.x_m[sel], y[sel], s.diameter_m[sel])]
@@ -129,14 +130,13 @@ def fig2_snapshot(rd, scene, result, plt):
         a.add_collection(pc)
         a.set_xlim(0, scene.bed.width / d)
         a.set_ylim(lo / d, hi / d)
-        a.set_aspect("equal")
+        a.set_aspect("equal", adjustable="box")
         a.set_xlabel("x/d")
-        a.set_title(f"zone {name}\n(undistorted)", fontsize=10)
-    cax = fig.add_subplot(gs[5])
+        a.set_ylabel("y/d")
+        a.set_title(f"zone {name}, undistorted", fontsize=10)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
-    fig.colorbar(sm, cax=cax, label="grain speed (m/s)")
-    fig.suptitle(f"Grains at t = {s.time_s:.3f} s of the final DEM stage")
-    fig.tight_layout()
+    fig.colorbar(sm, ax=axes, shrink=0.8, label="grain speed (m/s)")
+    fig.suptitle(f"Grains at t = {s.time_s:.3f} s (final DEM stage)")
     _save(fig, rd, "fig2_snapshot")
 
 

@@ -66,7 +66,7 @@ def render(run_dir, png=None, time_s: float | None = None,
     plotter.subplot(0, 0)
     plotter.add_mesh(glyphs, scalars="speed", cmap="viridis", show_scalar_bar=True,
                      scalar_bar_args={"title": "grain speed (m/s)", "color": "black",
-                                      "vertical": True})
+                                      "vertical": True, "fmt": "%.2f"})
     plotter.add_text(f"grains at t = {t:.3f} s", font_size=10, color="black")
     plotter.view_xy()
     plotter.enable_parallel_projection()
