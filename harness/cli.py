@@ -116,8 +116,8 @@ def _check(args) -> int:
 
 def _run(args) -> int:
     from .run import run_scene
-    summary = run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
-                        fluid=args.fluid, dem=args.dem, quiet=args.quiet)
+    run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
+              fluid=args.fluid, dem=args.dem, quiet=args.quiet)
     return 0
 
 

@@ -66,6 +66,14 @@ def rate(engine: Engine, steps: int, repeats: int = 2) -> float:
     return engine.n * steps / best
 
 
+def advance_rate(solver, state, wind, steps: int) -> float:
+    """Grain-steps per wall second of ``solver.advance`` (after a short warm-up)."""
+    solver.advance(state, wind, 10)
+    t = time.perf_counter()
+    solver.advance(state, wind, steps)
+    return state.n * steps / (time.perf_counter() - t)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="paper")
@@ -115,10 +123,23 @@ def main() -> None:
     base = per_step[min(per_step)]
     for n, v in per_step.items():
         scaling[str(n)]["relative_time_per_grain_step"] = v / base
+    # native against LAMMPS (library mode, fix external drag), side by side in this run,
+    # both through their solver's advance() on the same saltating state and wind
+    lammps = {}
+    try:
+        from harness.grains.lammps import LammpsDEM
+        steps_l = int(args.grain_steps / e.n)
+        nat_adv = advance_rate(NativeDEM(scene, col), salt, wind, steps_l)
+        lam_adv = advance_rate(LammpsDEM(scene, col, mode="library"), salt, wind, steps_l)
+        lammps = {"native_advance_grain_steps_per_s": nat_adv,
+                  "lammps_grain_steps_per_s": lam_adv, "ratio": nat_adv / lam_adv,
+                  "ratio_timing": "wall seconds of advance(), same state, same run"}
+    except ImportError as exc:
+        lammps = {"lammps": f"not available: {exc}"}
     out = {"timing": "CPU seconds of this process", "scene": args.scene, "grains": e.n,
            "wind": args.wind, "settled_surface_m": surface, "airborne_grains": airborne, "time_step_s": cp.time_step_s,
            "native_grain_steps_per_s": native, "stage_grain_steps_per_s": stage,
-           "scaling": scaling, "wall_s": time.perf_counter() - t_all}
+           "scaling": scaling, **lammps, "wall_s": time.perf_counter() - t_all}
     print(json.dumps(out))
 
 

@@ -128,6 +128,18 @@ def test_vtk_files_match_the_profiles(run, summary):
     cc = snap.point_data["contact_count"]
     deep = fig2["y_m"] < -0.5 * load("quick").bed.depth
     assert np.mean(cc[deep]) > 2.0          # packed bed: grains touch their neighbours
+    # every file reads back, with the fields it promises and finite values
+    files = sorted(vtk.glob("*.vtu"))
+    assert {p.name for p in files} == {e.get("file") for e in entries + grains}
+    for p in files:
+        m = meshio.read(p)
+        data = m.cell_data if p.name.startswith("wind") else m.point_data
+        want = ("U", "k", "epsilon", "nu_t", "reynolds_stress", "C", "beta", "u_p_drag",
+                "drag_source") if p.name.startswith("wind") else \
+            ("radius", "velocity", "spin", "speed", "contact_count", "drag_force")
+        for name in want:
+            values = data[name][0] if p.name.startswith("wind") else data[name]
+            assert np.all(np.isfinite(values)), (p.name, name)
     total = sum(p.stat().st_size for p in vtk.iterdir())
     assert total < 50e6
 

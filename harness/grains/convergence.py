@@ -61,3 +61,53 @@ def judge(intervals: list[IntervalSummary], tolerance: float, min_intervals: int
     dq = flux_change(intervals[-1], intervals[-2])
     ok = len(intervals) >= max(min_intervals, 2) and dp < tolerance and dq < tolerance
     return ok, dp, dq
+
+
+class StageLog:
+    """The bookkeeping of one DEM stage, shared by the backends: per interval its
+    accumulator, summary and record; the convergence verdict and its reason; the
+    statistics of the stage (the last two intervals)."""
+
+    def __init__(self, tolerance: float, min_intervals: int, max_time_s: float):
+        self.tolerance, self.min_intervals, self.max_time_s = tolerance, min_intervals, max_time_s
+        self.summaries: list[IntervalSummary] = []
+        self.accumulators: list = []
+        self.records: list[dict] = []
+        self.converged = False
+        self.reason = ""
+
+    def add(self, acc, time_s: float, interval_s: float) -> tuple[bool, float, float]:
+        """Close an interval (its Accumulator, the stage clock at its end); returns
+        (converged, profile change, flux change)."""
+        u, n = acc.velocity_profile()
+        self.summaries.append(IntervalSummary(time_s=time_s, flux_kg_per_m_s=acc.flux_kg_per_m_s,
+                                              u_p_m_per_s=u, samples=n, n_samples=acc.samples))
+        self.accumulators.append(acc)
+        ok, dp, dq = judge(self.summaries, self.tolerance, self.min_intervals)
+        self.records.append({"time_s": time_s, "flux_kg_per_m_s": acc.flux_kg_per_m_s,
+                             "profile_change": dp, "flux_change": dq})
+        self.converged = ok
+        k = len(self.records)
+        if ok:
+            self.reason = (f"converged after {k} intervals of {interval_s:.4g} s: profile "
+                           f"change {dp:.3g} and flux change {dq:.3g} < {self.tolerance}")
+        else:
+            self.reason = (f"not converged: reached dem.max_time = {self.max_time_s} s "
+                           f"({k} intervals); last profile change {dp:.3g}, flux change "
+                           f"{dq:.3g} (tolerance {self.tolerance})")
+        return ok, dp, dq
+
+    def message(self, label: str = "") -> str:
+        r = self.records[-1]
+        return (f"DEM interval {len(self.records)}{label}: q = {r['flux_kg_per_m_s']:.4g} "
+                f"kg/(m s), profile change {r['profile_change']:.3g}, flux change "
+                f"{r['flux_change']:.3g}")
+
+    def final(self):
+        """The stage's statistics accumulate the last two intervals (or the only one)."""
+        a = self.accumulators
+        return a[-1] + a[-2] if len(a) >= 2 else a[-1]
+
+    @property
+    def averaged_intervals(self) -> int:
+        return min(2, len(self.accumulators))

@@ -44,6 +44,14 @@ class Geometry:
     air_density_kg_m3: float
     column: Column
 
+    @classmethod
+    def for_scene(cls, scene, column: Column) -> "Geometry":
+        b, s = scene.bed, scene.sand
+        return cls(width_m=float(b.width), thickness_m=s.diameter, bed_depth_m=b.depth,
+                   top_m=scene.domain.height, bin_height_m=scene.dem.bin_height * s.diameter,
+                   grain_density_kg_m3=s.density, air_density_kg_m3=scene.air.density,
+                   column=column)
+
     @property
     def edges_m(self) -> np.ndarray:
         """Bin edges from the floor up; the last bin ends at or above the top."""

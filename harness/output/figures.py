@@ -4,7 +4,6 @@ Vertical axes are y/d from the initial bed surface, as the paper draws them.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 

@@ -19,7 +19,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 from ...errors import SceneError
 from ...scene.derived import contact_parameters
@@ -27,7 +26,7 @@ from ...scene.model import Scene
 from ...wind.base import WindProfile
 from ...wind.grid import Column
 from ..base import GrainSolver, GrainStageResult, GrainState, Progress
-from ..convergence import IntervalSummary, judge
+from ..convergence import StageLog
 from ..stats import Accumulator, Geometry
 from .contacts import OnsetCounter
 from .session import LibrarySession, StandaloneSession
@@ -55,12 +54,7 @@ class LammpsDEM(GrainSolver):
                              "--dem", "lammps") from None
         self.scene, self.column, self.mode, self.np = scene, column, mode, int(np)
         self.cp = contact_parameters(scene)
-        b, s = scene.bed, scene.sand
-        self.geom = Geometry(width_m=float(b.width), thickness_m=s.diameter,
-                             bed_depth_m=b.depth, top_m=scene.domain.height,
-                             bin_height_m=scene.dem.bin_height * s.diameter,
-                             grain_density_kg_m3=s.density,
-                             air_density_kg_m3=scene.air.density, column=column)
+        self.geom = Geometry.for_scene(scene, column)
         self._session = None
         self._home: Path | None = None   # the session's own directory (restart, logs)
 
@@ -135,8 +129,8 @@ class LammpsDEM(GrainSolver):
         t0, step0 = s.state.time_s, s.state.step
         onsets = OnsetCounter(self.scene.bed.width, depth)
         onsets.update(s.state)
-        summaries, accs, records, snapshots = [], [], [], []
-        converged, reason = False, ""
+        stage_log = StageLog(dem.tolerance, dem.min_intervals, dem.max_time)
+        snapshots = []
         for k in range(max_intervals):
             acc = Accumulator(self.geom)
             samples = s.run(chunks * every, sample_every=every)
@@ -151,32 +145,16 @@ class LammpsDEM(GrainSolver):
                     snaps.append(st)
                     next_snap += snap_dt
             acc.add_time(chunks * every * dt)
-            u, n = acc.velocity_profile()
             tnow = s.state.time_s - t0
-            summaries.append(IntervalSummary(time_s=tnow, flux_kg_per_m_s=acc.flux_kg_per_m_s,
-                                             u_p_m_per_s=u, samples=n, n_samples=acc.samples))
-            accs.append(acc)
             snapshots = snaps
-            converged, dp, dq = judge(summaries, dem.tolerance, dem.min_intervals)
-            records.append({"time_s": tnow, "flux_kg_per_m_s": acc.flux_kg_per_m_s,
-                            "profile_change": dp, "flux_change": dq})
+            converged, _, _ = stage_log.add(acc, tnow, interval_s)
             if progress is not None:
-                progress(tnow, max_intervals * interval_s,
-                         f"DEM interval {k + 1} (LAMMPS): q = {acc.flux_kg_per_m_s:.4g} "
-                         f"kg/(m s), profile change {dp:.3g}, flux change {dq:.3g}")
+                progress(tnow, max_intervals * interval_s, stage_log.message(" (LAMMPS)"))
             if converged:
-                reason = (f"converged after {k + 1} intervals of {interval_s:.4g} s: profile "
-                          f"change {dp:.3g} and flux change {dq:.3g} < {dem.tolerance}")
                 break
-        if not converged:
-            last = records[-1]
-            reason = (f"not converged: reached dem.max_time = {dem.max_time} s "
-                      f"({len(records)} intervals); last profile change "
-                      f"{last['profile_change']:.3g}, flux change {last['flux_change']:.3g} "
-                      f"(tolerance {dem.tolerance})")
-        final = accs[-1] + accs[-2] if len(accs) >= 2 else accs[-1]
+        final = stage_log.final()
         extra = {"steps": s.state.step - step0, "time_step_s": dt, "grains": s.state.n,
-                 "averaged_intervals": min(2, len(accs)), "lammps_mode": self.mode,
+                 "averaged_intervals": stage_log.averaged_intervals, "lammps_mode": self.mode,
                  "lammps_ranks": self.np,
                  "collisions_sampled_every_steps": every}
         if workdir is not None:
@@ -186,8 +164,9 @@ class LammpsDEM(GrainSolver):
             if log is not None and Path(log).exists() and self.mode == "standalone":
                 shutil.copy(log, Path(workdir) / "log.lammps")
         return GrainStageResult(stats=final.statistics(extra), sources=final.sources(),
-                                converged=converged, reason=reason,
-                                simulated_time_s=s.state.time_s - t0, intervals=records,
+                                converged=stage_log.converged, reason=stage_log.reason,
+                                simulated_time_s=s.state.time_s - t0,
+                                intervals=stage_log.records,
                                 snapshots=snapshots, wall_time_s=time.perf_counter() - wall0)
 
     def versions(self) -> dict:

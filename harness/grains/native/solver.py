@@ -18,7 +18,7 @@ from ...scene.model import Scene
 from ...wind.base import WindProfile
 from ...wind.grid import Column
 from ..base import GrainSolver, GrainStageResult, GrainState, Progress
-from ..convergence import IntervalSummary, judge
+from ..convergence import StageLog
 from ..stats import Accumulator, Geometry
 from . import bed
 from .engine import INERTIA_FACTOR, Engine
@@ -36,12 +36,7 @@ class NativeDEM(GrainSolver):
         self.scene, self.column = scene, column
         self.cp = contact if contact is not None else contact_parameters(scene)
         self._engine: Engine | None = None
-        b, s = scene.bed, scene.sand
-        self.geom = Geometry(width_m=float(b.width), thickness_m=s.diameter,
-                             bed_depth_m=b.depth, top_m=scene.domain.height,
-                             bin_height_m=scene.dem.bin_height * s.diameter,
-                             grain_density_kg_m3=s.density,
-                             air_density_kg_m3=scene.air.density, column=column)
+        self.geom = Geometry.for_scene(scene, column)
 
     # ------------------------------------------------------------------ helpers
     def _meta(self) -> dict:
@@ -113,11 +108,8 @@ class NativeDEM(GrainSolver):
         snap_dt = self.scene.output.snapshot_interval
         depth = self.scene.bed.depth
         t0, top0, steps0 = e.time_s, e.top_hits, e.step_count
-        summaries: list[IntervalSummary] = []
-        accs: list[Accumulator] = []
-        records: list[dict] = []
+        log = StageLog(dem.tolerance, dem.min_intervals, dem.max_time)
         snapshots: list[GrainState] = []
-        converged, reason = False, ""
         for k in range(max_intervals):
             acc = Accumulator(self.geom)
             e.coll[:] = 0.0
@@ -132,39 +124,22 @@ class NativeDEM(GrainSolver):
                     next_snap += snap_dt
             acc.add_onset_counts(e.coll.copy(), floor=e.floor_onsets - floor0)
             acc.add_time(chunks * every * dt)
-            u, n = acc.velocity_profile()
-            summaries.append(IntervalSummary(time_s=e.time_s - t0,
-                                             flux_kg_per_m_s=acc.flux_kg_per_m_s,
-                                             u_p_m_per_s=u, samples=n, n_samples=acc.samples))
-            accs.append(acc)
             snapshots = snaps
-            converged, dp, dq = judge(summaries, dem.tolerance, dem.min_intervals)
-            records.append({"time_s": e.time_s - t0, "flux_kg_per_m_s": acc.flux_kg_per_m_s,
-                            "profile_change": dp, "flux_change": dq})
+            converged, _, _ = log.add(acc, e.time_s - t0, interval_s)
             if progress is not None:
-                progress(e.time_s - t0, max_intervals * interval_s,
-                         f"DEM interval {k + 1}: q = {acc.flux_kg_per_m_s:.4g} kg/(m s), "
-                         f"profile change {dp:.3g}, flux change {dq:.3g}")
+                progress(e.time_s - t0, max_intervals * interval_s, log.message())
             if converged:
-                reason = (f"converged after {k + 1} intervals of {interval_s:.4g} s: profile "
-                          f"change {dp:.3g} and flux change {dq:.3g} < {dem.tolerance}")
                 break
-        if not converged:
-            last = records[-1]
-            reason = (f"not converged: reached dem.max_time = {dem.max_time} s "
-                      f"({len(records)} intervals); last profile change "
-                      f"{last['profile_change']:.3g}, flux change {last['flux_change']:.3g} "
-                      f"(tolerance {dem.tolerance})")
-        final = accs[-1] + accs[-2] if len(accs) >= 2 else accs[-1]
+        final = log.final()
         extra = {"top_wall_hits": e.top_hits - top0, "steps": e.step_count - steps0,
-                 "time_step_s": dt, "grains": e.n, "averaged_intervals": min(2, len(accs)),
+                 "time_step_s": dt, "grains": e.n, "averaged_intervals": log.averaged_intervals,
                  "kinetic_energy_j": e.kinetic_energy_j()}
         stats = final.statistics(extra)
         if workdir is not None:
             save_state(Path(workdir) / STATE_FILE, e.get_state(), self._meta())
-        return GrainStageResult(stats=stats, sources=final.sources(), converged=converged,
-                                reason=reason, simulated_time_s=e.time_s - t0,
-                                intervals=records, snapshots=snapshots,
+        return GrainStageResult(stats=stats, sources=final.sources(), converged=log.converged,
+                                reason=log.reason, simulated_time_s=e.time_s - t0,
+                                intervals=log.records, snapshots=snapshots,
                                 wall_time_s=time.perf_counter() - wall0)
 
     def settled_surface_m(self) -> float:
