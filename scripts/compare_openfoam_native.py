@@ -47,7 +47,8 @@ def main(argv=None) -> int:
     ap.add_argument("scene", nargs="?", default="quick")
     ap.add_argument("--set", action="append", default=[])
     ap.add_argument("--sources", help="npz with beta_per_s, u_p_m_per_s, concentration "
-                    "[, nu_t_frozen_m2_per_s]")
+                    "[, nu_t_frozen_m2_per_s, k_frozen_m2_per_s2], or a coupled run's "
+                    "stages/iter_NN/wind/sources.npz")
     args = ap.parse_args(argv)
     scene = load(args.scene, args.set)
     work = Path(tempfile.mkdtemp(prefix="sandflow-compare-"))
@@ -57,10 +58,13 @@ def main(argv=None) -> int:
     print(f"openfoam wind only {time.time() - t:.2f} s, case {work / 'w0'}")
     compare("wind only", scene, p0, nat.solve(None))
     if args.sources:
-        d = np.load(args.sources)
-        src = GrainSources(d["beta_per_s"], d["u_p_m_per_s"], d["concentration"],
-                           d["nu_t_frozen_m2_per_s"] if "nu_t_frozen_m2_per_s" in d
-                           else p0.nu_t_m2_per_s)
+        d = dict(np.load(args.sources))
+        # a coupled run's stages/iter_NN/wind/sources.npz prefixes the applied ones
+        pre = "applied_" if "applied_beta_per_s" in d else ""
+        get = lambda k: d.get(pre + k)
+        src = GrainSources(get("beta_per_s"), get("u_p_m_per_s"), get("concentration"),
+                           get("nu_t_frozen_m2_per_s") if get("nu_t_frozen_m2_per_s")
+                           is not None else p0.nu_t_m2_per_s, get("k_frozen_m2_per_s2"))
     else:
         src = dense_bed_sources(of.column, p0.nu_t_m2_per_s)
     po = of.solve(src, initial=p0, workdir=work / "w1")
