@@ -30,6 +30,7 @@ MOMENTUM_TOLERANCE = 1.0e-4
 CONTINUATION_ITERATIONS = 500
 #: in a continuation the final k, epsilon residuals must be below this times their maximum
 RESIDUAL_FALL = 1.0e-3
+RESIDUAL_FLOOR = 1.0e-6
 #: ... and U must change by less than this (relative to max U) over a segment
 U_CHANGE_TOLERANCE = 1.0e-6
 _RESIDUAL_RE = re.compile(r"Solving for (\w+), Initial residual = ([^,\s]+)")
@@ -257,8 +258,13 @@ class OpenFOAMWind(WindSolver):
                                        + state)
         else:   # continuation: residuals bounce; ask for a fall and a still U
             d_U = float(np.max(np.abs(Ux - previous_U)) / np.max(np.abs(Ux)))
-            fell = finite and res_k[-1] < RESIDUAL_FALL * res_k.max() \
-                and res_e[-1] < RESIDUAL_FALL * res_e.max()
+            # "fell": by RESIDUAL_FALL from the peak, or, for a solve started from a
+            # converged neighbour (the coupling's previous wind) whose residuals never had
+            # far to fall, below RESIDUAL_FLOOR (OpenFOAM's residuals are normalised). The
+            # blow-up trap of backends.md is caught by the finite-field, momentum-balance
+            # and still-U checks, which stay.
+            fell = finite and all(r[-1] < RESIDUAL_FALL * r.max() or r[-1] < RESIDUAL_FLOOR
+                                  for r in (res_k, res_e))
             ok = fell and mom_ok and d_U < U_CHANGE_TOLERANCE
             problem = None if ok else (f"not converged (max dU/U over the last segment "
                                        f"{d_U:.3g}) " + state)
