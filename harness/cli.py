@@ -42,6 +42,20 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--dem", default="native", help="grain backend: native | lammps")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
 
+    w = sub.add_parser("sweep", help="run a parameter grid: one run directory per point")
+    w.add_argument("scene", help="built-in scene name (paper, quick) or a TOML file")
+    w.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="SECTION.KEY=V1[,V2,...]",
+                   help="a scene key; comma-separated values make a sweep axis (repeatable; "
+                   "several axes give their Cartesian product)")
+    w.add_argument("--out", required=True, help="sweep directory (rerun into it to resume)")
+    w.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
+    w.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a Dask distributed scheduler, e.g. tcp://HOST:8786")
+    w.add_argument("--fluid", default="native", help="wind backend: native | openfoam")
+    w.add_argument("--dem", default="native", help="grain backend: native | lammps")
+    w.add_argument("--quiet", action="store_true", help="no progress lines")
+
     v = sub.add_parser("view", help="render a run's grains and wind to a PNG (off-screen)")
     v.add_argument("run_dir", help="a sandflow run directory")
     v.add_argument("--png", help="output PNG (default RUN_DIR/figures/view.png)")
@@ -121,10 +135,27 @@ def _run(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from .sweep import sweep
+    rec = sweep(args.scene, args.out, args.overrides, workers=args.workers,
+                scheduler=args.scheduler, fluid=args.fluid, dem=args.dem, quiet=args.quiet)
+    failed = [p for p in rec["points"] if p["status"] != "ok"]
+    if not args.quiet:
+        print(f"{len(rec['points']) - len(failed)} of {len(rec['points'])} points ok; "
+              f"see {args.out}/sweep.csv")
+    if failed:
+        for p in failed:
+            print(f"sandflow: point {p['point']} failed: {p['error'].splitlines()[0]}",
+                  file=sys.stderr)
+        return 3
+    return 0
+
+
 def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
-        return {"check": _check, "run": _run, "view": _view}[args.command](args)
+        return {"check": _check, "run": _run, "view": _view,
+                "sweep": _sweep}[args.command](args)
     except SandflowError as exc:
         print(f"sandflow: error: {exc}", file=sys.stderr)
         return exc.exit_code

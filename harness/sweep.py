@@ -1,0 +1,273 @@
+"""``sandflow sweep``: the runs of a parameter grid, each a normal run directory.
+
+A ``--set`` whose value holds commas is a sweep axis; several axes give their Cartesian
+product; single values apply to every point. Points run in-process (one worker), on a local
+process pool (``workers`` > 1) or on a Dask distributed cluster (``scheduler`` address).
+Every point's scene is validated before any point runs; a failed point is recorded with its
+error and never stops the others. Rerunning the same sweep into the same directory skips
+the points that finished (same resolved scene and backends, a summary without a failure)
+and reruns the rest.
+
+Layout of the sweep directory: points/<name>/ (run directories), sweep.csv (one row per
+point), sweep.json (the sweep's definition and every point's record), columns.json (units of
+sweep.csv) and, for a sweep over wind.u_star alone, flux_vs_u_star.png.
+"""
+from __future__ import annotations
+
+import itertools
+import json
+import re
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .backends import DEM, FLUID
+from .errors import SandflowError, SceneError
+from .output.rundir import atomic_write_json, atomic_write_text, table_text
+from .scene import dumps, load
+from .scene.loader import BUILTIN, parse_override
+
+SUMMARY_KEYS = ("converged", "flux_kg_per_m_s", "u_star_m_per_s", "kawamura_flux_kg_per_m_s",
+                "wall_time_s")
+UNITS = {"point": "", "status": "", "converged": "", "flux_kg_per_m_s": "kg/(m s)",
+         "u_star_m_per_s": "m/s", "kawamura_flux_kg_per_m_s": "kg/(m s)",
+         "wall_time_s": "s", "error": ""}
+DASK_HINT = 'pip install "dask[distributed]"'
+
+
+@dataclass
+class Point:
+    """One grid point: its axis values (key -> parsed value), its ``--set`` list, its record."""
+    name: str
+    values: dict
+    overrides: tuple[str, ...]
+    status: str = "pending"          # pending | ok | failed
+    resumed: bool = False            # finished in an earlier sweep, not rerun
+    error: str = ""
+    summary: dict = field(default_factory=dict)
+
+
+def parse_sets(sets) -> tuple[list[tuple[str, list[str]]], list[str]]:
+    """Split ``--set`` texts into axes [(key, [value texts])] and fixed overrides."""
+    axes, fixed = [], []
+    for text in sets:
+        if "=" not in text:
+            raise SceneError(f"--set {text!r}: expected section.key=value", "--set", text)
+        key, val = (s.strip() for s in text.split("=", 1))
+        if "," in val and not val.startswith(("[", "'", '"')):
+            values = [v.strip() for v in val.split(",")]
+            if any(v == "" for v in values):
+                raise SceneError(f"--set {text!r}: empty value in the list", "--set", text)
+            if len(set(values)) != len(values):
+                raise SceneError(f"--set {text!r}: a value appears twice", "--set", text)
+            if key in (k for k, _ in axes):
+                raise SceneError(f"--set {key}: given as a sweep axis twice", "--set", text)
+            axes.append((key, values))
+        else:
+            fixed.append(f"{key}={val}")
+    return axes, fixed
+
+
+def point_name(assignments) -> str:
+    """'wind.u_star=0.3' (axes joined by '__'); characters unsafe in a file name -> '_'."""
+    if not assignments:
+        return "base"
+    text = "__".join(f"{k}={v}" for k, v in assignments)
+    return re.sub(r"[^A-Za-z0-9._=+-]", "_", text)
+
+
+def grid(sets) -> tuple[list[tuple[str, list[str]]], list[Point]]:
+    """The axes and the points of the Cartesian product, first axis slowest."""
+    axes, fixed = parse_sets(sets)
+    keys = [k for k, _ in axes]
+    points = []
+    for combo in itertools.product(*(vals for _, vals in axes)):
+        pairs = list(zip(keys, combo))
+        values = {k: parse_override(f"{k}={v}")[2] for k, v in pairs}
+        points.append(Point(point_name(pairs), values,
+                            tuple(fixed) + tuple(f"{k}={v}" for k, v in pairs)))
+    return axes, points
+
+
+def run_point(scene_ref: str, out: str, overrides, fluid: str, dem: str) -> dict:
+    """Run one point into ``out`` (a worker's entry: never raises, returns its record)."""
+    from .run import run_scene
+    try:
+        s = run_scene(scene_ref, out, overrides=list(overrides), force=True, fluid=fluid,
+                      dem=dem, quiet=True)
+        return {"status": "ok", "summary": s, "error": ""}
+    except Exception as exc:  # noqa: BLE001 - a failed point is data, not a crash
+        summary = {}
+        p = Path(out) / "summary.json"
+        if p.exists():
+            try:
+                summary = json.loads(p.read_text())
+            except (OSError, ValueError):
+                pass
+        msg = f"{type(exc).__name__}: {exc}"
+        if not isinstance(exc, SandflowError):  # an unexpected error: keep where it came from
+            msg += "\n" + "".join(traceback.format_exception(exc)[-3:])
+        return {"status": "failed", "summary": summary, "error": msg.strip()}
+
+
+def _finished(run_dir: Path, scene_text: str, fluid: str, dem: str) -> dict | None:
+    """The summary of a point that already finished with this scene and these backends."""
+    try:
+        s = json.loads((run_dir / "summary.json").read_text())
+        same = (run_dir / "scene.toml").read_text() == scene_text
+    except (OSError, ValueError):
+        return None
+    if not same or str(s.get("reason", "")).startswith("failed"):
+        return None
+    if s.get("backends") != {"fluid": fluid, "dem": dem}:
+        return None
+    return s
+
+
+def _check_out(out: Path) -> None:
+    if out.exists():
+        if not out.is_dir():
+            raise SceneError(f"--out {out}: exists and is not a directory", "--out", str(out))
+        if any(out.iterdir()) and not ((out / "sweep.json").exists() or (out / "points").is_dir()):
+            raise SceneError(f"--out {out}: not empty and not a sweep directory; choose "
+                             "another", "--out", str(out))
+
+
+def _executor(workers: int, scheduler: str | None):
+    """(submit(fn, *args) -> future, as_completed(futures), close()) for the chosen engine."""
+    if scheduler:
+        try:
+            from distributed import Client, as_completed
+        except ImportError:
+            raise SceneError(f"--scheduler {scheduler}: Dask distributed is not installed; "
+                             f"install: {DASK_HINT}", "--scheduler", scheduler) from None
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SceneError(f"--scheduler {scheduler}: cannot connect ({exc})",
+                             "--scheduler", scheduler) from None
+        return (lambda fn, *a: client.submit(fn, *a, pure=False), as_completed, client.close)
+    if workers > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+        return (pool.submit, as_completed, pool.shutdown)
+    return None
+
+
+def _record(pt: Point, axes_keys) -> dict:
+    s = pt.summary or {}
+    row = {k: pt.values[k] for k in axes_keys}
+    row.update(point=pt.name, status=pt.status, resumed=pt.resumed, error=pt.error,
+               reason=s.get("reason"), overrides=list(pt.overrides))
+    row.update({k: s.get(k) for k in SUMMARY_KEYS})
+    return row
+
+
+def _write_outputs(out: Path, meta: dict, axes, points: list[Point]) -> None:
+    keys = [k for k, _ in axes]
+    records = [_record(p, keys) for p in points]
+    atomic_write_json(out / "sweep.json", {**meta, "points": records})
+
+    def col(k):
+        vals = [r[k] for r in records]
+        if k in ("point", "status", "error") or any(isinstance(v, str) for v in vals):
+            return np.array(["" if v is None else str(v).replace("\n", " | ") for v in vals],
+                            dtype=object)
+        if k == "converged":
+            return np.array(["" if v is None else str(bool(v)).lower() for v in vals],
+                            dtype=object)
+        return np.array([np.nan if v is None else float(v) for v in vals])
+
+    names = keys + ["point", "status", "converged", "flux_kg_per_m_s", "u_star_m_per_s",
+                    "kawamura_flux_kg_per_m_s", "wall_time_s", "error"]
+    atomic_write_text(out / "sweep.csv", table_text({k: col(k) for k in names}))
+    atomic_write_json(out / "columns.json",
+                      {"sweep.csv": {k: UNITS.get(k, "scene units") for k in names}})
+
+
+def sweep(scene_ref, out, sets=(), *, workers: int = 1, scheduler: str | None = None,
+          fluid: str = "native", dem: str = "native", quiet: bool = False) -> dict:
+    """Run the grid of ``sets`` into ``out``; return the sweep record (as in sweep.json).
+
+    Raises SceneError only for a sweep that cannot start (bad --set syntax, unknown
+    backend, --out not a sweep directory, no Dask, scheduler unreachable)."""
+    t0 = time.monotonic()
+    say = (lambda *_: None) if quiet else (lambda msg: print(msg, flush=True))
+    if int(workers) < 1:
+        raise SceneError(f"--workers {workers}: must be a whole number >= 1", "--workers", workers)
+    for kind, name, table in (("fluid", fluid, FLUID), ("dem", dem, DEM)):
+        if name not in table:
+            raise SceneError(f"--{kind} {name}: unknown backend; choose one of "
+                             f"{', '.join(table)}", f"--{kind}", name)
+    ref = str(scene_ref)
+    if ref not in BUILTIN:
+        ref = str(Path(ref).expanduser().resolve())  # workers elsewhere need the full path
+    out = Path(out).expanduser().resolve()
+    axes, points = grid(sets)
+    _check_out(out)
+
+    # validate every point before running any; skip the ones that already finished
+    todo = []
+    for pt in points:
+        try:
+            text = dumps(load(ref, list(pt.overrides)))
+        except SceneError as exc:
+            pt.status, pt.error = "failed", f"SceneError: {exc}"
+            continue
+        done = _finished(out / "points" / pt.name, text, fluid, dem)
+        if done is not None:
+            pt.status, pt.resumed, pt.summary = "ok", True, done
+        else:
+            todo.append(pt)
+    meta = {"scene": str(scene_ref), "axes": {k: v for k, v in axes},
+            "fixed": parse_sets(sets)[1], "backends": {"fluid": fluid, "dem": dem},
+            "engine": (f"dask {scheduler}" if scheduler else
+                       f"process pool ({workers} workers)" if workers > 1 else "in-process")}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "points").mkdir(exist_ok=True)
+    _write_outputs(out, meta, axes, points)
+    n_bad = sum(p.status == "failed" for p in points)
+    say(f"sandflow sweep '{scene_ref}' -> {out}: {len(points)} points, {len(todo)} to run, "
+        f"{len(points) - len(todo) - n_bad} already done, {n_bad} invalid ({meta['engine']})")
+
+    def finish(pt: Point, rec: dict, i: int) -> None:
+        pt.status, pt.error, pt.summary = rec["status"], rec["error"], rec["summary"]
+        s = pt.summary
+        tail = (f"flux {s.get('flux_kg_per_m_s', float('nan')):.4g} kg/(m s), "
+                f"{s.get('wall_time_s', float('nan')):.1f} s" if pt.status == "ok"
+                else pt.error.splitlines()[0] if pt.error else "")
+        say(f"  [{i}/{len(todo)}] {pt.name}: {pt.status} {tail}")
+        _write_outputs(out, meta, axes, points)  # the table is current after every point
+
+    engine = _executor(int(workers), scheduler) if todo else None
+    if engine is None:
+        for i, pt in enumerate(todo, 1):
+            finish(pt, run_point(ref, str(out / "points" / pt.name), pt.overrides, fluid, dem), i)
+    else:
+        submit, as_completed, close = engine
+        try:
+            futures = {submit(run_point, ref, str(out / "points" / pt.name), pt.overrides,
+                              fluid, dem): pt for pt in todo}
+            for i, fut in enumerate(as_completed(list(futures)), 1):
+                try:
+                    rec = fut.result()
+                except Exception as exc:  # noqa: BLE001 - a lost worker fails its point only
+                    rec = {"status": "failed", "summary": {},
+                           "error": f"{type(exc).__name__}: {exc}"}
+                finish(futures[fut], rec, i)
+        finally:
+            close()
+
+    if len(axes) == 1 and axes[0][0] == "wind.u_star":
+        from .output.sweep_figure import flux_vs_u_star
+        ok = [p for p in points if p.status == "ok"]
+        if ok:  # the sand and air are the same at every point: take them from the first
+            flux_vs_u_star(out / "flux_vs_u_star.png", load(ref, list(ok[0].overrides)),
+                           [p.summary for p in ok])
+    meta["wall_time_s"] = time.monotonic() - t0
+    _write_outputs(out, meta, axes, points)
+    return json.loads((out / "sweep.json").read_text())
