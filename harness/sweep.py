@@ -227,6 +227,7 @@ def sweep(scene_ref, out, sets=(), *, workers: int = 1, scheduler: str | None = 
             "fixed": parse_sets(sets)[1], "backends": {"fluid": fluid, "dem": dem},
             "engine": (f"dask {scheduler}" if scheduler else
                        f"process pool ({workers} workers)" if workers > 1 else "in-process")}
+    engine = _executor(int(workers), scheduler) if todo else None  # fails before writing
     out.mkdir(parents=True, exist_ok=True)
     (out / "points").mkdir(exist_ok=True)
     _write_outputs(out, meta, axes, points)
@@ -243,7 +244,6 @@ def sweep(scene_ref, out, sets=(), *, workers: int = 1, scheduler: str | None = 
         say(f"  [{i}/{len(todo)}] {pt.name}: {pt.status} {tail}")
         _write_outputs(out, meta, axes, points)  # the table is current after every point
 
-    engine = _executor(int(workers), scheduler) if todo else None
     if engine is None:
         for i, pt in enumerate(todo, 1):
             finish(pt, run_point(ref, str(out / "points" / pt.name), pt.overrides, fluid, dem), i)

@@ -1,0 +1,167 @@
+"""``sandflow sweep``: process pool and Dask agree point by point, a broken point does not
+stop the rest, a rerun resumes, the flux figure is written, exit codes.
+
+Wind-only points (bed.grains=0) keep each run well under a second."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+import numpy as np
+import pytest
+
+from harness.cli import main
+from harness.output.rundir import read_table
+from harness.sweep import grid
+
+U_STARS = ["0.3", "0.4", "0.5", "0.6", "0.7"]
+AXIS = "wind.u_star=" + ",".join(U_STARS + ["-1"])  # -1: a deliberately broken point
+FIXED = "bed.grains=0"
+
+
+def _summaries(out):
+    """Every finished point's summary.json, keyed by point name, minus what may differ."""
+    res = {}
+    for p in sorted((out / "points").iterdir()):
+        s = json.loads((p / "summary.json").read_text())
+        for k in ("wall_time_s", "versions"):
+            s.pop(k, None)
+        res[p.name] = s
+    return res
+
+
+@pytest.fixture(scope="module")
+def pool_sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pool") / "sweep"
+    rc = main(["sweep", "quick", "--out", str(out), "--set", AXIS, "--set", FIXED,
+               "--workers", "2", "--quiet"])
+    return out, rc
+
+
+def test_grid_names_and_product():
+    axes, pts = grid(["wind.u_star=0.3,0.4", "bed.grains=0", "contact.inertia=disk,sphere"])
+    assert [k for k, _ in axes] == ["wind.u_star", "contact.inertia"]
+    assert [p.name for p in pts] == [
+        "wind.u_star=0.3__contact.inertia=disk", "wind.u_star=0.3__contact.inertia=sphere",
+        "wind.u_star=0.4__contact.inertia=disk", "wind.u_star=0.4__contact.inertia=sphere"]
+    assert all(p.overrides[0] == "bed.grains=0" for p in pts)
+    assert pts[3].values == {"wind.u_star": 0.4, "contact.inertia": "sphere"}
+
+
+def test_pool_sweep_reports_the_broken_point_and_finishes_the_rest(pool_sweep, capsys):
+    out, rc = pool_sweep
+    assert rc == 3
+    tab = read_table(out / "sweep.csv")
+    status = dict(zip(tab["point"], tab["status"]))
+    assert status.pop("wind.u_star=-1") == "failed"
+    assert sorted(status) == sorted(f"wind.u_star={u}" for u in U_STARS)
+    assert set(status.values()) == {"ok"}
+    err = dict(zip(tab["point"], tab["error"]))
+    assert "wind.u_star = -1" in err["wind.u_star=-1"] and "> 0" in err["wind.u_star=-1"]
+    ok = tab["status"] == "ok"
+    # each point ran with its own u*: the wind recovers it, Kawamura rises with it
+    drive = tab["wind.u_star"][ok]
+    assert np.all(np.abs(tab["u_star_m_per_s"][ok] - drive) < 0.02 * drive)
+    assert np.all(np.diff(tab["kawamura_flux_kg_per_m_s"][ok][np.argsort(drive)]) > 0)
+    assert np.all(tab["wall_time_s"][ok] > 0)
+    assert not (out / "points" / "wind.u_star=-1").exists()  # never started
+    rec = json.loads((out / "sweep.json").read_text())
+    assert rec["axes"] == {"wind.u_star": U_STARS + ["-1"]} and rec["fixed"] == [FIXED]
+    for name in status:  # every ok point is a normal run directory
+        d = out / "points" / name
+        assert (d / "scene.toml").exists() and (d / "wind_profile.csv").exists()
+
+
+def test_figure_is_written(pool_sweep):
+    out, _ = pool_sweep
+    png = out / "flux_vs_u_star.png"
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_dask_cluster_gives_the_same_points(pool_sweep, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    pool_out, _ = pool_sweep
+    out = tmp_path / "dask"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        rc = main(["sweep", "quick", "--out", str(out), "--set", AXIS, "--set", FIXED,
+                   "--scheduler", cluster.scheduler_address, "--quiet"])
+    assert rc == 3
+    a, b = _summaries(pool_out), _summaries(out)
+    assert sorted(a) == sorted(b) and len(a) == len(U_STARS)
+    for name in a:
+        assert a[name] == b[name], name
+        assert a[name]["u_star_driving_m_per_s"] == float(name.split("=")[1])
+    ta, tb = read_table(pool_out / "sweep.csv"), read_table(out / "sweep.csv")
+    assert list(ta["status"]) == list(tb["status"])
+    assert json.loads((out / "sweep.json").read_text())["engine"].startswith("dask tcp://")
+
+
+def test_resume_skips_finished_points_and_reruns_failed_ones(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    axis = "wind.u_star=0.3,0.4,0.5"
+    assert main(["sweep", "quick", "--out", str(out), "--set", axis, "--set", FIXED,
+                 "--quiet"]) == 0
+    pts = out / "points"
+    # a point that failed, and one killed before it wrote its summary
+    failed, killed = pts / "wind.u_star=0.4", pts / "wind.u_star=0.5"
+    s = json.loads((failed / "summary.json").read_text())
+    s["reason"] = "failed: simulated solver failure"
+    (failed / "summary.json").write_text(json.dumps(s))
+    (killed / "summary.json").unlink()
+    kept = pts / "wind.u_star=0.3" / "summary.json"
+    mtime = kept.stat().st_mtime_ns
+    before = kept.read_text()
+    assert main(["sweep", "quick", "--out", str(out), "--set", axis, "--set", FIXED]) == 0
+    printed = capsys.readouterr().out
+    assert "2 to run, 1 already done" in printed
+    assert kept.stat().st_mtime_ns == mtime and kept.read_text() == before
+    for d in (failed, killed):
+        s = json.loads((d / "summary.json").read_text())
+        assert s["converged"] and not s["reason"].startswith("failed")
+    rec = json.loads((out / "sweep.json").read_text())
+    assert [p["resumed"] for p in rec["points"]] == [True, False, False]
+    # a different fixed setting is a different scene: nothing is skipped
+    assert main(["sweep", "quick", "--out", str(out), "--set", "wind.u_star=0.3,0.4",
+                 "--set", FIXED, "--set", "wind.von_karman=0.4", "--quiet"]) == 0
+    assert kept.stat().st_mtime_ns != mtime
+    assert "wind.von_karman=0.4" in json.loads((out / "sweep.json").read_text())["fixed"]
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--workers", "0"], "--workers"),
+    (["--fluid", "bogus"], "unknown backend"),
+    (["--set", "wind.u_star"], "expected section.key=value"),
+    (["--set", "wind.u_star=0.3,,0.4"], "empty value"),
+])
+def test_bad_sweep_input_exits_2(tmp_path, capsys, extra, needle):
+    rc = main(["sweep", "quick", "--out", str(tmp_path / "s"), "--set", FIXED] + extra)
+    assert rc == 2
+    assert needle in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()
+
+
+def test_refuses_a_directory_that_is_not_a_sweep(tmp_path, capsys):
+    (tmp_path / "precious.txt").write_text("keep")
+    assert main(["sweep", "quick", "--out", str(tmp_path), "--set", FIXED]) == 2
+    assert "not a sweep directory" in capsys.readouterr().err
+
+
+def test_missing_dask_gives_an_install_hint(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    rc = main(["sweep", "quick", "--out", str(tmp_path / "s"), "--set", FIXED,
+               "--scheduler", "tcp://127.0.0.1:1"])
+    assert rc == 2
+    assert 'pip install "dask[distributed]"' in capsys.readouterr().err
+
+
+def test_single_point_without_axes(tmp_path):
+    out = tmp_path / "s"
+    assert main(["sweep", "quick", "--out", str(out), "--set", FIXED,
+                 "--set", "wind.u_star=0.45", "--quiet"]) == 0
+    s = json.loads((out / "points" / "base" / "summary.json").read_text())
+    assert s["u_star_driving_m_per_s"] == 0.45 and math.isfinite(s["u_star_m_per_s"])
+    assert not (out / "flux_vs_u_star.png").exists()  # no u* axis, no figure
