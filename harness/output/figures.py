@@ -139,24 +139,34 @@ def fig2_snapshot(rd, scene, result, plt):
     _save(fig, rd, "fig2_snapshot")
 
 
-def _profile_fig(rd, scene, stats, plt, key, values, xlabel, title, name, unit, zoom10=False):
+def _profile_fig(rd, scene, stats, plt, key, values, xlabel, title, name, unit, zoom10=False,
+                 log_panel=False):
     d = scene.sand.diameter
     yd = stats.y_m / d
     rd.write_table(f"figures/{name}.csv", {"y_over_d": yd, key: values, "samples": stats.samples},
                    {"y_over_d": "1", key: unit, "samples": "1"})
-    fig, a = plt.subplots(figsize=(6, 6))
-    a.plot(values, yd, "k.-", lw=1.2, ms=3, label=key)
-    if zoom10:
-        near = yd <= 50.0
-        a.plot(10.0 * values[near], yd[near], "r--", lw=1.2, label=f"{key} x 10 (y/d <= 50)")
-        a.legend(loc="lower right", fontsize=8)
+    fig, axes = plt.subplots(1, 2 if log_panel else 1, figsize=(11 if log_panel else 6, 6),
+                             squeeze=False)
     occupied = stats.samples > 0
     top = yd[occupied].max() if occupied.any() else yd.max()
-    a.set_ylim(yd.min(), top + 10)
-    a.axhline(0, color="0.6", lw=0.8)
-    a.set_xlabel(xlabel)
-    a.set_ylabel("y/d (from the initial bed surface)")
-    a.set_title(title)
+    for k, a in enumerate(axes[0]):
+        shown = values if k == 0 else np.where(values > 0, values, np.nan)
+        a.plot(shown, yd, "k.-", lw=1.2, ms=3, label=key)
+        if zoom10 and k == 0:
+            near = yd <= 50.0
+            a.plot(10.0 * values[near], yd[near], "r--", lw=1.2,
+                   label=f"{key} x 10 (y/d <= 50)")
+            a.legend(loc="lower right", fontsize=8)
+        a.set_ylim(yd.min(), top + 10)
+        a.axhline(0, color="0.6", lw=0.8)
+        a.set_xlabel(xlabel + (" (log scale)" if k == 1 else ""))
+        a.set_ylabel("y/d (from the initial bed surface)")
+        a.set_title(title if k == 0 else "the same, logarithmic")
+        if k == 1:
+            positive = values[np.isfinite(values) & (values > 0)]
+            if positive.size:
+                a.set_xscale("log")
+                a.set_xlim(positive.min() / 2, positive.max() * 2)
     fig.tight_layout()
     _save(fig, rd, name)
 
@@ -199,8 +209,8 @@ def write_all(rd: RunDir, scene, result) -> None:
                  "Fig. 3: mean grain velocity", "fig3_grain_velocity", "m/s", zoom10=True)
     _profile_fig(rd, scene, st, plt, "f_B", st.f_B_per_m, "grain existence probability "
                  "density f_B (1/m)", "Fig. 4: grain existence probability density",
-                 "fig4_existence", "1/m")
+                 "fig4_existence", "1/m", log_panel=True)
     _profile_fig(rd, scene, st, plt, "collision_rate", st.collision_rate_per_m3_s,
                  "collision frequency (1/(m^3 s))", "Fig. 5: grain-grain collision frequency",
-                 "fig5_collisions", "1/(m^3 s)")
+                 "fig5_collisions", "1/(m^3 s)", log_panel=True)
     plt.close("all")
