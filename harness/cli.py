@@ -41,6 +41,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--fluid", default="native", help="wind backend: native | openfoam")
     r.add_argument("--dem", default="native", help="grain backend: native | lammps")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
+    r.add_argument("--resume", action="store_true",
+                   help="continue the interrupted run in --out from its last finished "
+                   "coupling iteration (same scene, --set and backends as it was started with)")
 
     w = sub.add_parser("sweep", help="run a parameter grid: one run directory per point")
     w.add_argument("scene", help="built-in scene name (paper, quick) or a TOML file")
@@ -131,7 +134,7 @@ def _check(args) -> int:
 def _run(args) -> int:
     from .run import run_scene
     run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
-              fluid=args.fluid, dem=args.dem, quiet=args.quiet)
+              fluid=args.fluid, dem=args.dem, quiet=args.quiet, resume=args.resume)
     return 0
 
 

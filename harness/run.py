@@ -1,6 +1,7 @@
 """One coupled run, from a scene reference to a self-explaining run directory."""
 from __future__ import annotations
 
+import json
 import math
 import platform
 import time
@@ -11,7 +12,7 @@ import numpy as np
 from . import __version__
 from .backends import grain_solver, wind_solver
 from .coupling import Coupler
-from .errors import SandflowError
+from .errors import SandflowError, SceneError
 from .output import tables
 from .output.progress import Progress
 from .output.rundir import RunDir
@@ -74,20 +75,64 @@ def summarise(scene, result, wall_s: float, fluid: str, dem: str, vers: dict) ->
     return out
 
 
+BACKENDS_FILE = "stages/backends.json"
+
+
+def _resume_check(out, scene, fluid: str, dem: str, force: bool) -> dict | None:
+    """Refuse a --resume that does not continue the run in ``out`` (exit 2); the
+    finished run's summary if there is nothing left to do, else None."""
+    p = Path(out).expanduser().resolve()
+    if force:
+        raise SceneError("--resume and --force contradict each other", "--resume", str(out))
+    if not (p / "scene.toml").is_file():
+        raise SceneError(f"--resume {out}: not a sandflow run directory (no scene.toml)",
+                         "--out", str(out))
+    if (p / "scene.toml").read_text() != dumps(scene):
+        raise SceneError(f"--resume {out}: the scene and --set overrides differ from the run's "
+                         f"{p / 'scene.toml'}; give the same ones it was started with",
+                         "--resume", str(out))
+    b = p / BACKENDS_FILE
+    if b.is_file():
+        was = json.loads(b.read_text())
+        if was != {"fluid": fluid, "dem": dem}:
+            raise SceneError(f"--resume {out}: the run used --fluid {was.get('fluid')} --dem "
+                             f"{was.get('dem')}, not --fluid {fluid} --dem {dem}",
+                             "--resume", str(out))
+    s = p / "summary.json"
+    if s.is_file():
+        summary = json.loads(s.read_text())
+        if not str(summary.get("reason", "")).startswith("failed:"):
+            return summary
+    return None
+
+
 def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem="native",
-              quiet=False) -> dict:
+              quiet=False, resume=False) -> dict:
+    """Run a scene into the run directory ``out``. ``resume``: continue the interrupted
+    run in ``out`` from its last finished coupling iteration (same scene, overrides and
+    backends); a finished run is left as it is."""
     t_start = time.monotonic()
     scene = load(scene_ref, list(overrides))
-    RunDir.check(out, force)
+    if resume:
+        finished = _resume_check(out, scene, fluid, dem, force)
+        if finished is not None:
+            Progress(quiet=quiet).say(f"sandflow run: {out} already finished "
+                                      f"({finished.get('reason')}); nothing to do")
+            return finished
+    else:
+        RunDir.check(out, force)
     # build the solvers before touching the run directory: a missing backend is bad input
     col = column(scene)
     wind = wind_solver(fluid, scene)
     grains = grain_solver(dem, scene, col) if scene.has_grains else None
-    rd = RunDir(out, force=force)
-    rd.write_text("scene.toml", dumps(scene))
-    rd.write_json("check.json", report(scene))
+    rd = RunDir(out, force=force or resume)
+    if not resume:
+        rd.write_text("scene.toml", dumps(scene))
+        rd.write_json("check.json", report(scene))
+        rd.write_json(BACKENDS_FILE, {"fluid": fluid, "dem": dem})
     progress = Progress(quiet=quiet)
-    progress.say(f"sandflow run '{scene.name}' -> {rd.path} (fluid {fluid}, dem {dem})")
+    progress.say(f"sandflow run '{scene.name}' -> {rd.path} (fluid {fluid}, dem {dem})"
+                 + (" resuming" if resume else ""))
     vers = versions(wind, grains)
 
     def stage_dir(it: int, kind: str) -> Path:
@@ -98,7 +143,8 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     from .output.vtk import VtkWriter
     vtk = VtkWriter(rd, scene)
     coupler = Coupler(scene, wind, grains, stage_dir=stage_dir, progress=progress,
-                      on_iteration=lambda h: tables.write_history(rd, h), on_wind=vtk.wind)
+                      on_iteration=lambda h: tables.write_history(rd, h), on_wind=vtk.wind,
+                      checkpoint_dir=lambda it: rd.file(f"stages/iter_{it:02d}"), resume=resume)
     try:
         result = coupler.run()
     except SandflowError as exc:

@@ -15,10 +15,19 @@ mean of the last K iterations differs from the mean of the K before by
   |dq| / q < coupling.grain_tolerance.
 The result is the average over the last K stages, with the wind re-solved once from the
 mean applied sources of that window.
+
+Restart: with a ``checkpoint_dir``, every finished iteration leaves stages/iter_ii/
+checkpoint.pkl (the stage result, the applied sources, the new wind, the history row and
+the DEM state) and then the marker done.json, both written atomically. ``resume=True``
+reloads the iterations that have a marker, puts the DEM back into the state of the last
+one and continues from the next: same arithmetic as an uninterrupted run.
 """
 from __future__ import annotations
 
+import json
 import math
+import os
+import pickle
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +35,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import SolverError
+from ..errors import SceneError, SolverError
 from ..grains.base import GrainSolver, GrainStageResult
 from .averaging import average_sources, average_statistics
 from ..scene.model import Scene
@@ -44,6 +53,43 @@ def _save_sources(folder, applied: GrainSources, raw: GrainSources) -> None:
     tmp = Path(folder) / ".sources.tmp.npz"
     np.savez(tmp, **arrays)
     tmp.replace(Path(folder) / "sources.npz")
+
+
+CHECKPOINT_FILE = "checkpoint.pkl"
+DONE_FILE = "done.json"
+
+
+def _atomic_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def save_checkpoint(folder: Path, it: int, record: dict) -> None:
+    """The data first, then the marker: a marker always has its data."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    _atomic_bytes(folder / CHECKPOINT_FILE, pickle.dumps(record, protocol=pickle.HIGHEST_PROTOCOL))
+    marker = {"iteration": it, "checkpoint": CHECKPOINT_FILE,
+              "flux_kg_per_m_s": float(record["stage"].stats.flux_kg_per_m_s),
+              "u_star_recovered_m_per_s": float(record["wind"].u_star_recovered_m_per_s)}
+    _atomic_bytes(folder / DONE_FILE, (json.dumps(marker, indent=1) + "\n").encode())
+
+
+def load_checkpoint(folder: Path, it: int) -> dict | None:
+    """The record of iteration ``it`` if its marker exists, else None."""
+    folder = Path(folder)
+    if not (folder / DONE_FILE).exists():
+        return None
+    with open(folder / CHECKPOINT_FILE, "rb") as fh:
+        record = pickle.load(fh)
+    if record.get("iteration") != it:
+        raise SceneError(f"{folder / CHECKPOINT_FILE}: holds iteration "
+                         f"{record.get('iteration')}, expected {it}", "--resume", str(folder))
+    return record
 
 
 def relax_sources(old: GrainSources, new: GrainSources, w: float,
@@ -74,8 +120,12 @@ class Coupler:
     def __init__(self, scene: Scene, wind: WindSolver, grains: GrainSolver | None, *,
                  stage_dir: Callable[[int, str], Path] | None = None,
                  progress=None, on_iteration: Callable[[list], None] | None = None,
-                 on_wind: Callable[[int, WindProfile, GrainSources | None], None] | None = None):
+                 on_wind: Callable[[int, WindProfile, GrainSources | None], None] | None = None,
+                 checkpoint_dir: Callable[[int], Path] | None = None, resume: bool = False):
         self.scene, self.wind, self.grains = scene, wind, grains
+        self.checkpoint_dir = checkpoint_dir
+        self.resume = resume
+        self.resumed_iterations = 0   # iterations reloaded from checkpoints, not recomputed
         self.stage_dir = stage_dir or (lambda i, kind: None)
         self.progress = progress
         self.on_iteration = on_iteration or (lambda history: None)
@@ -98,8 +148,17 @@ class Coupler:
             return CouplingResult(wind.converged, "wind-only run: no grains"
                                   if wind.converged else "wind solve did not converge",
                                   0, wind, wind, None, None, self.history)
-        self._say("pouring and settling the bed")
-        self.grains.prepare(workdir=self.stage_dir(0, "dem"), progress=self.progress)
+        done = self._load_done()
+        if done:
+            load = getattr(self.grains, "load", None)
+            if load is None:
+                raise SceneError(f"--resume: the {self.grains.name} grain backend cannot "
+                                 "continue from a saved state", "--resume", self.grains.name)
+            self._say(f"resuming after iteration {len(done)}: DEM state of that stage")
+            load(done[-1]["grain_state"])
+        else:
+            self._say("pouring and settling the bed")
+            self.grains.prepare(workdir=self.stage_dir(0, "dem"), progress=self.progress)
         # Step 1: the wind with no sand over the initial bed surface, the paper's initial
         # log law (u*, kappa, y0); grains below the surface are sheltered (U = 0 there).
         wind = log_law_wind(sc, self._column())
@@ -115,27 +174,44 @@ class Coupler:
         reason = f"not converged in {sc.coupling.max_iterations} iterations"
         for it in range(1, sc.coupling.max_iterations + 1):
             t0 = time.monotonic()
-            self._say(f"coupling iteration {it}/{sc.coupling.max_iterations}: DEM with "
-                      "the wind frozen")
             stage_wind = wind
-            stage = self.grains.run_stage(wind, workdir=self.stage_dir(it, "dem"),
-                                          progress=self.progress)
-            applied = relax_sources(applied, stage.sources, sc.coupling.relaxation,
-                                    wind.nu_t_m2_per_s, wind.k_m2_per_s2)
-            _save_sources(self.stage_dir(it, "wind"), applied, stage.sources)
-            new_wind = self.wind.solve(applied, initial=wind, workdir=self.stage_dir(it, "wind"))
-            if not np.isfinite(new_wind.U_m_per_s).all():
-                raise SolverError("wind became non-finite", solver="coupler",
-                                  where=f"iteration {it}")
+            restored = done[it - 1] if it <= len(done) else None
+            if restored is not None:   # finished before the restart: reloaded, not rerun
+                stage, applied, new_wind = (restored["stage"], restored["applied"],
+                                            restored["wind"])
+            else:
+                self._say(f"coupling iteration {it}/{sc.coupling.max_iterations}: DEM with "
+                          "the wind frozen")
+                stage = self.grains.run_stage(wind, workdir=self.stage_dir(it, "dem"),
+                                              progress=self.progress)
+                applied = relax_sources(applied, stage.sources, sc.coupling.relaxation,
+                                        wind.nu_t_m2_per_s, wind.k_m2_per_s2)
+                _save_sources(self.stage_dir(it, "wind"), applied, stage.sources)
+                new_wind = self.wind.solve(applied, initial=wind,
+                                           workdir=self.stage_dir(it, "wind"))
+                if not np.isfinite(new_wind.U_m_per_s).all():
+                    raise SolverError("wind became non-finite", solver="coupler",
+                                      where=f"iteration {it}")
             stages.append(stage)
             applied_hist.append(applied)
             winds.append(new_wind.U_m_per_s)
             du, dq = _window_change(winds, [s.stats.flux_kg_per_m_s for s in stages], K)
-            row = self._row(it, new_wind, stage, applied, time.monotonic() - t0, du, dq)
-            self.history.append(row)
-            self.on_iteration(self.history)
-            self.on_wind(it, new_wind, applied)
-            if self.progress is not None:
+            if restored is not None:
+                row = restored["row"]
+                self.history.append(row)
+                if it == len(done):
+                    self.on_iteration(self.history)
+                self.on_wind(it, new_wind, applied)   # the output's series stays complete
+            else:
+                row = self._row(it, new_wind, stage, applied, time.monotonic() - t0, du, dq)
+                self.history.append(row)
+                if self.checkpoint_dir is not None:
+                    save_checkpoint(self.checkpoint_dir(it), it, {
+                        "iteration": it, "stage": stage, "applied": applied,
+                        "wind": new_wind, "row": row, "grain_state": self.grains.state})
+                self.on_iteration(self.history)
+                self.on_wind(it, new_wind, applied)
+            if self.progress is not None and restored is None:
                 self.progress.say(f"    iteration {it}: flux {stage.stats.flux_kg_per_m_s:.4g} "
                                   f"kg/(m s), u* {new_wind.u_star_recovered_m_per_s:.4g} m/s; "
                                   f"window means: dU/U_top {du:.3g}, dq/q {dq:.3g}")
@@ -169,6 +245,19 @@ class Coupler:
             wall_time_s=float(sum(s.wall_time_s for s in stages[-n:])))
         return CouplingResult(converged, reason, len(self.history) - 1, clear, final_wind,
                               final_stage, mean_sources, self.history, stage_wind)
+
+    def _load_done(self) -> list[dict]:
+        """Records of the leading run of finished iterations (empty unless resuming)."""
+        if not self.resume or self.checkpoint_dir is None:
+            return []
+        done = []
+        for it in range(1, self.scene.coupling.max_iterations + 1):
+            rec = load_checkpoint(self.checkpoint_dir(it), it)
+            if rec is None:
+                break
+            done.append(rec)
+        self.resumed_iterations = len(done)
+        return done
 
     def _column(self):
         from ..wind.grid import column

@@ -1,0 +1,113 @@
+"""`sandflow run --resume`: a native `quick` run killed (SIGKILL) during a DEM stage
+continues from its last finished coupling iteration and ends bit-identical to an
+uninterrupted run; what finished is not recomputed; bad resumes are refused (exit 2)."""
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from harness.cli import main
+
+pytestmark = pytest.mark.slow
+
+SETS = ["--set", "coupling.max_iterations=6", "--set", "coupling.window=2"]
+KILL_AFTER = 3          # kill while iteration KILL_AFTER + 1 runs its DEM stage
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _numbers(summary: dict) -> dict:
+    return {k: summary[k] for k in ("flux_kg_per_m_s", "u_star_m_per_s", "coupling_iterations",
+                                    "converged", "reason", "wind", "grains")}
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    out = tmp_path_factory.mktemp("straight") / "run"
+    assert main(["run", "quick", "--out", str(out), "--quiet", *SETS]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def killed(tmp_path_factory):
+    """A run SIGKILLed during the DEM stage of iteration KILL_AFTER + 1."""
+    out = tmp_path_factory.mktemp("killed") / "run"
+    marker = out / "stages" / f"iter_{KILL_AFTER:02d}" / "done.json"
+    proc = subprocess.Popen([sys.executable, "-m", "harness", "run", "quick", "--out", str(out),
+                             "--quiet", *SETS], cwd=REPO, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        while not marker.exists():
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < deadline, "the run never finished iteration 3"
+            time.sleep(0.02)
+        time.sleep(0.5)    # a stage takes ~2 s: now inside the next DEM stage
+        assert proc.poll() is None, "the run ended before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    assert not (out / "summary.json").exists()
+    assert not (out / "stages" / f"iter_{KILL_AFTER + 1:02d}" / "done.json").exists()
+    return out
+
+
+@pytest.fixture(scope="module")
+def resumed(killed):
+    before = {p: p.stat().st_mtime_ns for i in range(1, KILL_AFTER + 1)
+              for p in (killed / "stages" / f"iter_{i:02d}").rglob("*") if p.is_file()}
+    assert main(["run", "quick", "--out", str(killed), "--quiet", "--resume", *SETS]) == 0
+    return killed, before
+
+
+def test_resumed_run_equals_the_uninterrupted_one(straight, resumed):
+    out, _ = resumed
+    a = json.loads((straight / "summary.json").read_text())
+    b = json.loads((out / "summary.json").read_text())
+    assert a["coupling_iterations"] == 6
+    assert _numbers(b) == _numbers(a)
+    for name in ("wind_profile.csv", "grain_profile.csv", "columns.json", "scene.toml"):
+        assert (out / name).read_bytes() == (straight / name).read_bytes(), name
+    # the DEM's last state too: same positions, velocities and contact history, bit for bit
+    assert ((out / "stages/iter_06/dem/dem_state.npz").read_bytes()
+            == (straight / "stages/iter_06/dem/dem_state.npz").read_bytes())
+    hist_a = (straight / "history.csv").read_text().splitlines()
+    hist_b = (out / "history.csv").read_text().splitlines()
+    assert len(hist_b) == len(hist_a) == 8
+    strip = lambda line: line.rsplit(",", 1)[0]     # the last column is the wall time
+    assert [strip(r) for r in hist_b] == [strip(r) for r in hist_a]
+
+
+def test_finished_iterations_are_not_recomputed(resumed):
+    out, before = resumed
+    after = {p: p.stat().st_mtime_ns for p in before}
+    assert before and after == before
+
+
+def test_resume_of_a_finished_run_does_nothing(straight, capsys):
+    summary = straight / "summary.json"
+    stamp = summary.stat().st_mtime_ns
+    assert main(["run", "quick", "--out", str(straight), "--resume", *SETS]) == 0
+    assert "already finished" in capsys.readouterr().err
+    assert summary.stat().st_mtime_ns == stamp
+
+
+def test_resume_without_a_run_directory_is_bad_input(tmp_path, capsys):
+    assert main(["run", "quick", "--out", str(tmp_path), "--resume", "--quiet"]) == 2
+    assert "no scene.toml" in capsys.readouterr().err
+
+
+def test_resume_with_other_overrides_is_refused(straight, capsys):
+    rc = main(["run", "quick", "--out", str(straight), "--resume", "--quiet",
+               "--set", "coupling.max_iterations=7", "--set", "coupling.window=2"])
+    assert rc == 2
+    assert "differ" in capsys.readouterr().err
