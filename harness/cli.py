@@ -59,6 +59,15 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--dem", default="native", help="grain backend: native | lammps")
     w.add_argument("--quiet", action="store_true", help="no progress lines")
 
+    x = sub.add_parser("crosscheck", help="native solvers against OpenFOAM and LAMMPS on "
+                       "identical inputs; writes DIR/crosscheck.{json,md}")
+    scene_args(x)
+    x.add_argument("--out", required=True, help="output directory (refused if not empty)")
+    x.add_argument("--sources", default=None, metavar="NPZ_OR_RUN_DIR",
+                   help="grain sources for the wind comparison: a sources npz or a run "
+                   "directory (its last stages/iter_NN/wind/sources.npz)")
+    x.add_argument("--quiet", action="store_true", help="no per-metric lines")
+
     v = sub.add_parser("view", help="render a run's grains and wind to a PNG (off-screen)")
     v.add_argument("run_dir", help="a sandflow run directory")
     v.add_argument("--png", help="output PNG (default RUN_DIR/figures/view.png)")
@@ -154,11 +163,24 @@ def _sweep(args) -> int:
     return 0
 
 
+def _crosscheck(args) -> int:
+    from .crosscheck import crosscheck
+    rec = crosscheck(args.scene, args.out, args.overrides, sources=args.sources,
+                     quiet=args.quiet)
+    if rec["failed"]:
+        print(f"sandflow: crosscheck failed: {'; '.join(rec['failed'])} "
+              f"(see {args.out}/crosscheck.md)", file=sys.stderr)
+        return 3
+    if not args.quiet:
+        print(f"crosscheck passed: {len(rec['metrics'])} metrics; see {args.out}/crosscheck.md")
+    return 0
+
+
 def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
         return {"check": _check, "run": _run, "view": _view,
-                "sweep": _sweep}[args.command](args)
+                "sweep": _sweep, "crosscheck": _crosscheck}[args.command](args)
     except SandflowError as exc:
         print(f"sandflow: error: {exc}", file=sys.stderr)
         return exc.exit_code
