@@ -5,14 +5,13 @@ import numpy as np
 import pytest
 
 from reference import REFERENCE_SCENE
+from harness.crosscheck import grain_difference, grain_state, micro_cases, sheared_wind
 from harness.errors import SolverError
 from harness.grains.base import GrainState
 from harness.scene import load
-from harness.wind.base import WindProfile
 from harness.wind.grid import column
 
 pytestmark = pytest.mark.lammps
-FIELDS = ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s")
 
 
 @pytest.fixture(scope="module")
@@ -25,40 +24,12 @@ def col(scene):
     return column(scene)
 
 
-def _state(scene, x, y, vx, vy, om):
-    a = lambda v: np.array(v, dtype=float)  # noqa: E731
-    return GrainState(a(x), a(y), a(vx), a(vy), a(om), np.full(len(x), scene.sand.diameter))
-
-
-def _sheared_wind(col):
-    y = col.centers_m
-    U = np.where(y > 0.0, 8.0 * y / (y + 0.01), 0.0)
-    z = np.zeros(col.n)
-    return WindProfile(col, U, z, z, z, z, z, z, 0.0, 0.0, 0.0, 0, True, "test")
-
-
-def _cases(scene, col):
-    d = scene.sand.diameter
-    return {
-        "head-on": (_state(scene, [1e-3, 1e-3 + 1.05 * d], [5e-3, 5e-3], [0.5, -0.5], [0, 0],
-                           [0, 0]), None, 400),
-        "oblique": (_state(scene, [1e-3, 1e-3 + 1.05 * d], [5e-3, 5e-3 + 0.6 * d], [0.7, -0.3],
-                           [0.1, -0.2], [50.0, -20.0]), None, 400),
-        "floor": (_state(scene, [1e-3], [0.6 * d], [0.3], [-0.8], [10.0]), None, 400),
-        "lone grain in shear": (_state(scene, [1e-3], [scene.bed.depth + 2e-4], [0.0], [0.9],
-                                       [0.0]), _sheared_wind(col), 10000),
-    }
+_state, _sheared_wind, _cases = grain_state, sheared_wind, micro_cases   # harness.crosscheck's
 
 
 def _assert_same(a: GrainState, b: GrainState, width: float, rel: float = 1e-6):
-    for f in FIELDS:
-        u, v = getattr(a, f), getattr(b, f)
-        if f == "x_m":   # periodic: compare the shortest separation
-            diff = (u - v + 0.5 * width) % width - 0.5 * width
-        else:
-            diff = u - v
-        scale = np.maximum(np.abs(u), 1e-12 if f != "omega_rad_per_s" else 1e-6)
-        assert np.all(np.abs(diff) <= rel * scale), (f, u, v)
+    worst, field = grain_difference(a, b, width)
+    assert worst <= rel, (field, worst, getattr(a, field), getattr(b, field))
 
 
 @pytest.mark.parametrize("case", ["head-on", "oblique", "floor", "lone grain in shear"])

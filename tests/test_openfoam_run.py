@@ -10,10 +10,10 @@ import pytest
 
 from reference import REFERENCE_SCENE
 from harness import launch
+from harness.crosscheck import dense_bed_sources
 from harness.errors import SolverError
 from harness.scene import load
 from harness.wind import foam_case
-from harness.wind.base import GrainSources
 from harness.wind.grid import column
 from harness.wind.openfoam import MOMENTUM_TOLERANCE, OpenFOAMWind
 
@@ -29,15 +29,6 @@ def wind_only_scene():
 def wind_only(wind_only_scene, tmp_path_factory):
     case = tmp_path_factory.mktemp("foam") / "serial"
     return OpenFOAMWind(wind_only_scene).solve(None, workdir=case)
-
-
-def dense_bed_sources(col, nu_t=None):
-    """Stiff drag in the bed (beta = 5000 1/s, C = 0.5) and a thin saltation layer."""
-    y = col.centers_m
-    beta = np.where(y < 0, 5000.0, 100.0 * np.exp(-y / 0.005))
-    u_p = np.where(y < 0, 0.0, 2.0 * (1 - np.exp(-y / 0.003)))
-    conc = np.where(y < 0, 0.5, 0.005 * np.exp(-y / 0.004))
-    return GrainSources(beta, u_p, conc, nu_t_frozen_m2_per_s=nu_t)
 
 
 def _points_y(case):
