@@ -105,7 +105,8 @@ def _print_check(scene, rep: dict) -> None:
         "contact_time_s": ("contact time", "s"),
         "stable_time_step_s": ("stable DEM step (packed bed)", "s"),
         "time_step_s": ("chosen DEM step", "s"),
-        "steps_per_contact": ("steps per contact", ""),
+        "steps_per_contact": ("steps per contact (mean pair; smallest pair: "
+                              "dem.steps_per_contact)", ""),
         "steps_per_simulated_second": ("steps per simulated second", ""),
         "bed_width_m": ("bed width", "m"),
         "bed_width_over_d": ("bed width / d", ""),
