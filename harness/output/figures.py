@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .rundir import RunDir
-from .tables import log_law
+from ..wind.loglaw import log_law_U
 
 
 def _plt():
@@ -32,7 +32,7 @@ def fig1_wind(rd, scene, result, plt):
     w, clear = result.wind, result.wind_clear
     y = w.column.centers_m
     yd = y / d
-    ulog = log_law(y, scene.wind.u_star, scene.wind.von_karman, scene.wind.roughness_length)
+    ulog = log_law_U(y, scene.wind.u_star, scene.wind.von_karman, scene.wind.roughness_length)
     h = scene.domain.height
     lin = w.u_star_recovered_m_per_s ** 2 * (1.0 - y / h)
     rd.write_table("figures/fig1_wind.csv", {

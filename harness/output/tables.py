@@ -7,6 +7,8 @@ import numpy as np
 
 from ..physics.constants import GRAVITY_M_PER_S2
 from ..wind.base import GrainSources, WindProfile
+from ..wind.loglaw import log_law_U
+from ..wind.profile_tools import gauss_gradient
 from .rundir import RunDir
 
 WIND_UNITS = {
@@ -22,16 +24,10 @@ GRAIN_UNITS = {
 }
 
 
-def log_law(y_m, u_star, kappa, y0):
-    """The initial log law U = u*/kappa ln((y + y0)/y0) (0 below y = 0), m/s."""
-    y = np.maximum(np.asarray(y_m, dtype=float), 0.0)
-    return u_star / kappa * np.log((y + y0) / y0)
-
-
 def buoyancy_production(scene, wind: WindProfile, conc: np.ndarray) -> np.ndarray:
-    """G of eq. 9, ((sigma-rho)/rho) g nu_t/Sc dC/dy, m^2/s^3 (for reporting)."""
-    y = wind.column.centers_m
-    dcdy = np.gradient(conc, y) if len(y) > 1 else np.zeros_like(y)
+    """G of eq. 9, ((sigma-rho)/rho) g nu_t/Sc dC/dy, m^2/s^3 (for reporting), with the
+    Gauss-linear gradient both wind backends use."""
+    dcdy = gauss_gradient(conc, wind.column)
     s, a = scene.sand, scene.air
     return (s.density - a.density) / a.density * GRAVITY_M_PER_S2 * \
         wind.nu_t_m2_per_s / scene.fluid.schmidt * dcdy
@@ -55,8 +51,8 @@ def write_wind_profile(rd: RunDir, scene, wind: WindProfile, clear: WindProfile,
         "k_source": -scene.fluid.k_drag_closure * src.beta_per_s * wind.k_m2_per_s2,
         "buoyancy_production": buoyancy_production(scene, wind, src.concentration),
         "U_clear_air": clear.U_m_per_s,
-        "U_log_law": log_law(y, scene.wind.u_star, scene.wind.von_karman,
-                             scene.wind.roughness_length),
+        "U_log_law": log_law_U(y, scene.wind.u_star, scene.wind.von_karman,
+                               scene.wind.roughness_length),
     }
     rd.write_table(name, cols, WIND_UNITS)
 

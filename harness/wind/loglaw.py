@@ -11,12 +11,18 @@ from .base import WindProfile
 from .grid import Column
 
 
+def log_law_U(y_m, u_star, kappa, y0_m):
+    """U = u*/kappa ln((y + y0)/y0) above y = 0 and 0 at and below it, m/s."""
+    y = np.asarray(y_m, dtype=float)
+    return np.where(y > 0.0, u_star / kappa * np.log((np.maximum(y, 0.0) + y0_m) / y0_m), 0.0)
+
+
 def log_law_wind(scene: Scene, column: Column, surface_m: float = 0.0) -> WindProfile:
     w, f = scene.wind, scene.fluid
     us, kappa, y0 = w.u_star, w.von_karman, w.roughness_length
     y = column.centers_m - surface_m
     above = np.maximum(y, 0.0)
-    U = np.where(y > 0.0, us / kappa * np.log((above + y0) / y0), 0.0)
+    U = log_law_U(y, us, kappa, y0)
     k = np.full(column.n, us * us / np.sqrt(f.c_mu))
     eps = us ** 3 / (kappa * (above + y0))
     nu_t = kappa * us * (above + y0)
