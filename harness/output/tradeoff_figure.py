@@ -1,0 +1,87 @@
+"""The tradeoff's Pareto chart: error against wall time, one series per backend pair and knob."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+
+def pareto_front(costs, errs) -> list[int]:
+    """Indices of the points no other point beats in both cost and error, by cost."""
+    idx = sorted((i for i in range(len(costs))
+                  if math.isfinite(costs[i]) and math.isfinite(errs[i])),
+                 key=lambda i: (costs[i], errs[i]))
+    front, best = [], math.inf
+    for i in idx:
+        if errs[i] < best:
+            front.append(i)
+            best = errs[i]
+    return front
+
+
+def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, metrics,
+                 title: str = "") -> Path:
+    """Two panels (flux error; largest of ``metrics``) against wall time, log axes. A
+    reference point (error 0) is drawn on the bottom edge as a hollow marker; each knob's
+    noise floor is a dashed line in its colour; the Pareto front of each pair a grey step."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lad = [r for r in table if r["role"] != "noise" and r["status"] == "ok"
+           and r["wall_s"] is not None]
+    panels = (("err_flux", "flux", "relative flux error"),
+              ("err_max", "max", f"largest error ({', '.join(metrics)})"))
+    pairs = list(dict.fromkeys(r["pair"] for r in table))
+    knobs = list(dict.fromkeys(r["knob"] for r in table))
+    colours = {k: plt.cm.tab10(i % 10) for i, k in enumerate(knobs)}
+    markers = dict(zip(pairs, "osD^v<>"))
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
+    for ax, (col, fkey, label) in zip(axes, panels):
+        pos = [r[col] for r in lad if math.isfinite(r[col]) and r[col] > 0]
+        fl = [v[fkey] for v in floors.values() if math.isfinite(v.get(fkey, math.nan))
+              and v[fkey] > 0]
+        bottom = min(pos + fl + [tolerance]) / 4
+        for pair in pairs:
+            for knob in knobs:
+                rs = sorted((r for r in lad if r["pair"] == pair and r["knob"] == knob
+                             and math.isfinite(r[col])), key=lambda r: r["wall_s"])
+                if not rs:
+                    continue
+                x = [r["wall_s"] for r in rs]
+                y = [max(r[col], bottom) for r in rs]
+                ax.plot(x, y, "-", color=colours[knob], marker=markers[pair], ms=6,
+                        label=f"{pair} {knob}" if col == "err_flux" else None)
+                for r in rs:
+                    ax.annotate(f"x{r['multiplier']:g}", (r["wall_s"], max(r[col], bottom)),
+                                textcoords="offset points", xytext=(4, 3), fontsize=7,
+                                color=colours[knob])
+                    if r["role"] == "reference":
+                        ax.plot([r["wall_s"]], [bottom], marker=markers[pair], ms=10,
+                                mfc="none", color=colours[knob])
+                fv = floors.get(f"{pair}|{knob}", {}).get(fkey, math.nan)
+                if math.isfinite(fv) and fv > 0:
+                    ax.axhline(fv, color=colours[knob], ls="--", lw=0.9, alpha=0.7)
+            prs = [r for r in lad if r["pair"] == pair and math.isfinite(r[col])]
+            front = pareto_front([r["wall_s"] for r in prs], [max(r[col], bottom) for r in prs])
+            if front:
+                fx = [prs[i]["wall_s"] for i in front]
+                fy = [max(prs[i][col], bottom) for i in front]
+                ax.step(fx, fy, where="post", color="0.3", lw=2.5, alpha=0.35, zorder=0,
+                        label="Pareto front" if col == "err_flux" and pair == pairs[0] else None)
+        ax.axhline(tolerance, color="k", lw=1.2, ls=":")
+        ax.text(0.01, tolerance, f" tolerance {tolerance:g}", transform=ax.get_yaxis_transform(),
+                va="bottom", fontsize=8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_ylim(bottom / 1.5, None)
+        ax.set_xlabel("wall time of the point (s)")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.25)
+    axes[0].plot([], [], "k--", lw=0.9, label="noise floor (reference rerun, other seed)")
+    axes[0].plot([], [], "ko", mfc="none", ms=10, label="reference (error 0, on the edge)")
+    axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,592 @@
+"""``sandflow tradeoff``: what each knob that costs time buys in accuracy, measured.
+
+For each backend pair and each knob, a ladder of runs: the knob's scene value times each
+multiplier of the ladder, every other key as the scene (and ``--set``) gives it. Each point
+is an ordinary run directory DIR/points/<fluid>-<dem>/<name> (run with ``sweep.run_point``,
+so a rerun into DIR skips finished points). The error of a point is measured against the
+most resolved point of its ladder (largest multiplier; for the relaxation the scene's own
+value, since no relaxation is more resolved than another):
+
+  flux      |q - q_ref| / q_ref                         (counted flux, kg/(m s))
+  u_star    |u* - u*_ref| / u*_ref                      (recovered friction velocity)
+  wind      max_y |U(y) - U_ref(y)| / U_ref(top)        (reference interpolated onto y)
+  grain     max_y |u_p(y) - u_p,ref(y)| / max_y |u_p,ref|  over bins where both runs have
+            at least ``min_samples`` grain samples (mean grain velocity profile)
+
+The DEM is chaotic, so two equally resolved runs differ: the noise floor of a ladder is the
+same errors between its reference and the reference rerun with another pour (bed.seed + k),
+averaged over ``noise_seeds`` reruns. An error at or below the noise floor is scatter, not
+a resolution effect.
+
+Ladder points run with ``coupling.max_iterations`` capped (``cap_iterations``; the result
+is still the mean of the last coupling.window iterations) and without figures, to keep the
+whole tradeoff affordable; every output says so. A failed point is a row with its error;
+it never stops the others.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .backends import DEM, FLUID
+from .errors import SceneError
+from .output.rundir import atomic_write_json, atomic_write_text, read_table, table_text
+from .scene import dumps, load
+from .scene.loader import BUILTIN
+from .sweep import _executor, _finished, run_point
+
+METRICS = ("flux", "u_star", "wind", "grain")
+COST_UNIT = "s"
+
+
+@dataclass(frozen=True)
+class Knob:
+    keys: tuple[str, ...]          # scene keys scaled together by the multiplier
+    ladder: tuple[float, ...]      # default multipliers of the scene's values
+    doc: str
+    reference: str = "largest"     # largest | scene (multiplier 1)
+
+
+KNOBS: dict[str, Knob] = {
+    "stiffness": Knob(("contact.stiffness",), (0.25, 0.5, 1.0, 2.0),
+                      "DEM normal stiffness k_n; the step follows (contact time / "
+                      "dem.steps_per_contact), so the DEM cost grows as sqrt(k_n)"),
+    "steps_per_contact": Knob(("dem.steps_per_contact",), (0.5, 1.0, 2.0),
+                              "DEM steps per contact time of the smallest pair"),
+    "cells": Knob(("fluid.cells",), (0.5, 1.0, 2.0), "fluid cells above the bed"),
+    "averaging": Knob(("dem.max_time",), (0.5, 1.0, 2.0),
+                      "simulated time of each DEM stage; the result averages the last "
+                      "coupling.window stages"),
+    "bed": Knob(("bed.grains", "bed.depth"), (0.5, 1.0, 2.0),
+                "bed depth at the same slab width: grain count and depth scaled together"),
+    "relaxation": Knob(("coupling.relaxation",), (0.5, 1.0, 2.0),
+                       "under-relaxation of the drag sources between coupling iterations",
+                       reference="scene"),
+}
+DEFAULT_KNOBS = tuple(KNOBS)
+
+
+@dataclass
+class TPoint:
+    pair: str                      # 'fluid/dem'
+    name: str                      # run directory name inside the pair's folder
+    overrides: tuple[str, ...]
+    sets: tuple[str, ...] = ()     # the knob's own --set texts (empty: the scene's values)
+    knobs: dict = field(default_factory=dict)   # knob -> multiplier (a shared point has many)
+    role: str = "ladder"           # ladder | noise
+    seed_offset: int = 0
+    status: str = "pending"
+    resumed: bool = False
+    error: str = ""
+    summary: dict = field(default_factory=dict)
+
+
+# ------------------------------------------------------------------ parsing -------------
+
+def parse_pairs(text: str) -> list[tuple[str, str]]:
+    pairs = []
+    for item in (s.strip() for s in text.split(",") if s.strip()):
+        if item.count("/") != 1:
+            raise SceneError(f"--pairs {item!r}: expected FLUID/DEM, e.g. native/native",
+                             "--pairs", text)
+        fluid, dem = item.split("/")
+        if fluid not in FLUID or dem not in DEM:
+            raise SceneError(f"--pairs {item!r}: fluid one of {', '.join(FLUID)}, dem one of "
+                             f"{', '.join(DEM)}", "--pairs", text)
+        if (fluid, dem) not in pairs:
+            pairs.append((fluid, dem))
+    if not pairs:
+        raise SceneError("--pairs: no pair given", "--pairs", text)
+    return pairs
+
+
+def parse_ladders(knobs, ladder_texts) -> dict[str, tuple[float, ...]]:
+    """The multipliers of each chosen knob: its default ladder unless ``KNOB=M1,M2,...``."""
+    for k in knobs:
+        if k not in KNOBS:
+            raise SceneError(f"--knobs {k}: unknown knob; choose from {', '.join(KNOBS)}",
+                             "--knobs", k)
+    out = {k: KNOBS[k].ladder for k in knobs}
+    for text in ladder_texts:
+        name, _, vals = text.partition("=")
+        name = name.strip()
+        if name not in out:
+            raise SceneError(f"--ladder {text!r}: {name!r} is not among the chosen knobs "
+                             f"({', '.join(out)})", "--ladder", text)
+        try:
+            mult = tuple(sorted({float(v) for v in vals.split(",")}))
+        except ValueError:
+            raise SceneError(f"--ladder {text!r}: expected KNOB=M1,M2,... (multipliers)",
+                             "--ladder", text) from None
+        if len(mult) < 2 or not all(math.isfinite(m) and m > 0 for m in mult):
+            raise SceneError(f"--ladder {text!r}: at least two positive multipliers",
+                             "--ladder", text)
+        out[name] = mult
+    return out
+
+
+def reference_multiplier(knob: str, ladder) -> float:
+    if KNOBS[knob].reference == "scene" and 1.0 in ladder:
+        return 1.0
+    return max(ladder) if KNOBS[knob].reference == "largest" else min(ladder)
+
+
+def _base_value(scene, key: str):
+    sec, name = key.split(".")
+    v = getattr(getattr(scene, sec), name)
+    if v is None:
+        raise SceneError(f"tradeoff: {key} has no value in this scene to scale", key, None)
+    return v
+
+
+def knob_sets(scene, knob: str, mult: float) -> list[str]:
+    """The ``--set`` texts that put ``knob`` at ``mult`` times the scene's value."""
+    out = []
+    for key in KNOBS[knob].keys:
+        v = _base_value(scene, key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise SceneError(f"tradeoff: {key} = {v!r} is not a number", key, v)
+        nv = max(1, int(round(v * mult))) if isinstance(v, int) else float(v) * mult
+        out.append(f"{key}={nv!r}" if isinstance(nv, float) else f"{key}={nv}")
+    return out
+
+
+def _mult_tag(m: float) -> str:
+    return f"x{m:g}"
+
+
+# ------------------------------------------------------------------ plan ----------------
+
+def plan(scene, pairs, ladders, base_sets, noise_seeds: int) -> list[TPoint]:
+    """Every point: one per pair and distinct settings (the scene as given is 'baseline',
+    shared by the ladders), then the noise reruns of each ladder's reference."""
+    points: dict[tuple[str, str], TPoint] = {}
+    for fluid, dem in pairs:
+        pair = f"{fluid}/{dem}"
+        for knob, ladder in ladders.items():
+            ref = reference_multiplier(knob, ladder)
+            for m in ladder:
+                name = "baseline" if m == 1.0 else f"{knob}_{_mult_tag(m)}"
+                sets = () if m == 1.0 else tuple(knob_sets(scene, knob, m))
+                pt = points.setdefault((pair, name), TPoint(pair, name, tuple(base_sets) + sets,
+                                                               sets))
+                pt.knobs[knob] = m
+            for k in range(1, noise_seeds + 1):
+                base = "baseline" if ref == 1.0 else f"{knob}_{_mult_tag(ref)}"
+                name = f"{base}_seed+{k}"
+                sets = () if ref == 1.0 else tuple(knob_sets(scene, knob, ref))
+                seed = f"bed.seed={scene.bed.seed + k}"
+                pt = points.setdefault((pair, name), TPoint(
+                    pair, name, tuple(base_sets) + sets + (seed,), sets + (seed,),
+                    role="noise", seed_offset=k))
+                pt.knobs[knob] = ref
+    return list(points.values())
+
+
+def point_dir(out: Path, pt: TPoint) -> Path:
+    return out / "points" / pt.pair.replace("/", "-") / pt.name
+
+
+# ------------------------------------------------------------------ errors --------------
+
+def _rel(a, b) -> float:
+    if a is None or b is None:
+        return math.nan
+    if b == 0:
+        return 0.0 if a == 0 else math.inf
+    return abs(a - b) / abs(b)
+
+
+def profile_errors(ref_dir: Path, pt_dir: Path, min_samples: float) -> dict:
+    """Wind and grain-profile errors of the run in ``pt_dir`` against ``ref_dir``."""
+    out = {}
+    wr, wp = read_table(ref_dir / "wind_profile.csv"), read_table(pt_dir / "wind_profile.csv")
+    lo, hi = max(wr["y_m"][0], wp["y_m"][0]), min(wr["y_m"][-1], wp["y_m"][-1])
+    sel = (wp["y_m"] >= lo) & (wp["y_m"] <= hi)
+    u_ref = np.interp(wp["y_m"][sel], wr["y_m"], wr["U"])
+    out["wind"] = float(np.max(np.abs(wp["U"][sel] - u_ref)) / abs(wr["U"][-1]))
+    gr_path, gp_path = ref_dir / "grain_profile.csv", pt_dir / "grain_profile.csv"
+    if gr_path.is_file() and gp_path.is_file():
+        gr, gp = read_table(gr_path), read_table(gp_path)
+        dy = np.median(np.diff(gr["y_m"])) if len(gr["y_m"]) > 1 else math.inf
+        j = np.clip(np.searchsorted(gr["y_m"], gp["y_m"]), 0, len(gr["y_m"]) - 1)
+        j_lo = np.clip(j - 1, 0, len(gr["y_m"]) - 1)
+        j = np.where(np.abs(gr["y_m"][j_lo] - gp["y_m"]) < np.abs(gr["y_m"][j] - gp["y_m"]),
+                     j_lo, j)
+        ok = ((np.abs(gr["y_m"][j] - gp["y_m"]) <= 0.25 * dy) & (gp["samples"] >= min_samples)
+              & (gr["samples"][j] >= min_samples))
+        out["grain_bins"] = int(ok.sum())
+        if ok.any():
+            scale = np.max(np.abs(gr["u_p"][j[ok]]))
+            out["grain"] = (float(np.max(np.abs(gp["u_p"][ok] - gr["u_p"][j[ok]])) / scale)
+                            if scale > 0 else math.nan)
+        else:
+            out["grain"] = math.nan
+    else:
+        out["grain"], out["grain_bins"] = math.nan, 0
+    return out
+
+
+def errors(ref: TPoint, pt: TPoint, out: Path, min_samples: float) -> dict:
+    """Every error of ``pt`` against ``ref`` (NaN where either failed)."""
+    if ref.status != "ok" or pt.status != "ok":
+        return {m: math.nan for m in METRICS}
+    e = {"flux": _rel(pt.summary.get("flux_kg_per_m_s"), ref.summary.get("flux_kg_per_m_s")),
+         "u_star": _rel(pt.summary.get("u_star_m_per_s"), ref.summary.get("u_star_m_per_s"))}
+    try:
+        e.update(profile_errors(point_dir(out, ref), point_dir(out, pt), min_samples))
+    except (OSError, KeyError, ValueError, IndexError) as exc:
+        e.update(wind=math.nan, grain=math.nan, profile_error=f"{type(exc).__name__}: {exc}")
+    return e
+
+
+def combined(e: dict, metrics) -> float:
+    vals = [e.get(m, math.nan) for m in metrics]
+    return math.nan if any(not math.isfinite(v) for v in vals) else max(vals)
+
+
+# ------------------------------------------------------------------ analysis ------------
+
+def rows(points: list[TPoint], ladders, out: Path, min_samples: float, metrics) -> list[dict]:
+    """One row per (pair, knob, multiplier), with its errors against the ladder's reference,
+    and the noise rows (role 'noise') with the reference-vs-rerun errors."""
+    res = []
+    for pair in dict.fromkeys(p.pair for p in points):
+        for knob, ladder in ladders.items():
+            ref_m = reference_multiplier(knob, ladder)
+            ladder_pts = {m: next(p for p in points if p.pair == pair and p.role == "ladder"
+                                  and p.knobs.get(knob) == m) for m in ladder}
+            ref = ladder_pts[ref_m]
+            noise = [p for p in points if p.pair == pair and p.role == "noise" and knob in p.knobs]
+            for m, p in list(ladder_pts.items()) + [(ref_m, q) for q in noise]:
+                e = errors(ref, p, out, min_samples)
+                s = p.summary or {}
+                res.append({
+                    "pair": pair, "knob": knob, "multiplier": m,
+                    "value": ";".join(p.sets) or "scene",
+                    "role": p.role if p.role == "noise" else
+                    ("reference" if m == ref_m else "ladder"),
+                    "point": p.name, "status": p.status, "resumed": p.resumed,
+                    "converged": s.get("converged"),
+                    "coupling_iterations": s.get("coupling_iterations"),
+                    "wall_s": s.get("wall_time_s") if p.status == "ok" else None,
+                    "flux_kg_per_m_s": s.get("flux_kg_per_m_s"),
+                    "u_star_m_per_s": s.get("u_star_m_per_s"),
+                    **{f"err_{k}": e.get(k, math.nan) for k in METRICS},
+                    "err_max": combined(e, metrics), "grain_bins": e.get("grain_bins"),
+                    "error": p.error.splitlines()[0] if p.error else
+                    e.get("profile_error", ""),
+                    "dir": str(point_dir(out, p).relative_to(out)),
+                })
+    return res
+
+
+def noise_floors(table: list[dict], metrics) -> dict:
+    """(pair, knob) -> mean error of the reference's reruns, per metric and combined."""
+    out = {}
+    for r in table:
+        if r["role"] != "noise":
+            continue
+        d = out.setdefault(f"{r['pair']}|{r['knob']}", {"n": 0, **{m: [] for m in
+                                                                   METRICS + ("max",)}})
+        d["n"] += 1
+        for m in METRICS + ("max",):
+            d[m].append(r[f"err_{m}"])
+    for d in out.values():
+        for m in METRICS + ("max",):
+            v = [x for x in d[m] if x is not None and math.isfinite(x)]
+            d[m] = float(np.mean(v)) if v else math.nan
+    return out
+
+
+def recommend(table: list[dict], floors: dict, tolerance: float) -> dict:
+    """Per pair: for each knob the cheapest ok point whose combined error <= tolerance,
+    with its saving against the ladder's reference; and the combined --set list."""
+    out = {}
+    for pair in dict.fromkeys(r["pair"] for r in table):
+        knobs = {}
+        for knob in dict.fromkeys(r["knob"] for r in table if r["pair"] == pair):
+            lad = [r for r in table if r["pair"] == pair and r["knob"] == knob
+                   and r["role"] != "noise"]
+            ref = next(r for r in lad if r["role"] == "reference")
+            floor = floors.get(f"{pair}|{knob}", {}).get("max", math.nan)
+            entry = {"reference_multiplier": ref["multiplier"], "reference_wall_s": ref["wall_s"],
+                     "noise_floor": floor}
+            ok = [r for r in lad if r["status"] == "ok" and r["wall_s"] is not None
+                  and math.isfinite(r["err_max"]) and r["err_max"] <= tolerance]
+            if ref["status"] != "ok":
+                entry["none"] = f"the reference point failed ({ref['error']})"
+            elif not ok:
+                entry["none"] = "no point within the tolerance"
+            else:
+                best = min(ok, key=lambda r: (r["wall_s"], -r["multiplier"]))
+                entry.update(multiplier=best["multiplier"], point=best["point"],
+                             sets=best["value"], wall_s=best["wall_s"], err_max=best["err_max"],
+                             saving=1.0 - best["wall_s"] / ref["wall_s"] if ref["wall_s"]
+                             else math.nan)
+            if math.isfinite(floor) and floor > tolerance:
+                entry["warning"] = (f"the noise floor {floor:.3g} exceeds the tolerance "
+                                    f"{tolerance:g}: within or outside it is chance here")
+            knobs[knob] = entry
+        sets = [s for e in knobs.values() if e.get("sets") not in (None, "scene")
+                for s in e["sets"].split(";")]
+        out[pair] = {"knobs": knobs, "combined_sets": sets}
+    return out
+
+
+# ------------------------------------------------------------------ outputs -------------
+
+CSV_COLUMNS = ("pair", "knob", "multiplier", "value", "role", "point", "status", "converged",
+               "coupling_iterations", "wall_s", "flux_kg_per_m_s", "u_star_m_per_s",
+               "err_flux", "err_u_star", "err_wind", "err_grain", "err_max", "grain_bins",
+               "error", "dir")
+TEXT_COLUMNS = ("pair", "knob", "value", "role", "point", "status", "converged", "error", "dir")
+
+
+def _csv(table: list[dict]) -> str:
+    cols = {}
+    for c in CSV_COLUMNS:
+        vals = [r.get(c) for r in table]
+        if c in TEXT_COLUMNS:
+            cols[c] = np.array(["" if v is None else str(v).lower() if isinstance(v, bool)
+                                else str(v) for v in vals], dtype=object)
+        else:
+            cols[c] = np.array([np.nan if v is None else float(v) for v in vals])
+    return table_text(cols)
+
+
+def _fmt(v, spec=".3g") -> str:
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def markdown(meta: dict, table: list[dict], floors: dict, rec: dict) -> str:
+    tol, metrics = meta["tolerance"], meta["metrics"]
+    lines = [f"# Tradeoff recommendation: scene `{meta['scene']}`", "",
+             f"Tolerance {tol:g} on the largest of the errors {', '.join(metrics)} against the "
+             "most resolved point of each ladder (see tradeoff.csv for each error).",
+             f"Every point ran with {meta['fixed_note']}."
+             if meta["fixed_note"] else "Every point ran with the scene's own settings.", ""]
+    for pair, r in rec.items():
+        lines += [f"## {pair}", "",
+                  "| knob | cheapest within tolerance | wall s | reference (wall s) | saving "
+                  "| error | noise floor |", "| --- | --- | --- | --- | --- | --- | --- |"]
+        for knob, e in r["knobs"].items():
+            ref = f"x{e['reference_multiplier']:g} ({_fmt(e['reference_wall_s'], '.0f')})"
+            if "none" in e:
+                lines.append(f"| {knob} | none: {e['none']} | - | {ref} | - | - | "
+                             f"{_fmt(e['noise_floor'])} |")
+            else:
+                what = "the scene's value" if e["sets"] == "scene" else f"`{e['sets']}`"
+                lines.append(f"| {knob} | x{e['multiplier']:g}: {what} | {_fmt(e['wall_s'], '.0f')}"
+                             f" | {ref} | {_fmt(100 * e['saving'], '.0f')} % | "
+                             f"{_fmt(e['err_max'])} | {_fmt(e['noise_floor'])} |")
+        warns = [f"- {k}: {e['warning']}" for k, e in r["knobs"].items() if "warning" in e]
+        if warns:
+            lines += ["", "Noise:"] + warns
+        lines += [""]
+        if r["combined_sets"]:
+            lines += ["All the cheap choices together (not run together here: each was measured "
+                      "with the other knobs at the scene's values, and errors of different knobs "
+                      "can add; check with one run):", "",
+                      "    sandflow run " + meta["scene"] + " --out runs/cheap "
+                      + " ".join(f"--set {s}" for s in meta["user_sets"] + r["combined_sets"]), ""]
+        else:
+            lines += ["No knob can be made cheaper than the scene's value within the tolerance.",
+                      ""]
+    bad = [r for r in table if r["status"] != "ok"]
+    if bad:
+        lines += ["## Failed points", ""] + [
+            f"- {r['pair']} {r['point']} ({r['knob']} x{r['multiplier']:g}): {r['error']}"
+            for r in {(r["pair"], r["point"]): r for r in bad}.values()] + [""]
+    lines += ["The noise floor is the same error between the reference and the reference rerun "
+              "with another pour (bed.seed + k): an error at or below it is scatter of the "
+              "chaotic DEM, not an effect of the knob.", ""]
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(out: Path, meta: dict, points, ladders, final: bool = False) -> dict:
+    table = rows(points, ladders, out, meta["min_samples"], meta["metrics"])
+    floors = noise_floors(table, meta["metrics"])
+    rec = recommend(table, floors, meta["tolerance"])
+    record = {**meta, "rows": table, "noise_floors": floors, "recommendation": rec}
+    atomic_write_text(out / "tradeoff.csv", _csv(table))
+    atomic_write_json(out / "tradeoff.json", record)
+    if final:
+        atomic_write_text(out / "recommendation.md", markdown(meta, table, floors, rec))
+        if any(r["status"] == "ok" for r in table):
+            from .output.tradeoff_figure import pareto_chart
+            pareto_chart(out / "tradeoff.png", table, floors, meta["tolerance"],
+                         meta["metrics"], title=f"sandflow tradeoff {meta['scene']}")
+    return record
+
+
+# ------------------------------------------------------------------ run -----------------
+
+def _estimated_cost(scene) -> float:
+    """Grain-steps of one DEM stage (to start the longest points first)."""
+    from .scene.derived import contact_parameters
+    if not scene.has_grains:
+        return 0.0
+    return scene.bed.grains * scene.dem.max_time / contact_parameters(scene).time_step_s
+
+
+def _check_out(out: Path) -> None:
+    if out.exists():
+        if not out.is_dir():
+            raise SceneError(f"--out {out}: exists and is not a directory", "--out", str(out))
+        if any(out.iterdir()) and not ((out / "tradeoff.json").exists()
+                                       or (out / "points").is_dir()):
+            raise SceneError(f"--out {out}: not empty and not a tradeoff directory; choose "
+                             "another", "--out", str(out))
+
+
+def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
+             knobs=DEFAULT_KNOBS, ladders=(), tolerance: float = 0.1, metrics=METRICS,
+             noise_seeds: int = 1, workers: int = 2, cap_iterations: int = 20,
+             min_samples: float = 1000.0, quiet: bool = False) -> dict:
+    """Run the ladders into ``out`` and write its tables, chart and recommendation; return
+    the record written to tradeoff.json. SceneError only if the tradeoff cannot start."""
+    t0 = time.monotonic()
+    say = (lambda *_: None) if quiet else (lambda msg: print(msg, flush=True))
+    if not (math.isfinite(tolerance) and tolerance > 0):
+        raise SceneError(f"--tolerance {tolerance}: must be > 0", "--tolerance", tolerance)
+    for name, v, lo in (("--workers", workers, 1), ("--noise-seeds", noise_seeds, 1),
+                        ("--cap-iterations", cap_iterations, 0)):
+        if int(v) != v or v < lo:
+            raise SceneError(f"{name} {v}: a whole number >= {lo}", name, v)
+    metrics = tuple(metrics)
+    if not metrics or any(m not in METRICS for m in metrics):
+        raise SceneError(f"--metrics {','.join(metrics)}: choose from {', '.join(METRICS)}",
+                         "--metrics", ",".join(metrics))
+    pair_list = parse_pairs(pairs)
+    lad = parse_ladders(list(knobs), list(ladders))
+    ref = str(scene_ref)
+    if ref not in BUILTIN:
+        ref = str(Path(ref).expanduser().resolve())
+    out = Path(out).expanduser().resolve()
+    fixed = ["output.figures=false"] + ([f"coupling.max_iterations={cap_iterations}"]
+                                        if cap_iterations else [])
+    base_sets = fixed + list(sets)       # the user's --set come later and win
+    scene = load(ref, base_sets)
+    if not scene.has_grains:
+        raise SceneError("tradeoff: the scene has no grains (bed.grains = 0); the ladders "
+                         "measure a coupled run", "bed.grains", 0)
+    _check_out(out)
+    points = plan(scene, pair_list, lad, base_sets, noise_seeds)
+    todo, cost = [], {}
+    for pt in points:
+        fluid, dem = pt.pair.split("/")
+        try:
+            sc = load(ref, list(pt.overrides))
+        except SceneError as exc:
+            pt.status, pt.error = "failed", f"SceneError: {exc}"
+            continue
+        done = _finished(point_dir(out, pt), dumps(sc), fluid, dem)
+        if done is not None:
+            pt.status, pt.resumed, pt.summary = "ok", True, done
+        else:
+            todo.append(pt)
+            cost[id(pt)] = _estimated_cost(sc)
+    todo.sort(key=lambda p: -cost[id(p)])   # longest first: the pool finishes together
+    capped = load(ref, list(sets)).coupling.max_iterations
+    note = ", ".join(
+        (["no figures (output.figures = false)"]
+         + ([f"coupling.max_iterations = {scene.coupling.max_iterations} (the scene has "
+             f"{capped}; the result is the mean of the last coupling.window = "
+             f"{scene.coupling.window} iterations either way)"]
+            if scene.coupling.max_iterations != capped else [])))
+    meta = {"scene": str(scene_ref), "user_sets": list(sets), "fixed_sets": fixed,
+            "fixed_note": note, "pairs": [f"{f}/{d}" for f, d in pair_list],
+            "ladders": {k: list(v) for k, v in lad.items()},
+            "knob_keys": {k: list(KNOBS[k].keys) for k in lad},
+            "reference_multipliers": {k: reference_multiplier(k, v) for k, v in lad.items()},
+            "tolerance": tolerance, "metrics": list(metrics), "noise_seeds": noise_seeds,
+            "min_samples": min_samples, "workers": workers,
+            "cost": "wall_s: the point's own wall time (summary.json wall_time_s)"}
+    out.mkdir(parents=True, exist_ok=True)
+    write_outputs(out, meta, points, lad)
+    n_bad = sum(p.status == "failed" for p in points)
+    say(f"sandflow tradeoff '{scene_ref}' -> {out}: {len(points)} points, {len(todo)} to run, "
+        f"{len(points) - len(todo) - n_bad} already done, {n_bad} invalid; {note}")
+
+    def finish(pt: TPoint, rec: dict, i: int) -> None:
+        pt.status, pt.error, pt.summary = rec["status"], rec["error"], rec["summary"]
+        s = pt.summary
+        tail = (f"flux {s.get('flux_kg_per_m_s', math.nan):.4g} kg/(m s), "
+                f"{s.get('wall_time_s', math.nan):.0f} s" if pt.status == "ok"
+                else pt.error.splitlines()[0] if pt.error else "")
+        say(f"  [{i}/{len(todo)}] {pt.pair} {pt.name}: {pt.status} {tail}")
+        write_outputs(out, meta, points, lad)
+
+    def args(pt):
+        fluid, dem = pt.pair.split("/")
+        return ref, str(point_dir(out, pt)), pt.overrides, fluid, dem
+
+    engine = _executor(int(workers), None) if todo and workers > 1 else None
+    if engine is None:
+        for i, pt in enumerate(todo, 1):
+            finish(pt, run_point(*args(pt)), i)
+    else:
+        submit, as_completed, close = engine
+        try:
+            futures = {submit(run_point, *args(pt)): pt for pt in todo}
+            for i, fut in enumerate(as_completed(list(futures)), 1):
+                try:
+                    rec = fut.result()
+                except Exception as exc:  # noqa: BLE001 - a lost worker fails its point only
+                    rec = {"status": "failed", "summary": {},
+                           "error": f"{type(exc).__name__}: {exc}"}
+                finish(futures[fut], rec, i)
+        finally:
+            close()
+    meta["wall_time_s"] = time.monotonic() - t0
+    return write_outputs(out, meta, points, lad, final=True)
+
+
+# ------------------------------------------------------------------ command line --------
+
+def add_arguments(p) -> None:
+    """The ``sandflow tradeoff`` options (after SCENE and --set)."""
+    p.add_argument("--out", required=True, help="tradeoff directory (rerun into it to resume)")
+    p.add_argument("--pairs", default="native/native", metavar="FLUID/DEM[,...]",
+                   help="backend pairs, e.g. native/native,openfoam/lammps (default native/native)")
+    p.add_argument("--knobs", default=",".join(DEFAULT_KNOBS), metavar="KNOB[,...]",
+                   help=f"knobs to ladder (default all: {', '.join(DEFAULT_KNOBS)})")
+    p.add_argument("--ladder", action="append", default=[], metavar="KNOB=M1,M2[,...]",
+                   help="multipliers of the scene's value for one knob (repeatable)")
+    p.add_argument("--tolerance", type=float, default=0.1, metavar="REL",
+                   help="largest acceptable error for the recommendation (default 0.1)")
+    p.add_argument("--metrics", default=",".join(METRICS), metavar="M[,...]",
+                   help=f"errors the tolerance applies to (default {','.join(METRICS)})")
+    p.add_argument("--noise-seeds", type=int, default=1, metavar="N",
+                   help="reruns of each ladder's reference with another pour (default 1)")
+    p.add_argument("--cap-iterations", type=int, default=20, metavar="N",
+                   help="coupling.max_iterations of every point (default 20; 0: the scene's)")
+    p.add_argument("--min-samples", type=float, default=1000.0, metavar="N",
+                   help="grain samples a bin needs in both runs to count in the grain-profile "
+                   "error (default 1000)")
+    p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def main(args) -> int:
+    """``sandflow tradeoff``: exit 0, or 3 if any point failed (the outputs are written)."""
+    import sys
+    split = lambda s: [x.strip() for x in s.split(",") if x.strip()]  # noqa: E731
+    rec = tradeoff(args.scene, args.out, args.overrides, pairs=args.pairs,
+                   knobs=split(args.knobs), ladders=args.ladder, tolerance=args.tolerance,
+                   metrics=split(args.metrics), noise_seeds=args.noise_seeds,
+                   workers=args.workers, cap_iterations=args.cap_iterations,
+                   min_samples=args.min_samples, quiet=args.quiet)
+    failed = {(r["pair"], r["point"]): r for r in rec["rows"] if r["status"] != "ok"}
+    if not args.quiet:
+        print(f"tradeoff: {len(rec['rows'])} rows in {rec['wall_time_s']:.0f} s; see "
+              f"{args.out}/recommendation.md")
+    for r in failed.values():
+        print(f"sandflow: point {r['pair']} {r['point']} failed: {r['error']}", file=sys.stderr)
+    return 3 if failed else 0
