@@ -68,6 +68,12 @@ def _parser() -> argparse.ArgumentParser:
                    "directory (its last stages/iter_NN/wind/sources.npz)")
     x.add_argument("--quiet", action="store_true", help="no per-metric lines")
 
+    t = sub.add_parser("tradeoff", help="speed against accuracy: knob ladders, Pareto chart, "
+                       "recommendation (docs/tradeoff.md)")
+    scene_args(t)
+    from .tradeoff import add_arguments as tradeoff_arguments
+    tradeoff_arguments(t)
+
     v = sub.add_parser("view", help="render a run's grains and wind to a PNG (off-screen)")
     v.add_argument("run_dir", help="a sandflow run directory")
     v.add_argument("--png", help="output PNG (default RUN_DIR/figures/view.png)")
@@ -177,11 +183,17 @@ def _crosscheck(args) -> int:
     return 0
 
 
+def _tradeoff(args) -> int:
+    from .tradeoff import main
+    return main(args)
+
+
 def main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
         return {"check": _check, "run": _run, "view": _view,
-                "sweep": _sweep, "crosscheck": _crosscheck}[args.command](args)
+                "sweep": _sweep, "crosscheck": _crosscheck,
+                "tradeoff": _tradeoff}[args.command](args)
     except SandflowError as exc:
         print(f"sandflow: error: {exc}", file=sys.stderr)
         return exc.exit_code
