@@ -1,0 +1,169 @@
+"""``sandflow tradeoff`` on a reduced ladder: two knobs, two points each, a tiny scene.
+
+The steps-per-contact ladder holds a deliberately refused point (1 step per contact), so the
+failed-point path is exercised; a rerun into the same directory with another tolerance
+resumes every point and rewrites the recommendation."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from harness.cli import main
+from harness.output.rundir import table_text
+from harness.output.tradeoff_figure import pareto_front
+from harness.tradeoff import METRICS, profile_errors
+
+TINY = ["bed.grains=80", "bed.depth=0.002", "dem.max_time=0.01", "dem.check_interval=0.005",
+        "dem.settle_time=0.02", "coupling.window=1", "fluid.cells=20"]
+TOL = 0.5
+
+
+def _args(out, tol):
+    sets = [a for s in TINY for a in ("--set", s)]
+    return ["tradeoff", "quick", "--out", str(out), *sets, "--knobs",
+            "stiffness,steps_per_contact", "--ladder", "stiffness=0.5,1", "--ladder",
+            "steps_per_contact=0.1,1", "--cap-iterations", "3", "--workers", "1",
+            "--min-samples", "100", "--tolerance", str(tol), "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def done(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tradeoff") / "t"
+    rc = main(_args(out, TOL))
+    return out, rc, json.loads((out / "tradeoff.json").read_text())
+
+
+def _csv_rows(out):
+    import csv
+    with open(out / "tradeoff.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_outputs_exist_and_the_failed_point_is_reported(done, capsys):
+    out, rc, rec = done
+    assert rc == 3                                   # a failed point: reported, not fatal
+    png = (out / "tradeoff.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+    rows = _csv_rows(out)
+    assert len(rows) == len(rec["rows"]) == 6        # 2 knobs x (2 points + 1 noise rerun)
+    bad = [r for r in rows if r["status"] != "ok"]
+    assert [(r["knob"], float(r["multiplier"])) for r in bad] == [("steps_per_contact", 0.1)]
+    assert "stable limit" in bad[0]["error"]
+    md = (out / "recommendation.md").read_text()
+    assert "## Failed points" in md and "steps_per_contact_x0.1" in md
+    assert "coupling.max_iterations = 3" in md     # the cap is said, not hidden
+    # the others ran: each an ordinary run directory with its own settings
+    for r in rows:
+        if r["status"] == "ok":
+            d = out / r["dir"]
+            assert (d / "summary.json").is_file() and (d / "wind_profile.csv").is_file()
+            toml = (d / "scene.toml").read_text()
+            assert "max_iterations = 3" in toml
+    half = next(r for r in rows if r["point"] == "stiffness_x0.5")
+    assert half["value"] == "contact.stiffness=74.0"
+    assert "stiffness = 74.0" in (out / half["dir"] / "scene.toml").read_text()
+
+
+def test_reference_has_zero_error_and_the_rest_is_consistent(done):
+    out, _, rec = done
+    for r in rec["rows"]:
+        if r["role"] == "reference":
+            assert r["status"] == "ok"
+            assert all(r[f"err_{m}"] == 0.0 for m in METRICS)
+        elif r["status"] == "ok":
+            errs = [r[f"err_{m}"] for m in METRICS]
+            assert all(math.isfinite(e) and e >= 0 for e in errs)
+            assert r["err_max"] == max(errs)
+            assert r["grain_bins"] > 0
+    csv_max = [float(r["err_max"]) if r["err_max"] else math.nan for r in _csv_rows(out)]
+    js_max = [r["err_max"] if r["err_max"] is not None else math.nan for r in rec["rows"]]
+    assert np.allclose(csv_max, js_max, equal_nan=True)
+
+
+def test_noise_floor_is_the_seed_rerun(done):
+    _, _, rec = done
+    noise = [r for r in rec["rows"] if r["role"] == "noise"]
+    assert {r["knob"] for r in noise} == {"stiffness", "steps_per_contact"}
+    for r in noise:
+        assert r["value"] == "bed.seed=2" and r["status"] == "ok"
+        assert r["err_flux"] > 0                     # another pour, another (chaotic) result
+        floor = rec["noise_floors"][f"native/native|{r['knob']}"]
+        assert floor["n"] == 1 and floor["max"] == r["err_max"]
+
+
+def _check_recommendation(rec, tol):
+    for knob, e in rec["recommendation"]["native/native"]["knobs"].items():
+        lad = [r for r in rec["rows"] if r["knob"] == knob and r["role"] != "noise"]
+        ref = next(r for r in lad if r["role"] == "reference")
+        within = [r for r in lad if r["status"] == "ok" and r["err_max"] <= tol]
+        cheapest = min(within, key=lambda r: r["wall_s"])   # the reference is always within
+        assert e["point"] == cheapest["point"]
+        assert e["err_max"] <= tol and e["wall_s"] <= ref["wall_s"]
+        assert e["saving"] == pytest.approx(1 - e["wall_s"] / ref["wall_s"])
+
+
+def test_recommendation_is_the_cheapest_within_tolerance(done):
+    _check_recommendation(done[2], TOL)
+
+
+def test_rerun_resumes_and_a_loose_tolerance_picks_the_cheapest(done):
+    out, _, first = done
+    rc = main(_args(out, 1e6))
+    rec = json.loads((out / "tradeoff.json").read_text())
+    assert rc == 3
+    ok = [r for r in rec["rows"] if r["status"] == "ok"]
+    assert ok and all(r["resumed"] for r in ok)      # nothing recomputed
+    assert [r["wall_s"] for r in ok] == [r["wall_s"] for r in first["rows"]
+                                         if r["status"] == "ok"]
+    _check_recommendation(rec, 1e6)
+    st = rec["recommendation"]["native/native"]["knobs"]["stiffness"]
+    cheaper = min((r for r in ok if r["knob"] == "stiffness" and r["role"] != "noise"),
+                  key=lambda r: r["wall_s"])
+    assert st["point"] == cheaper["point"]
+    if st["point"] != "baseline":
+        combo = rec["recommendation"]["native/native"]["combined_sets"]
+        assert "contact.stiffness=74.0" in combo
+        assert "--set contact.stiffness=74.0" in (out / "recommendation.md").read_text()
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--pairs", "native/fluent"], "--pairs"),
+    (["--knobs", "stiffness,colour"], "unknown knob"),
+    (["--knobs", "stiffness", "--ladder", "cells=2"], "not among the chosen knobs"),
+    (["--ladder", "cells=2"], "at least two positive multipliers"),
+    (["--tolerance", "0"], "--tolerance"),
+    (["--set", "bed.grains=0"], "no grains"),
+])
+def test_bad_options_exit_2_before_anything_runs(tmp_path, capsys, extra, needle):
+    rc = main(["tradeoff", "quick", "--out", str(tmp_path / "x"), "--quiet", *extra])
+    assert rc == 2
+    assert needle in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_profile_errors_measure_what_they_say(tmp_path):
+    y = np.linspace(-0.002, 0.4, 30)
+    U = 10 * np.clip(y, 0, None) / 0.4
+    ref, pt = tmp_path / "ref", tmp_path / "pt"
+    for d, dU, up in ((ref, 0.0, 1.0), (pt, 0.3, 0.8)):
+        d.mkdir()
+        bump = np.where(np.arange(30) == 7, dU, 0.0)
+        (d / "wind_profile.csv").write_text(table_text({"y_m": y, "U": U + bump}))
+        yb = np.arange(10) * 3e-4
+        (d / "grain_profile.csv").write_text(table_text({
+            "y_m": yb, "u_p": up * np.linspace(0, 2, 10),
+            "samples": np.where(np.arange(10) < 8, 5000.0, 10.0)}))
+    e = profile_errors(ref, pt, min_samples=1000)
+    assert e["wind"] == pytest.approx(0.3 / 10)
+    # bins 0..7 count (the top two have too few samples): max |0.2 u_p| / max u_p over them
+    assert e["grain_bins"] == 8
+    assert e["grain"] == pytest.approx(0.2)
+
+
+def test_pareto_front():
+    cost = [1.0, 2.0, 3.0, 4.0, 0.5]
+    err = [0.5, 0.6, 0.1, 0.05, 0.9]
+    assert pareto_front(cost, err) == [4, 0, 2, 3]
