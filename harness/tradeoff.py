@@ -41,7 +41,7 @@ from .scene.loader import BUILTIN
 from .sweep import _executor, _finished, run_point
 
 METRICS = ("flux", "u_star", "wind", "grain")
-COST_UNIT = "s"
+COST_LABEL = {"cpu": "CPU time of the point (s)", "wall": "wall time of the point (s)"}
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,28 @@ class TPoint:
     resumed: bool = False
     error: str = ""
     summary: dict = field(default_factory=dict)
+    cpu_s: float | None = None     # CPU time of the point's process (cost.json in its dir)
+
+
+COST_FILE = "cost.json"
+
+
+def run_point_timed(scene_ref: str, out: str, overrides, fluid: str, dem: str) -> dict:
+    """``sweep.run_point`` and the CPU time it took (a worker's entry; never raises). The
+    CPU time is what a point costs whatever else shares the machine; kept in cost.json."""
+    c0 = time.process_time()
+    rec = run_point(scene_ref, out, overrides, fluid, dem)
+    rec["cpu_s"] = time.process_time() - c0
+    if rec["status"] == "ok":
+        atomic_write_json(Path(out) / COST_FILE, {"cpu_s": rec["cpu_s"]})
+    return rec
+
+
+def _stored_cpu(run_dir: Path) -> float | None:
+    try:
+        return float(json.loads((run_dir / COST_FILE).read_text())["cpu_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 # ------------------------------------------------------------------ parsing -------------
@@ -252,7 +274,8 @@ def combined(e: dict, metrics) -> float:
 
 # ------------------------------------------------------------------ analysis ------------
 
-def rows(points: list[TPoint], ladders, out: Path, min_samples: float, metrics) -> list[dict]:
+def rows(points: list[TPoint], ladders, out: Path, min_samples: float, metrics,
+         cost: str = "cpu") -> list[dict]:
     """One row per (pair, knob, multiplier), with its errors against the ladder's reference,
     and the noise rows (role 'noise') with the reference-vs-rerun errors."""
     res = []
@@ -275,6 +298,7 @@ def rows(points: list[TPoint], ladders, out: Path, min_samples: float, metrics) 
                     "converged": s.get("converged"),
                     "coupling_iterations": s.get("coupling_iterations"),
                     "wall_s": s.get("wall_time_s") if p.status == "ok" else None,
+                    "cpu_s": p.cpu_s if p.status == "ok" else None,
                     "flux_kg_per_m_s": s.get("flux_kg_per_m_s"),
                     "u_star_m_per_s": s.get("u_star_m_per_s"),
                     **{f"err_{k}": e.get(k, math.nan) for k in METRICS},
@@ -283,6 +307,9 @@ def rows(points: list[TPoint], ladders, out: Path, min_samples: float, metrics) 
                     e.get("profile_error", ""),
                     "dir": str(point_dir(out, p).relative_to(out)),
                 })
+    for r in res:   # the cost the recommendation and the chart use
+        c = r["cpu_s"] if cost == "cpu" else r["wall_s"]
+        r["cost_s"] = c if c is not None or r["status"] != "ok" else r["wall_s"]
     return res
 
 
@@ -315,19 +342,19 @@ def recommend(table: list[dict], floors: dict, tolerance: float) -> dict:
                    and r["role"] != "noise"]
             ref = next(r for r in lad if r["role"] == "reference")
             floor = floors.get(f"{pair}|{knob}", {}).get("max", math.nan)
-            entry = {"reference_multiplier": ref["multiplier"], "reference_wall_s": ref["wall_s"],
+            entry = {"reference_multiplier": ref["multiplier"], "reference_cost_s": ref["cost_s"],
                      "noise_floor": floor}
-            ok = [r for r in lad if r["status"] == "ok" and r["wall_s"] is not None
+            ok = [r for r in lad if r["status"] == "ok" and r["cost_s"] is not None
                   and math.isfinite(r["err_max"]) and r["err_max"] <= tolerance]
             if ref["status"] != "ok":
                 entry["none"] = f"the reference point failed ({ref['error']})"
             elif not ok:
                 entry["none"] = "no point within the tolerance"
             else:
-                best = min(ok, key=lambda r: (r["wall_s"], -r["multiplier"]))
+                best = min(ok, key=lambda r: (r["cost_s"], -r["multiplier"]))
                 entry.update(multiplier=best["multiplier"], point=best["point"],
-                             sets=best["value"], wall_s=best["wall_s"], err_max=best["err_max"],
-                             saving=1.0 - best["wall_s"] / ref["wall_s"] if ref["wall_s"]
+                             sets=best["value"], cost_s=best["cost_s"], err_max=best["err_max"],
+                             saving=1.0 - best["cost_s"] / ref["cost_s"] if ref["cost_s"]
                              else math.nan)
             if math.isfinite(floor) and floor > tolerance:
                 entry["warning"] = (f"the noise floor {floor:.3g} exceeds the tolerance "
@@ -342,7 +369,8 @@ def recommend(table: list[dict], floors: dict, tolerance: float) -> dict:
 # ------------------------------------------------------------------ outputs -------------
 
 CSV_COLUMNS = ("pair", "knob", "multiplier", "value", "role", "point", "status", "converged",
-               "coupling_iterations", "wall_s", "flux_kg_per_m_s", "u_star_m_per_s",
+               "coupling_iterations", "wall_s", "cpu_s", "cost_s", "flux_kg_per_m_s",
+               "u_star_m_per_s",
                "err_flux", "err_u_star", "err_wind", "err_grain", "err_max", "grain_bins",
                "error", "dir")
 TEXT_COLUMNS = ("pair", "knob", "value", "role", "point", "status", "converged", "error", "dir")
@@ -369,20 +397,21 @@ def markdown(meta: dict, table: list[dict], floors: dict, rec: dict) -> str:
     lines = [f"# Tradeoff recommendation: scene `{meta['scene']}`", "",
              f"Tolerance {tol:g} on the largest of the errors {', '.join(metrics)} against the "
              "most resolved point of each ladder (see tradeoff.csv for each error).",
+             f"Cost: {meta['cost_label']}.",
              f"Every point ran with {meta['fixed_note']}."
              if meta["fixed_note"] else "Every point ran with the scene's own settings.", ""]
     for pair, r in rec.items():
         lines += [f"## {pair}", "",
-                  "| knob | cheapest within tolerance | wall s | reference (wall s) | saving "
+                  "| knob | cheapest within tolerance | cost s | reference (cost s) | saving "
                   "| error | noise floor |", "| --- | --- | --- | --- | --- | --- | --- |"]
         for knob, e in r["knobs"].items():
-            ref = f"x{e['reference_multiplier']:g} ({_fmt(e['reference_wall_s'], '.0f')})"
+            ref = f"x{e['reference_multiplier']:g} ({_fmt(e['reference_cost_s'], '.0f')})"
             if "none" in e:
                 lines.append(f"| {knob} | none: {e['none']} | - | {ref} | - | - | "
                              f"{_fmt(e['noise_floor'])} |")
             else:
                 what = "the scene's value" if e["sets"] == "scene" else f"`{e['sets']}`"
-                lines.append(f"| {knob} | x{e['multiplier']:g}: {what} | {_fmt(e['wall_s'], '.0f')}"
+                lines.append(f"| {knob} | x{e['multiplier']:g}: {what} | {_fmt(e['cost_s'], '.0f')}"
                              f" | {ref} | {_fmt(100 * e['saving'], '.0f')} % | "
                              f"{_fmt(e['err_max'])} | {_fmt(e['noise_floor'])} |")
         warns = [f"- {k}: {e['warning']}" for k, e in r["knobs"].items() if "warning" in e]
@@ -410,7 +439,7 @@ def markdown(meta: dict, table: list[dict], floors: dict, rec: dict) -> str:
 
 
 def write_outputs(out: Path, meta: dict, points, ladders, final: bool = False) -> dict:
-    table = rows(points, ladders, out, meta["min_samples"], meta["metrics"])
+    table = rows(points, ladders, out, meta["min_samples"], meta["metrics"], meta["cost"])
     floors = noise_floors(table, meta["metrics"])
     rec = recommend(table, floors, meta["tolerance"])
     record = {**meta, "rows": table, "noise_floors": floors, "recommendation": rec}
@@ -421,7 +450,8 @@ def write_outputs(out: Path, meta: dict, points, ladders, final: bool = False) -
         if any(r["status"] == "ok" for r in table):
             from .output.tradeoff_figure import pareto_chart
             pareto_chart(out / "tradeoff.png", table, floors, meta["tolerance"],
-                         meta["metrics"], title=f"sandflow tradeoff {meta['scene']}")
+                         meta["metrics"], title=f"sandflow tradeoff {meta['scene']}",
+                         cost_label=COST_LABEL[meta["cost"]])
     return record
 
 
@@ -448,7 +478,7 @@ def _check_out(out: Path) -> None:
 def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
              knobs=DEFAULT_KNOBS, ladders=(), tolerance: float = 0.1, metrics=METRICS,
              noise_seeds: int = 1, workers: int = 2, cap_iterations: int = 20,
-             min_samples: float = 1000.0, quiet: bool = False) -> dict:
+             min_samples: float = 1000.0, cost: str = "cpu", quiet: bool = False) -> dict:
     """Run the ladders into ``out`` and write its tables, chart and recommendation; return
     the record written to tradeoff.json. SceneError only if the tradeoff cannot start."""
     t0 = time.monotonic()
@@ -459,6 +489,8 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
                         ("--cap-iterations", cap_iterations, 0)):
         if int(v) != v or v < lo:
             raise SceneError(f"{name} {v}: a whole number >= {lo}", name, v)
+    if cost not in COST_LABEL:
+        raise SceneError(f"--cost {cost}: cpu or wall", "--cost", cost)
     metrics = tuple(metrics)
     if not metrics or any(m not in METRICS for m in metrics):
         raise SceneError(f"--metrics {','.join(metrics)}: choose from {', '.join(METRICS)}",
@@ -478,7 +510,7 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
                          "measure a coupled run", "bed.grains", 0)
     _check_out(out)
     points = plan(scene, pair_list, lad, base_sets, noise_seeds)
-    todo, cost = [], {}
+    todo, estimate = [], {}
     for pt in points:
         fluid, dem = pt.pair.split("/")
         try:
@@ -489,10 +521,11 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
         done = _finished(point_dir(out, pt), dumps(sc), fluid, dem)
         if done is not None:
             pt.status, pt.resumed, pt.summary = "ok", True, done
+            pt.cpu_s = _stored_cpu(point_dir(out, pt))
         else:
             todo.append(pt)
-            cost[id(pt)] = _estimated_cost(sc)
-    todo.sort(key=lambda p: -cost[id(p)])   # longest first: the pool finishes together
+            estimate[id(pt)] = _estimated_cost(sc)
+    todo.sort(key=lambda p: -estimate[id(p)])   # longest first: the pool finishes together
     capped = load(ref, list(sets)).coupling.max_iterations
     note = ", ".join(
         (["no figures (output.figures = false)"]
@@ -507,7 +540,7 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
             "reference_multipliers": {k: reference_multiplier(k, v) for k, v in lad.items()},
             "tolerance": tolerance, "metrics": list(metrics), "noise_seeds": noise_seeds,
             "min_samples": min_samples, "workers": workers,
-            "cost": "wall_s: the point's own wall time (summary.json wall_time_s)"}
+            "cost": cost, "cost_label": COST_LABEL[cost]}
     out.mkdir(parents=True, exist_ok=True)
     write_outputs(out, meta, points, lad)
     n_bad = sum(p.status == "failed" for p in points)
@@ -516,9 +549,10 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
 
     def finish(pt: TPoint, rec: dict, i: int) -> None:
         pt.status, pt.error, pt.summary = rec["status"], rec["error"], rec["summary"]
+        pt.cpu_s = rec.get("cpu_s")
         s = pt.summary
         tail = (f"flux {s.get('flux_kg_per_m_s', math.nan):.4g} kg/(m s), "
-                f"{s.get('wall_time_s', math.nan):.0f} s" if pt.status == "ok"
+                f"{s.get('wall_time_s', math.nan):.0f} s wall, {pt.cpu_s:.0f} s CPU" if pt.status == "ok"
                 else pt.error.splitlines()[0] if pt.error else "")
         say(f"  [{i}/{len(todo)}] {pt.pair} {pt.name}: {pt.status} {tail}")
         write_outputs(out, meta, points, lad)
@@ -530,11 +564,11 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
     engine = _executor(int(workers), None) if todo and workers > 1 else None
     if engine is None:
         for i, pt in enumerate(todo, 1):
-            finish(pt, run_point(*args(pt)), i)
+            finish(pt, run_point_timed(*args(pt)), i)
     else:
         submit, as_completed, close = engine
         try:
-            futures = {submit(run_point, *args(pt)): pt for pt in todo}
+            futures = {submit(run_point_timed, *args(pt)): pt for pt in todo}
             for i, fut in enumerate(as_completed(list(futures)), 1):
                 try:
                     rec = fut.result()
@@ -570,6 +604,9 @@ def add_arguments(p) -> None:
     p.add_argument("--min-samples", type=float, default=1000.0, metavar="N",
                    help="grain samples a bin needs in both runs to count in the grain-profile "
                    "error (default 1000)")
+    p.add_argument("--cost", default="cpu", choices=("cpu", "wall"),
+                   help="what a point costs: its process's CPU time (default; the same "
+                   "whatever else runs on the machine) or its wall time")
     p.add_argument("--workers", type=int, default=2, help="local worker processes (default 2)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -582,7 +619,7 @@ def main(args) -> int:
                    knobs=split(args.knobs), ladders=args.ladder, tolerance=args.tolerance,
                    metrics=split(args.metrics), noise_seeds=args.noise_seeds,
                    workers=args.workers, cap_iterations=args.cap_iterations,
-                   min_samples=args.min_samples, quiet=args.quiet)
+                   min_samples=args.min_samples, cost=args.cost, quiet=args.quiet)
     failed = {(r["pair"], r["point"]): r for r in rec["rows"] if r["status"] != "ok"}
     if not args.quiet:
         print(f"tradeoff: {len(rec['rows'])} rows in {rec['wall_time_s']:.0f} s; see "

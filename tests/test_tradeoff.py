@@ -62,6 +62,10 @@ def test_outputs_exist_and_the_failed_point_is_reported(done, capsys):
             assert (d / "summary.json").is_file() and (d / "wind_profile.csv").is_file()
             toml = (d / "scene.toml").read_text()
             assert "max_iterations = 3" in toml
+    for r in rec["rows"]:   # the cost is the point's CPU time, kept beside its run
+        if r["status"] == "ok":
+            assert 0 < r["cpu_s"] and r["cost_s"] == r["cpu_s"]
+            assert json.loads((out / r["dir"] / "cost.json").read_text())["cpu_s"] == r["cpu_s"]
     half = next(r for r in rows if r["point"] == "stiffness_x0.5")
     assert half["value"] == "contact.stiffness=74.0"
     assert "stiffness = 74.0" in (out / half["dir"] / "scene.toml").read_text()
@@ -99,10 +103,10 @@ def _check_recommendation(rec, tol):
         lad = [r for r in rec["rows"] if r["knob"] == knob and r["role"] != "noise"]
         ref = next(r for r in lad if r["role"] == "reference")
         within = [r for r in lad if r["status"] == "ok" and r["err_max"] <= tol]
-        cheapest = min(within, key=lambda r: r["wall_s"])   # the reference is always within
+        cheapest = min(within, key=lambda r: r["cost_s"])   # the reference is always within
         assert e["point"] == cheapest["point"]
-        assert e["err_max"] <= tol and e["wall_s"] <= ref["wall_s"]
-        assert e["saving"] == pytest.approx(1 - e["wall_s"] / ref["wall_s"])
+        assert e["err_max"] <= tol and e["cost_s"] <= ref["cost_s"]
+        assert e["saving"] == pytest.approx(1 - e["cost_s"] / ref["cost_s"])
 
 
 def test_recommendation_is_the_cheapest_within_tolerance(done):
@@ -116,12 +120,12 @@ def test_rerun_resumes_and_a_loose_tolerance_picks_the_cheapest(done):
     assert rc == 3
     ok = [r for r in rec["rows"] if r["status"] == "ok"]
     assert ok and all(r["resumed"] for r in ok)      # nothing recomputed
-    assert [r["wall_s"] for r in ok] == [r["wall_s"] for r in first["rows"]
+    assert [r["cost_s"] for r in ok] == [r["cost_s"] for r in first["rows"]
                                          if r["status"] == "ok"]
     _check_recommendation(rec, 1e6)
     st = rec["recommendation"]["native/native"]["knobs"]["stiffness"]
     cheaper = min((r for r in ok if r["knob"] == "stiffness" and r["role"] != "noise"),
-                  key=lambda r: r["wall_s"])
+                  key=lambda r: r["cost_s"])
     assert st["point"] == cheaper["point"]
     if st["point"] != "baseline":
         combo = rec["recommendation"]["native/native"]["combined_sets"]

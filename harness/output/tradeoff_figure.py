@@ -1,4 +1,4 @@
-"""The tradeoff's Pareto chart: error against wall time, one series per backend pair and knob."""
+"""The tradeoff's Pareto chart: error against cost (CPU or wall time), one series per backend pair and knob."""
 from __future__ import annotations
 
 import math
@@ -19,8 +19,8 @@ def pareto_front(costs, errs) -> list[int]:
 
 
 def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, metrics,
-                 title: str = "") -> Path:
-    """Two panels (flux error; largest of ``metrics``) against wall time, log axes. A
+                 title: str = "", cost_label: str = "CPU time of the point (s)") -> Path:
+    """Two panels (flux error; largest of ``metrics``) against the cost, log axes. A
     reference point (error 0) is drawn on the bottom edge as a hollow marker; each knob's
     noise floor is a dashed line in its colour; the Pareto front of each pair a grey step."""
     import matplotlib
@@ -28,7 +28,7 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
     import matplotlib.pyplot as plt
 
     lad = [r for r in table if r["role"] != "noise" and r["status"] == "ok"
-           and r["wall_s"] is not None]
+           and r.get("cost_s") is not None]
     panels = (("err_flux", "flux", "relative flux error"),
               ("err_max", "max", f"largest error ({', '.join(metrics)})"))
     pairs = list(dict.fromkeys(r["pair"] for r in table))
@@ -44,27 +44,27 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
         for pair in pairs:
             for knob in knobs:
                 rs = sorted((r for r in lad if r["pair"] == pair and r["knob"] == knob
-                             and math.isfinite(r[col])), key=lambda r: r["wall_s"])
+                             and math.isfinite(r[col])), key=lambda r: r["cost_s"])
                 if not rs:
                     continue
-                x = [r["wall_s"] for r in rs]
+                x = [r["cost_s"] for r in rs]
                 y = [max(r[col], bottom) for r in rs]
                 ax.plot(x, y, "-", color=colours[knob], marker=markers[pair], ms=6,
                         label=f"{pair} {knob}" if col == "err_flux" else None)
                 for r in rs:
-                    ax.annotate(f"x{r['multiplier']:g}", (r["wall_s"], max(r[col], bottom)),
+                    ax.annotate(f"x{r['multiplier']:g}", (r["cost_s"], max(r[col], bottom)),
                                 textcoords="offset points", xytext=(4, 3), fontsize=7,
                                 color=colours[knob])
                     if r["role"] == "reference":
-                        ax.plot([r["wall_s"]], [bottom], marker=markers[pair], ms=10,
+                        ax.plot([r["cost_s"]], [bottom], marker=markers[pair], ms=10,
                                 mfc="none", color=colours[knob])
                 fv = floors.get(f"{pair}|{knob}", {}).get(fkey, math.nan)
                 if math.isfinite(fv) and fv > 0:
                     ax.axhline(fv, color=colours[knob], ls="--", lw=0.9, alpha=0.7)
             prs = [r for r in lad if r["pair"] == pair and math.isfinite(r[col])]
-            front = pareto_front([r["wall_s"] for r in prs], [max(r[col], bottom) for r in prs])
+            front = pareto_front([r["cost_s"] for r in prs], [max(r[col], bottom) for r in prs])
             if front:
-                fx = [prs[i]["wall_s"] for i in front]
+                fx = [prs[i]["cost_s"] for i in front]
                 fy = [max(prs[i][col], bottom) for i in front]
                 ax.step(fx, fy, where="post", color="0.3", lw=2.5, alpha=0.35, zorder=0,
                         label="Pareto front" if col == "err_flux" and pair == pairs[0] else None)
@@ -74,7 +74,7 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_ylim(bottom / 1.5, None)
-        ax.set_xlabel("wall time of the point (s)")
+        ax.set_xlabel(cost_label)
         ax.set_ylabel(label)
         ax.grid(True, which="both", alpha=0.25)
     axes[0].plot([], [], "k--", lw=0.9, label="noise floor (reference rerun, other seed)")
