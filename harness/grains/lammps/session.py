@@ -1,6 +1,8 @@
 """Running the LAMMPS input: in process (library mode) or as a child process (standalone).
 
-Both sessions start from a GrainState (a data file) or from the restart they wrote last,
+Both sessions start from a GrainState (a data file), or from a restart file of that
+state given to them (``restart=``, contact histories kept), or from the restart they
+wrote last,
 advance by ``run(steps, sample_every)`` and return the samples taken every
 ``sample_every`` steps (after the full step, as a dump does) plus the final state.
 
@@ -15,6 +17,7 @@ Every LAMMPS failure (lost atoms, bad input, a missing style) becomes SolverErro
 """
 from __future__ import annotations
 
+import re
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,6 +62,22 @@ def check_styles(lmp) -> None:
                           where="start-up style check")
 
 
+_HISTORY_FIX = re.compile(rb"NEIGH_HISTORY_HH(\d+)")
+HISTORY_PROBE = "pair_style gran/hooke/history 1.0 1.0 1.0 1.0 0.5 1"
+
+
+def history_fix_instance(restart: bytes) -> int | None:
+    """The instance number k of the pair's contact-history fix (ID NEIGH_HISTORY_HHk)
+    recorded in a restart file, or None.
+
+    LAMMPS numbers pair-style instances per process (a static counter), and a restart's
+    pair contact histories are restored only into a fix of the same ID: a restart written
+    by the process's k-th granular pair restores its histories only in a reader whose
+    pair is also the k-th of its process."""
+    m = _HISTORY_FIX.search(bytes(restart))
+    return int(m.group(1)) if m else None
+
+
 def _check_dir(workdir: Path) -> Path:
     workdir = Path(workdir).resolve()
     workdir.mkdir(parents=True, exist_ok=True)
@@ -70,13 +89,22 @@ def _check_dir(workdir: Path) -> Path:
 
 class _Base:
     def __init__(self, scene: Scene, column: Column, workdir: Path, state: GrainState,
-                 wind_U_m_per_s=None):
+                 wind_U_m_per_s=None, restart: bytes | None = None):
         self.scene, self.column = scene, column
         self.workdir = _check_dir(workdir)
         self.dt = writer.contact_parameters(scene).time_step_s
         self.wind_U = None if wind_U_m_per_s is None else np.asarray(wind_U_m_per_s, float)
         self._state = state
         (self.workdir / "state.data").write_text(state_io.data_text(state, scene))
+        # a restart of this very state (contact histories included) replaces the data file
+        self.restart_given = restart is not None
+        self.history_instance = None
+        # None: not started from a restart; else whether the pair contact histories of the
+        # restart were restored (set after the first run)
+        self.pair_history_restored: bool | None = None
+        if restart is not None:
+            (self.workdir / "state.restart").write_bytes(bytes(restart))
+            self.history_instance = history_fix_instance(restart)
 
     @property
     def state(self) -> GrainState:
@@ -95,16 +123,20 @@ class LibrarySession(_Base):
     """In-process LAMMPS through the ``lammps`` module (one rank)."""
 
     def __init__(self, scene, column, workdir, state, wind_U_m_per_s=None, *,
-                 pour_damping_per_s: float = 0.0, drag: bool = True):
-        super().__init__(scene, column, workdir, state, wind_U_m_per_s)
+                 pour_damping_per_s: float = 0.0, drag: bool = True,
+                 restart: bytes | None = None):
+        super().__init__(scene, column, workdir, state, wind_U_m_per_s, restart)
         mod = lammps_env.import_lammps()
         self.log = self.workdir / "log.lammps"
         self.lmp = mod.lammps(cmdargs=["-log", str(self.log), "-screen", "none", "-nocite",
                                        "-var", "statedir", str(self.workdir)])
         check_styles(self.lmp)
+        if self.history_instance:
+            self._align_pair_instance(self.history_instance)
         self.drag = drag
         self.pour_damping = pour_damping_per_s > 0.0
         spec = writer.RunSpec(standalone=False, drag=drag, start_step=state.step,
+                              from_restart=self.restart_given,
                               pour_damping_per_s=pour_damping_per_s)
         text = writer.input_text(scene, column, self.wind_U, spec)
         (self.workdir / "input.lammps").write_text(text)
@@ -115,6 +147,26 @@ class LibrarySession(_Base):
             self.lmp.set_fix_external_callback("wind", self._wind_callback, self.lmp)
         self._time_s = float(state.time_s)
         self._started = False
+
+    def _align_pair_instance(self, k: int) -> None:
+        """Make read_restart's pair the process's k-th (see history_fix_instance): probe
+        the next instance number by creating throw-away pairs until it is k. Impossible
+        when this process already made more than k pairs: checked after the first run."""
+        for c in ("units si", "dimension 2", "atom_style sphere"):
+            self.command(c)
+        while True:
+            self.command(HISTORY_PROBE)
+            ids = [i for i in self.lmp.available_ids("fix") if
+                   i.startswith("NEIGH_HISTORY_HH_DUMMY")]
+            self.command("pair_style none")
+            if not ids or int(ids[-1][len("NEIGH_HISTORY_HH_DUMMY"):]) + 1 >= k:
+                return
+
+    def _check_history(self) -> None:
+        if self.restart_given and self.pair_history_restored is None:
+            k = self.history_instance
+            self.pair_history_restored = k is None or \
+                f"NEIGH_HISTORY_HH{k}" in self.lmp.available_ids("fix")
 
     # -- LAMMPS calls, errors turned into SolverError
     def command(self, cmd: str) -> None:
@@ -179,6 +231,7 @@ class LibrarySession(_Base):
             k = min(chunk, steps - done)
             self.command(f"run {k}" + (" pre no post no" if self._started else " post no"))
             self._started = True
+            self._check_history()
             done += k
             self._time_s += k * self.dt
             if sample_every > 0 and k == chunk:
@@ -210,11 +263,11 @@ class StandaloneSession(_Base):
 
     def __init__(self, scene, column, workdir, state, wind_U_m_per_s=None, *, np_: int = 1,
                  pour_damping_per_s: float = 0.0, drag: bool = True,
-                 timeout_s: float | None = None):
-        super().__init__(scene, column, workdir, state, wind_U_m_per_s)
+                 timeout_s: float | None = None, restart: bytes | None = None):
+        super().__init__(scene, column, workdir, state, wind_U_m_per_s, restart)
         self.np, self.drag, self.timeout_s = int(np_), drag, timeout_s
         self.pour_damping_per_s = pour_damping_per_s
-        self.from_restart = False
+        self.from_restart = self.restart_given
         self.log = self.workdir / "log.lammps"
         lmp = lammps_env.import_lammps().lammps(cmdargs=["-log", "none", "-screen", "none"])
         try:
@@ -261,6 +314,10 @@ class StandaloneSession(_Base):
             tail = log_tail(self.log) or (proc.stdout or b"").decode(errors="replace")[-3000:]
             raise SolverError(f"lmp failed with exit status {proc.returncode}", solver=SOLVER,
                               where=" ".join(cmd), directory=self.workdir, log_tail=tail)
+        if self.restart_given and self.pair_history_restored is None:
+            log = log_tail(self.log, 100000)
+            self.pair_history_restored = not re.search(
+                r"Unused restart file peratom fix info:\s*\n\s*fix style: NEIGH_HISTORY", log)
         self.from_restart = True
         t0, s0 = st0.time_s, st0.step
         samples = []

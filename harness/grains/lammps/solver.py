@@ -7,18 +7,22 @@
   statistics (harness.grains.stats), intervals of dem.check_interval judged by the shared
   rule (harness.grains.convergence), the last two intervals averaged into the result.
 - advance: a fresh LAMMPS run of a given state (no statistics): the cross-checks use it.
+- load: continue from a checkpointed state (``--resume``); the state carries the LAMMPS
+  restart file of its stage, so the contact histories continue too.
 - mode 'library': one in-process LAMMPS kept between stages (drag by fix external and a
   NumPy callback); 'standalone': lmp as a child process per interval (np ranks under the
   mpich wheel's mpirun), state carried in a restart file with its contact histories.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 
 from ...errors import SceneError
 from ...scene.derived import contact_parameters
@@ -33,6 +37,8 @@ from .session import LibrarySession, StandaloneSession
 
 MODES = ("library", "standalone")
 MAX_SNAPSHOTS = 12
+RESTART_KEY = "lammps_restart"          # GrainState.history: restart file bytes (uint8)
+RESTART_STEP_KEY = "lammps_restart_step"
 SETTLE_CHUNK_STEPS = 20000
 
 
@@ -57,20 +63,27 @@ class LammpsDEM(GrainSolver):
         self.geom = Geometry.for_scene(scene, column)
         self._session = None
         self._home: Path | None = None   # the session's own directory (restart, logs)
+        self._tmp_home = False           # a temporary home, removed by close()
+        self._pending: GrainState | None = None   # given to load(), started by run_stage
+        self._restart: tuple[int, bytes] | None = None   # (step, restart of that state)
 
     # ------------------------------------------------------------------ sessions
     def _new_session(self, workdir: Path, state: GrainState, wind_U, *, drag=True,
-                     damping=0.0):
+                     damping=0.0, restart: bytes | None = None):
         if self.mode == "library":
             return LibrarySession(self.scene, self.column, workdir, state, wind_U,
-                                  pour_damping_per_s=damping, drag=drag)
+                                  pour_damping_per_s=damping, drag=drag, restart=restart)
         return StandaloneSession(self.scene, self.column, workdir, state, wind_U,
-                                 np_=self.np, pour_damping_per_s=damping, drag=drag)
+                                 np_=self.np, pour_damping_per_s=damping, drag=drag,
+                                 restart=restart)
 
     def _ensure_home(self, workdir: Path | None) -> Path:
         if self._home is None:
-            self._home = Path(workdir) / "lammps" if workdir is not None else \
-                Path(tempfile.mkdtemp(prefix="sandflow-lammps-"))
+            if workdir is not None:
+                self._home = Path(workdir) / "lammps"
+            else:
+                self._home = Path(tempfile.mkdtemp(prefix="sandflow-lammps-"))
+                self._tmp_home = True
         return self._home
 
     # ------------------------------------------------------------------ interface
@@ -98,9 +111,30 @@ class LammpsDEM(GrainSolver):
 
     @property
     def state(self) -> GrainState:
+        """The current state. After a stage run with a workdir it carries the stage's
+        LAMMPS restart file (history['lammps_restart'], bytes as uint8, with its step), so
+        a checkpoint of it continues with the contact histories (see load())."""
+        if self._pending is not None:
+            return self._pending
         if self._session is None:
             raise RuntimeError("LammpsDEM.prepare() has not been called")
-        return self._session.state
+        st = self._session.state
+        if self._restart is not None and self._restart[0] == st.step:
+            st = dataclasses.replace(st, history={
+                RESTART_KEY: np.frombuffer(self._restart[1], dtype=np.uint8).copy(),
+                RESTART_STEP_KEY: np.array(st.step)})
+        return st
+
+    def load(self, state: GrainState) -> None:
+        """Continue from a given state (a checkpoint's, for ``--resume``). With the
+        restart file the state carries (history['lammps_restart'], written at the end
+        of the stage that produced it) the pair and floor contact histories come back
+        too; without it (e.g. a native state) LAMMPS starts from the positions,
+        velocities and spins, all contacts new. The session starts at the next
+        run_stage, in that stage's work directory."""
+        self.close()
+        self._pending = state
+
 
     def advance(self, state: GrainState, wind: WindProfile | None, steps: int) -> GrainState:
         with tempfile.TemporaryDirectory(prefix="sandflow-lammps-advance-") as td:
@@ -114,6 +148,8 @@ class LammpsDEM(GrainSolver):
 
     def run_stage(self, wind: WindProfile | None, *, workdir: Path | None = None,
                   progress: Progress | None = None) -> GrainStageResult:
+        if self._pending is not None:
+            self._start_pending(workdir)
         if self._session is None:
             self.prepare(workdir, progress)
         s = self._session
@@ -157,9 +193,13 @@ class LammpsDEM(GrainSolver):
                  "averaged_intervals": stage_log.averaged_intervals, "lammps_mode": self.mode,
                  "lammps_ranks": self.np,
                  "collisions_sampled_every_steps": every}
+        if getattr(s, "pair_history_restored", None) is not None:
+            # started from a checkpoint's restart: were the pair contact histories restored?
+            extra["lammps_pair_history_restored"] = bool(s.pair_history_restored)
         if workdir is not None:
             Path(workdir).mkdir(parents=True, exist_ok=True)
             s.write_restart(Path(workdir) / "state.restart")
+            self._restart = (s.state.step, (Path(workdir) / "state.restart").read_bytes())
             log = getattr(s, "log", None)
             if log is not None and Path(log).exists() and self.mode == "standalone":
                 shutil.copy(log, Path(workdir) / "log.lammps")
@@ -173,7 +213,21 @@ class LammpsDEM(GrainSolver):
         from .. import lammps_env
         return {**lammps_env.versions(), "lammps_mode": self.mode, "lammps_ranks": self.np}
 
+    def _start_pending(self, workdir: Path | None) -> None:
+        st, self._pending = self._pending, None
+        h = st.history or {}
+        restart = None
+        if RESTART_KEY in h and int(np.asarray(h.get(RESTART_STEP_KEY, -1))) == st.step:
+            restart = np.asarray(h[RESTART_KEY], dtype=np.uint8).tobytes()
+            self._restart = (st.step, restart)
+        bare = dataclasses.replace(st, history={})
+        self._session = self._new_session(self._ensure_home(workdir), bare, None, drag=True,
+                                          restart=restart)
+
     def close(self) -> None:
         if self._session is not None:
             self._session.close()
             self._session = None
+        if self._tmp_home and self._home is not None:
+            shutil.rmtree(self._home, ignore_errors=True)
+            self._home, self._tmp_home = None, False

@@ -1,0 +1,292 @@
+"""Statistical agreement of two DEM backends (or two LAMMPS set-ups) under a frozen wind.
+
+``frozen_wind_run`` runs one backend from a given GrainState with a frozen WindProfile
+and records, every ``sample_dt_s``, the transport rate q = sum m u / (width d) (as
+harness.grains.stats defines it) and, per block of ``block_s``, the grain samples and
+the sum of their horizontal velocities per statistics bin (bins of dem.bin_height d).
+``compare`` turns two runs into batch-mean estimates (batchmeans.py; batch length
+BATCH_TAUS integrated autocorrelation times of the flux series) and tests:
+
+- the transport rate: |q_a - q_b| <= 10 % or within the 95 % CI of the difference;
+- per bin, the mean grain velocity u_p (ratio estimate) and the existence density f_B,
+  where every batch of both runs holds at least MIN_BIN_SAMPLES grain samples: the same
+  rule bin by bin; the profiles pass when the failed bins are no more than the 95 %
+  quantile of Binomial(checked, 0.05), what chance alone gives if both are the same.
+
+Backends: 'native' (NativeDEM's engine), 'lammps' (mode 'library' or 'standalone', np
+ranks). The runs are independent: nothing but the start state and the wind is shared.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ...wind.base import WindProfile
+from ..base import GrainState
+from ..stats import Geometry
+from . import batchmeans as bm
+
+MIN_BIN_SAMPLES = 10        # grain samples per batch in a bin, in both runs, to check it
+REL_TOL = 0.10
+LEVEL = 0.95
+STANDALONE_CALL_S = 0.25    # simulated time per lmp process in the standalone mode
+
+
+@dataclass
+class FrozenWindRun:
+    label: str
+    sample_dt_s: float
+    samples_per_block: int
+    flux_kg_per_m_s: np.ndarray       # per sample (after the warm-up)
+    count: np.ndarray                 # (blocks, bins) grain samples
+    u_sum: np.ndarray                 # (blocks, bins) sum of u of those samples, m/s
+    grains: int
+    bin_centres_m: np.ndarray         # heights from the initial bed surface
+    bin_height_m: float
+    wall_time_s: float = 0.0
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def block_s(self) -> float:
+        return self.samples_per_block * self.sample_dt_s
+
+    @property
+    def time_s(self) -> float:
+        return len(self.flux_kg_per_m_s) * self.sample_dt_s
+
+    def save(self, path: Path) -> None:
+        np.savez(path, label=self.label, sample_dt_s=self.sample_dt_s,
+                 samples_per_block=self.samples_per_block, flux=self.flux_kg_per_m_s,
+                 count=self.count, u_sum=self.u_sum, grains=self.grains,
+                 bin_centres_m=self.bin_centres_m, bin_height_m=self.bin_height_m,
+                 wall_time_s=self.wall_time_s)
+
+    @classmethod
+    def load(cls, path: Path) -> "FrozenWindRun":
+        with np.load(path) as z:
+            return cls(str(z["label"]), float(z["sample_dt_s"]), int(z["samples_per_block"]),
+                       z["flux"], z["count"], z["u_sum"], int(z["grains"]),
+                       z["bin_centres_m"], float(z["bin_height_m"]), float(z["wall_time_s"]))
+
+
+def _sampler(backend, scene, column, state, wind, mode, np_, workdir):
+    """take(k, every) -> k samples (y_dem, vx, d) every ``every`` steps; close()."""
+    if backend == "native":
+        from ..native import NativeDEM
+        dem = NativeDEM(scene, column)
+        dem.load(state)
+        eng = dem._engine           # stepping with samples in between: the engine itself
+        eng.set_wind(wind)
+
+        def take(k, every):
+            out = []
+            for _ in range(k):
+                eng.step(every)
+                out.append((eng.y.copy(), eng.vx.copy(), 2.0 * eng.rad))
+            return out
+        return take, (lambda: None)
+    if backend != "lammps":
+        raise ValueError(f"unknown backend {backend!r}")
+    from .session import LibrarySession, StandaloneSession
+    U = wind.U_m_per_s
+    s = (LibrarySession(scene, column, workdir, state, U) if mode == "library" else
+         StandaloneSession(scene, column, workdir, state, U, np_=np_))
+
+    def take(k, every):
+        return [(m.state.y_m, m.state.vx_m_per_s, m.state.diameter_m)
+                for m in s.run(k * every, sample_every=every)]
+    return take, s.close
+
+
+def frozen_wind_run(backend: str, scene, column, state: GrainState, wind: WindProfile, *,
+                    time_s: float, warmup_s: float = 0.5, sample_dt_s: float = 1.0e-3,
+                    block_s: float = 0.05, mode: str = "library", np_: int = 1,
+                    workdir: Path | None = None, progress=None, label: str | None = None
+                    ) -> FrozenWindRun:
+    """Run ``backend`` from ``state`` under the frozen ``wind`` for warmup_s + time_s
+    (simulated seconds; the warm-up is discarded) and record the flux and bin sums."""
+    import tempfile
+    from ...scene.derived import contact_parameters
+    dt = contact_parameters(scene).time_step_s
+    every = max(1, int(round(sample_dt_s / dt)))
+    sdt = every * dt
+    per_block = max(1, int(round(block_s / sdt)))
+    nblocks = max(1, int(round(time_s / (per_block * sdt))))
+    nwarm = int(round(warmup_s / (per_block * sdt)))
+    per_call = per_block
+    if backend == "lammps" and mode == "standalone":
+        per_call = per_block * max(1, int(round(STANDALONE_CALL_S / (per_block * sdt))))
+    geom = Geometry.for_scene(scene, column)
+    depth, width, d = scene.bed.depth, geom.width_m, geom.thickness_m
+    rho = scene.sand.density
+    if label is None:
+        label = backend if backend == "native" else f"lammps-{mode}-np{np_}"
+    tmp = None
+    if workdir is None and backend == "lammps":
+        tmp = tempfile.TemporaryDirectory(prefix="sandflow-statcmp-")
+        workdir = Path(tmp.name)
+    t0 = time.perf_counter()
+    take, close = _sampler(backend, scene, column, state, wind, mode, np_, workdir)
+    flux, counts, usums = [], [], []
+    total = (nwarm + nblocks) * per_block
+    try:
+        done = 0
+        while done < total:
+            k = min(per_call, total - done)
+            for y, u, dia in take(k, every):
+                done += 1
+                if done <= nwarm * per_block:
+                    continue
+                j = (done - nwarm * per_block - 1) // per_block
+                if j == len(counts):
+                    counts.append(np.zeros(geom.nbins))
+                    usums.append(np.zeros(geom.nbins))
+                b = geom.bin_of(y - depth)
+                counts[j] += np.bincount(b, minlength=geom.nbins)
+                usums[j] += np.bincount(b, weights=u, minlength=geom.nbins)
+                flux.append(float(np.sum(rho * math.pi / 6.0 * dia ** 3 * u)) / (width * d))
+            if progress is not None:
+                progress(done * sdt, total * sdt, f"{label}: frozen-wind run")
+    finally:
+        close()
+        if tmp is not None:
+            tmp.cleanup()
+    edges = geom.edges_m
+    return FrozenWindRun(label, sdt, per_block, np.array(flux), np.array(counts),
+                         np.array(usums), state.n, 0.5 * (edges[1:] + edges[:-1]),
+                         geom.bin_height_m, time.perf_counter() - t0,
+                         {"warmup_s": nwarm * per_block * sdt, "steps_per_sample": every})
+
+
+@dataclass
+class StatComparison:
+    a: str
+    b: str
+    batch_s: float
+    tau_int_s: dict                  # label -> integrated autocorrelation time of q
+    batches: dict                    # label -> number of batches
+    flux: bm.Difference
+    flux_lag1: dict                  # label -> lag-1 correlation of the flux batch means
+    u_p: list                        # per checked bin: {"y_m", "diff": Difference}
+    f_B: list
+    allowed_failures: int            # per profile, Binomial(checked, 0.05) 95 % quantile
+    notes: list = field(default_factory=list)
+
+    def failed(self, which: str) -> list:
+        return [r for r in getattr(self, which) if not r["diff"].ok]
+
+    @property
+    def profiles_ok(self) -> dict:
+        from scipy import stats
+        out = {}
+        for which in ("u_p", "f_B"):
+            n = len(getattr(self, which))
+            allowed = int(stats.binom.ppf(0.95, n, 1 - LEVEL)) if n else 0
+            out[which] = len(self.failed(which)) <= allowed
+        return out
+
+    @property
+    def ok(self) -> bool:
+        return self.flux.ok and all(self.profiles_ok.values())
+
+    def summary(self) -> dict:
+        from scipy import stats
+        d = {"a": self.a, "b": self.b, "batch_s": self.batch_s, "tau_int_s": self.tau_int_s,
+             "batches": self.batches, "flux": self.flux.as_dict(), "flux_lag1": self.flux_lag1,
+             "pass": self.ok, "notes": self.notes}
+        for which in ("u_p", "f_B"):
+            rows = getattr(self, which)
+            d[which] = {"checked": len(rows), "failed": len(self.failed(which)),
+                        "allowed": int(stats.binom.ppf(0.95, len(rows), 1 - LEVEL)) if rows
+                        else 0, "pass": self.profiles_ok[which],
+                        "failed_bins_y_m": [r["y_m"] for r in self.failed(which)]}
+        return d
+
+
+def compare(a: FrozenWindRun, b: FrozenWindRun, *, batch_s: float | None = None,
+            rel_tol: float = REL_TOL, level: float = LEVEL) -> StatComparison:
+    """Batch-mean comparison of two frozen-wind runs (same scene, same block length)."""
+    if not math.isclose(a.block_s, b.block_s, rel_tol=1e-9) or a.count.shape[1] != b.count.shape[1]:
+        raise ValueError("the two runs must share the block length and the bins")
+    notes = []
+    if a.label == b.label:
+        raise ValueError(f"both runs are labelled {a.label!r}")
+    tau = {r.label: bm.integrated_time(r.flux_kg_per_m_s, r.sample_dt_s) for r in (a, b)}
+    if batch_s is None:
+        batch_s = bm.BATCH_TAUS * max(tau.values())
+    per = max(1, int(math.ceil(batch_s / a.block_s - 1e-9)))
+    shortest = min(len(a.count), len(b.count))
+    if shortest // per < bm.MIN_BATCHES:
+        per = max(1, shortest // bm.MIN_BATCHES)
+        notes.append(f"runs too short for batches of {bm.BATCH_TAUS:g} tau_int "
+                     f"({batch_s:.3g} s): batches of {per * a.block_s:.3g} s, so the CI is "
+                     "optimistic (batch means still correlated)")
+    bs = per * a.block_s
+    est, lag1, nb = {}, {}, {}
+    for r in (a, b):
+        q_blocks = r.flux_kg_per_m_s[:len(r.count) * r.samples_per_block].reshape(
+            len(r.count), r.samples_per_block).mean(axis=1)
+        qb = bm.batches(q_blocks[:, None], per)[:, 0] / per
+        est[r.label] = bm.batch_mean(qb, bs)
+        lag1[r.label], nb[r.label] = est[r.label].lag1, est[r.label].batches
+    flux = bm.difference(est[a.label], est[b.label], rel_tol, level)
+    ca, cb = bm.batches(a.count, per), bm.batches(b.count, per)
+    ua, ub = bm.batches(a.u_sum, per), bm.batches(b.u_sum, per)
+    enough = (ca.min(axis=0) >= MIN_BIN_SAMPLES) & (cb.min(axis=0) >= MIN_BIN_SAMPLES)
+    rows_u, rows_f = [], []
+    for j in np.nonzero(enough)[0]:
+        y = float(a.bin_centres_m[j])
+        du = bm.difference(bm.ratio_mean(ua[:, j], ca[:, j], bs),
+                           bm.ratio_mean(ub[:, j], cb[:, j], bs), rel_tol, level)
+        rows_u.append({"y_m": y, "diff": du})
+        fa = ca[:, j] / (ca.sum(axis=1) * a.bin_height_m)   # per-batch existence density
+        fb = cb[:, j] / (cb.sum(axis=1) * b.bin_height_m)
+        rows_f.append({"y_m": y, "diff": bm.difference(bm.batch_mean(fa, bs),
+                                                      bm.batch_mean(fb, bs), rel_tol, level)})
+    from scipy import stats
+    allowed = int(stats.binom.ppf(0.95, len(rows_u), 1 - level)) if rows_u else 0
+    return StatComparison(a.label, b.label, bs, tau, nb, flux, lag1, rows_u, rows_f, allowed,
+                          notes)
+
+
+def report(c: StatComparison) -> str:
+    """Readable lines: the flux numbers, the CI, the bins."""
+    f = c.flux
+    s = c.summary()
+    lines = [f"{c.a} vs {c.b}: batches of {c.batch_s:.3g} s ({c.batches[c.a]} and "
+             f"{c.batches[c.b]}); tau_int of q: " + ", ".join(
+                 f"{k} {v:.3g} s" for k, v in c.tau_int_s.items()),
+             f"  flux q: {c.a} {f.a:.5g}, {c.b} {f.b:.5g} kg/(m s); diff {f.diff:+.4g} "
+             f"(rel {f.rel_diff:.3f}), 95% CI of the diff +-{f.ci_half:.4g} (dof {f.dof:.1f}); "
+             f"lag-1 corr of batch means " + ", ".join(
+                 f"{k} {v:.2f}" for k, v in c.flux_lag1.items())
+             + f" -> {'PASS' if f.ok else 'FAIL'}"]
+    for which in ("u_p", "f_B"):
+        p = s[which]
+        lines.append(f"  {which}: {p['checked']} bins checked, {p['failed']} failed (allowed "
+                     f"{p['allowed']}) -> {'PASS' if p['pass'] else 'FAIL'}"
+                     + (f"; failed at y = {', '.join(f'{y * 1e3:.2f}' for y in p['failed_bins_y_m'])} mm"
+                        if p["failed"] else ""))
+    lines += [f"  note: {n}" for n in c.notes]
+    return "\n".join(lines)
+
+
+def checkpoint_inputs(run_dir: Path) -> tuple[GrainState, WindProfile, int]:
+    """(bed, wind, iteration) from a coupled run's last finished iteration: the DEM state
+    at its end and the wind it produced (what the next stage would run under). The
+    contact histories are dropped (LAMMPS cannot take the native ones), for both backends."""
+    from ...coupling.coupler import load_checkpoint
+    iters = sorted((p for p in Path(run_dir, "stages").glob("iter_*")
+                    if (p / "done.json").is_file()), key=lambda p: int(p.name[5:]))
+    if not iters:
+        raise FileNotFoundError(f"{run_dir}: no finished iteration (stages/iter_NN/done.json)")
+    it = int(iters[-1].name[5:])
+    rec = load_checkpoint(iters[-1], it)
+    st = rec["grain_state"]
+    bare = GrainState(st.x_m.copy(), st.y_m.copy(), st.vx_m_per_s.copy(), st.vy_m_per_s.copy(),
+                      st.omega_rad_per_s.copy(), st.diameter_m.copy(), st.time_s, st.step)
+    return bare, rec["wind"], it

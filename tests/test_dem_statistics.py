@@ -1,0 +1,188 @@
+"""Statistical agreement of DEM set-ups under a frozen wind (issue 7), reduced, and the
+LAMMPS backend's resume.
+
+- batch means (no LAMMPS): on AR(1) series, whose integrated autocorrelation time and
+  variance of the mean are known, the estimated tau_int is right, the 95 % CI of a
+  difference covers the truth about 95 % of the time and a real shift is detected;
+- native vs LAMMPS (library) on the quick scene's converged bed and wind
+  (tests/data/frozen_wind_quick.npz, from runs/quick's last iteration: regenerate with
+  `.venv/bin/python tests/test_dem_statistics.py runs/quick`), 0.25 s each: the flux and
+  the profiles agree, and the same test tells a weaker wind apart (~50 s);
+- LammpsDEM.load(): a checkpointed state continues with its restart file (contact
+  histories) and matches the uninterrupted run.
+The full comparison (seconds of simulated time, np 2) is scripts/stat_compare_dem.py.
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness.grains.base import GrainState
+from harness.grains.lammps import batchmeans as bm
+from harness.grains.lammps import statcompare as sc
+from harness.scene import load
+from harness.wind.base import WindProfile
+from harness.wind.grid import column
+
+DATA = Path(__file__).parent / "data" / "frozen_wind_quick.npz"
+FIELDS = ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s", "diameter_m")
+
+
+def ar1(rng, n, phi, sigma=1.0, mean=0.0):
+    from scipy.signal import lfilter
+    e = rng.normal(0.0, sigma, n + 2000)
+    return mean + lfilter([1.0], [1.0, -phi], e)[2000:]
+
+
+def test_integrated_time_of_ar1():
+    rng = np.random.default_rng(1)
+    phi, dt = 0.95, 1e-3
+    x = ar1(rng, 400_000, phi)
+    exact = (1 + phi) / (2 * (1 - phi)) * dt    # tau_int = 1/2 + sum phi^k
+    assert bm.integrated_time(x, dt) == pytest.approx(exact, rel=0.1)
+
+
+def _batch_means(x, per):
+    blocks = x.reshape(-1, 50).mean(axis=1)
+    return bm.batch_mean(bm.batches(blocks[:, None], per)[:, 0] / per, per * 50.0)
+
+
+def test_ci_of_a_difference_covers_and_detects():
+    rng = np.random.default_rng(2)
+    phi, n = 0.98, 40_000           # tau_int 49.5 samples; batches of 4 tau_int = 200
+    per = int(np.ceil(bm.BATCH_TAUS * (1 + phi) / (2 * (1 - phi)) / 50))
+    covered, detected = 0, 0
+    reps = 200
+    for _ in range(reps):
+        a = _batch_means(ar1(rng, n, phi, mean=1.0), per)
+        b = _batch_means(ar1(rng, n, phi, mean=1.0), per)
+        covered += bm.difference(a, b, rel_tol=0.0).within_ci
+        c = _batch_means(ar1(rng, n, phi, mean=1.0 + 6 * a.se), per)
+        detected += not bm.difference(a, c, rel_tol=0.0).within_ci
+    assert 0.85 <= covered / reps <= 0.995
+    assert detected / reps > 0.8
+    assert 0.0 < abs(bm.batch_mean([1.0, 2.0, 4.0], 1.0).lag1) <= 1.0
+
+
+def test_ratio_mean_se_matches_monte_carlo():
+    rng = np.random.default_rng(3)
+    est = []
+    for _ in range(400):
+        den = rng.poisson(30, 12).astype(float)
+        num = den * 2.0 + rng.normal(0, 3.0, 12) * np.sqrt(den)
+        est.append(bm.ratio_mean(num, den, 1.0))
+    spread = np.std([e.mean for e in est])
+    assert np.mean([e.se for e in est]) == pytest.approx(spread, rel=0.15)
+
+
+# ---------------------------------------------------------------- with LAMMPS -----------
+
+def _inputs():
+    scene = load("quick")
+    col = column(scene)
+    with np.load(DATA) as z:
+        state = GrainState(*(z[f].copy() for f in FIELDS), time_s=float(z["time_s"]),
+                           step=int(z["step"]))
+        U = z["U_m_per_s"].copy()
+    assert len(U) == col.n and state.n == scene.bed.grains
+    zero = np.zeros(col.n)
+    wind = WindProfile(col, U, zero, zero, zero, zero, zero, zero, 0.0, 0.0, 0.0, 0, True,
+                       "frozen (runs/quick)")
+    return scene, col, state, wind
+
+
+@pytest.mark.lammps
+def test_native_and_lammps_agree_statistically_and_a_weaker_wind_does_not():
+    scene, col, state, wind = _inputs()
+    kw = dict(time_s=0.25, warmup_s=0.05)
+    nat = sc.frozen_wind_run("native", scene, col, state, wind, **kw)
+    lmp = sc.frozen_wind_run("lammps", scene, col, state, wind, mode="library", **kw)
+    c = sc.compare(nat, lmp)
+    assert c.flux.a > 0 and c.flux.b > 0
+    assert c.flux.ok, sc.report(c)
+    assert len(c.u_p) >= 10 and len(c.f_B) >= 10
+    assert all(c.profiles_ok.values()), sc.report(c)
+    weak = dataclasses.replace(wind, U_m_per_s=0.6 * wind.U_m_per_s)
+    low = sc.frozen_wind_run("native", scene, col, state, weak, label="native-0.6U", **kw)
+    d = sc.compare(nat, low)
+    assert not d.flux.ok, sc.report(d)
+
+
+RESUME_SETS = ["bed.grains=120", "dem.settle_time=0.02", "dem.check_interval=0.005",
+               "dem.max_time=0.01"]
+RESUMED = """
+import pickle, sys
+from harness.grains.lammps import LammpsDEM
+from harness.scene import load
+from harness.wind.grid import column
+from harness.wind.loglaw import log_law_wind
+state, sets, mode, work, out = pickle.load(open(sys.argv[1], "rb"))
+scene = load("quick", sets); col = column(scene)
+dem = LammpsDEM(scene, col, mode=mode)
+dem.load(state)
+r = dem.run_stage(log_law_wind(scene, col), workdir=work)
+pickle.dump((dem.state, r.stats.flux_kg_per_m_s, r.stats.extra), open(out, "wb"))
+"""
+
+
+def _resumed(tmp_path, state, mode, name):
+    """The stage after ``state``, run by a fresh process (as `sandflow run --resume` is)."""
+    import pickle
+    import subprocess
+    arg, out = tmp_path / f"{name}.in.pkl", tmp_path / f"{name}.out.pkl"
+    arg.write_bytes(pickle.dumps((state, RESUME_SETS, mode, tmp_path / name, out)))
+    subprocess.run([sys.executable, "-c", RESUMED, str(arg)], check=True,
+                   cwd=Path(__file__).resolve().parents[1])
+    return pickle.loads(out.read_bytes())
+
+
+@pytest.mark.lammps
+@pytest.mark.parametrize("mode", ["library", "standalone"])
+def test_load_continues_a_checkpointed_lammps_state(tmp_path, mode):
+    """The stage after load(stage-1 state) in a new process equals stage 2 of the
+    uninterrupted solver: the restart carried with the state brings the pair and floor
+    contact histories back (without it, a different run)."""
+    from harness.grains.lammps import LammpsDEM
+    from harness.grains.lammps.session import HISTORY_PROBE
+    from harness.grains.lammps.solver import RESTART_KEY
+    from harness.grains import lammps_env
+    from harness.wind.loglaw import log_law_wind
+    # a writer whose granular pair is not its process's first (instance numbers differ)
+    probe = lammps_env.import_lammps().lammps(cmdargs=["-log", "none", "-screen", "none"])
+    for c in ("units si", "dimension 2", "atom_style sphere", HISTORY_PROBE):
+        probe.command(c)
+    probe.close()
+    scene = load("quick", RESUME_SETS)
+    col = column(scene)
+    wind = log_law_wind(scene, col)
+    a = LammpsDEM(scene, col, mode=mode)
+    a.prepare(workdir=tmp_path / "a0")
+    a.run_stage(wind, workdir=tmp_path / "a1")
+    saved = a.state
+    assert RESTART_KEY in saved.history
+    r_a = a.run_stage(wind, workdir=tmp_path / "a2")
+    sa = a.state
+    a.close()
+    sb, q_b, extra = _resumed(tmp_path, saved, mode, "b")
+    assert extra["lammps_pair_history_restored"] is True
+    assert sb.step == sa.step and sb.time_s == pytest.approx(sa.time_s, rel=1e-12)
+    for f in FIELDS[:5]:
+        np.testing.assert_allclose(getattr(sb, f), getattr(sa, f), rtol=0, atol=0)
+    assert q_b == pytest.approx(r_a.stats.flux_kg_per_m_s, rel=1e-9)
+    sc_, _, _ = _resumed(tmp_path, dataclasses.replace(saved, history={}), mode, "c")
+    assert np.max(np.abs(sc_.vx_m_per_s - sa.vx_m_per_s)) > 1e-9
+
+
+def _write_data(run_dir: str) -> None:
+    state, wind, it = sc.checkpoint_inputs(Path(run_dir))
+    np.savez(DATA, **{f: getattr(state, f) for f in FIELDS}, time_s=state.time_s,
+             step=state.step, U_m_per_s=wind.U_m_per_s, iteration=it)
+    print(f"wrote {DATA} from {run_dir} iteration {it}")
+
+
+if __name__ == "__main__":
+    _write_data(sys.argv[1] if len(sys.argv) > 1 else "runs/quick")
