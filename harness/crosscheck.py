@@ -5,7 +5,9 @@ recovered u* within 0.5 % of the scene's) and, with a sources file, under those 
 sources (issue 6: |dU| <= 0.01 U_top, |d Reynolds stress| <= 0.05 u*^2).
 Grains: the native DEM against LAMMPS (library mode) on deterministic micro-cases (two-grain
 head-on and oblique impacts, a floor impact, a lone grain in shear): the largest relative
-difference of x, y, vx, vy and spin after the case must stay <= 1e-6.
+difference of x, y, vx, vy and spin after the case must stay <= 1e-6. With dem_stats_s > 0
+(--dem-stats S) also statistically on a frozen wind (harness.grains.lammps.statcompare):
+transport rate within 10 % or the 95 % batch-means CI, u_p and f_B bin by bin.
 
 Writes DIR/crosscheck.json (every metric: name, value, tolerance, pass), DIR/crosscheck.md
 (a table, the comparisons not run and why, overlay plots DIR/wind_*.png) and keeps the
@@ -37,8 +39,9 @@ OPTIONAL_KEYS = ("nu_t_frozen_m2_per_s", "k_frozen_m2_per_s2")
 
 NOT_RUN = (
     ("grains: statistical comparison on a frozen wind",
-     "it needs long averaging runs with confidence intervals (minutes of DEM time per "
-     "backend), far beyond a check meant to take seconds; it belongs to a validation script."),
+     "it needs averaging runs with confidence intervals (the flux decorrelates in ~0.5 s: "
+     "seconds of DEM time per backend); ask for it with --dem-stats SECONDS (native vs LAMMPS, "
+     "batch means), the full version is scripts/stat_compare_dem.py."),
     ("coupled: native/native against OpenFOAM/LAMMPS at convergence",
      "two full coupled runs to convergence cost tens of minutes on this machine; the "
      "per-backend comparisons above cover each solver on identical inputs."),
@@ -276,6 +279,30 @@ def _grain_part(scene, col) -> tuple[list, dict]:
     return metrics, seconds
 
 
+def _grain_stat_part(scene, col, time_s: float, run_dir, log) -> tuple[list, dict]:
+    """Native vs LAMMPS on a frozen wind for time_s each (statcompare.crosscheck_comparison):
+    the flux and the u_p / f_B bins by batch means."""
+    names = [("grains frozen wind: flux min(|dq|/q/0.1, |dq|/CI95)", 1.0),
+             ("grains frozen wind: u_p bins failed", 0.0),
+             ("grains frozen wind: f_B bins failed", 0.0)]
+    try:
+        from .grains.lammps_env import import_lammps
+        import_lammps()
+        from .grains.lammps import statcompare
+    except ImportError as exc:
+        return _failed(names, f'LAMMPS not available ({exc}); pip install "lammps[mpi]"'), {}
+    t = time.perf_counter()
+    try:
+        c, info = statcompare.crosscheck_comparison(scene, col, time_s=time_s, run_dir=run_dir,
+                                                    log=log)
+    except SandflowError as exc:
+        return _failed(names, str(exc).splitlines()[0]), {}
+    log("  " + statcompare.report(c).replace("\n", "\n  "))
+    metrics = [metric(n, v, tol, inputs=info["inputs"], **extra)
+               for n, v, tol, extra in statcompare.crosscheck_metrics(c)]
+    return metrics, {"grains frozen wind": time.perf_counter() - t}
+
+
 def _plot(path: Path, title: str, foam: WindProfile, native: WindProfile) -> Path:
     import matplotlib
     matplotlib.use("Agg")
@@ -326,9 +353,12 @@ def _markdown(scene_name, metrics, plots, not_run, seconds, src, note="") -> str
     return "\n".join(lines) + "\n"
 
 
-def crosscheck(scene_name, out, overrides=(), sources=None, quiet=False) -> dict:
+def crosscheck(scene_name, out, overrides=(), sources=None, quiet=False,
+               dem_stats_s: float = 0.0) -> dict:
     """Run every comparison, write DIR/crosscheck.{json,md} and the plots; return the
-    record ({'pass': bool, 'metrics': [...], ...}). Bad input raises SceneError first."""
+    record ({'pass': bool, 'metrics': [...], ...}). Bad input raises SceneError first.
+    dem_stats_s > 0: also the native/LAMMPS statistics on a frozen wind, that many
+    simulated seconds each (inputs: the run directory given as sources, if any)."""
     from .scene import load
     from .wind.grid import column
     log = (lambda s: None) if quiet else print
@@ -349,17 +379,25 @@ def crosscheck(scene_name, out, overrides=(), sources=None, quiet=False) -> dict
         log(f"  note: {note}")
     grain_metrics, gsec = _grain_part(grain_scene, column(grain_scene))
     seconds.update(gsec)
+    not_run = NOT_RUN
+    if dem_stats_s > 0:
+        run_dir = Path(sources) if sources is not None and Path(sources).is_dir() else None
+        stat_metrics, ssec = _grain_stat_part(grain_scene, column(grain_scene), dem_stats_s,
+                                              run_dir, log)
+        grain_metrics += stat_metrics
+        seconds.update(ssec)
+        not_run = tuple(n for n in NOT_RUN if not n[0].startswith("grains: statistical"))
     seconds["total"] = time.perf_counter() - t_all
     metrics = wind_metrics + grain_metrics
     src = None if src_arrays is None else str(src_arrays["path"])
     rec = {"scene": scene.name, "overrides": list(overrides), "sources": src,
            "pass": all(m["pass"] for m in metrics), "metrics": metrics,
            "failed": [m["name"] for m in metrics if not m["pass"]],
-           "not_run": [{"name": n, "why": w} for n, w in NOT_RUN],
+           "not_run": [{"name": n, "why": w} for n, w in not_run],
            "plots": [p.name for p in plots], "wall_time_s": seconds, "note": note}
     atomic_write_json(outp / "crosscheck.json", rec)
     atomic_write_text(outp / "crosscheck.md",
-                      _markdown(scene.name, metrics, plots, NOT_RUN, seconds, src, note))
+                      _markdown(scene.name, metrics, plots, not_run, seconds, src, note))
     if not quiet:
         for m in metrics:
             v = "n/a" if m["value"] is None else f"{m['value']:.3e}"

@@ -186,3 +186,28 @@ def _write_data(run_dir: str) -> None:
 
 if __name__ == "__main__":
     _write_data(sys.argv[1] if len(sys.argv) > 1 else "runs/quick")
+
+
+@pytest.mark.lammps
+def test_crosscheck_statistics_part_from_a_run_directory(tmp_path):
+    """`sandflow crosscheck --dem-stats S --sources RUN`: the inputs are the run's last
+    checkpoint; three metrics, each passing exactly when value <= tolerance."""
+    import json
+    import pickle
+    from harness import crosscheck as cc
+    scene, col, state, wind = _inputs()
+    it = tmp_path / "run" / "stages" / "iter_01"
+    it.mkdir(parents=True)
+    (it / "checkpoint.pkl").write_bytes(pickle.dumps({"iteration": 1, "grain_state": state,
+                                                      "wind": wind}))
+    (it / "done.json").write_text(json.dumps({"iteration": 1}))
+    lines = []
+    metrics, seconds = cc._grain_stat_part(scene, col, 0.1, tmp_path / "run", lines.append)
+    assert [m["name"] for m in metrics] == [
+        "grains frozen wind: flux min(|dq|/q/0.1, |dq|/CI95)",
+        "grains frozen wind: u_p bins failed", "grains frozen wind: f_B bins failed"]
+    for m in metrics:
+        assert m["pass"] == (m["value"] <= m["tolerance"])
+        assert "iteration 1" in m["inputs"]
+    assert metrics[1]["checked"] > 0 and "grains frozen wind" in seconds
+    assert any("flux q: native" in line for line in lines)

@@ -290,3 +290,57 @@ def checkpoint_inputs(run_dir: Path) -> tuple[GrainState, WindProfile, int]:
     bare = GrainState(st.x_m.copy(), st.y_m.copy(), st.vx_m_per_s.copy(), st.vy_m_per_s.copy(),
                       st.omega_rad_per_s.copy(), st.diameter_m.copy(), st.time_s, st.step)
     return bare, rec["wind"], it
+
+
+def crosscheck_comparison(scene, column, *, time_s: float, warmup_s: float = 0.05,
+                          run_dir: Path | None = None, log=None) -> tuple[StatComparison, dict]:
+    """The reduced comparison `sandflow crosscheck --dem-stats S` runs: native against
+    LAMMPS (library mode) for time_s each after warmup_s, from a coupled run's last
+    checkpoint (run_dir, when it has one) or else from the native settled bed under the
+    scene's initial log-law wind. Returns the comparison and what the inputs were."""
+    from ...wind.loglaw import log_law_wind
+    state = wind = None
+    source = ""
+    if run_dir is not None and Path(run_dir).is_dir():
+        try:
+            state, wind, it = checkpoint_inputs(Path(run_dir))
+            source = f"{run_dir} iteration {it}: its DEM state and wind"
+            if state.n != scene.bed.grains or len(wind.U_m_per_s) != column.n:
+                state = None    # another scene's run: not these inputs
+        except FileNotFoundError:
+            state = None
+    if state is None:
+        from ..native import NativeDEM
+        state = NativeDEM(scene, column).prepare()
+        state = GrainState(state.x_m, state.y_m, state.vx_m_per_s, state.vy_m_per_s,
+                           state.omega_rad_per_s, state.diameter_m, state.time_s, state.step)
+        wind = log_law_wind(scene, column)
+        source = "the native settled bed under the initial log-law wind"
+    runs = []
+    for backend in ("native", "lammps"):
+        r = frozen_wind_run(backend, scene, column, state, wind, time_s=time_s,
+                            warmup_s=warmup_s, mode="library")
+        runs.append(r)
+        if log is not None:
+            log(f"  frozen wind, {r.label}: {r.time_s:.3g} s in {r.wall_time_s:.1f} s, mean q "
+                f"{r.flux_kg_per_m_s.mean():.4g} kg/(m s)")
+    c = compare(*runs)
+    return c, {"inputs": source, "time_s": time_s, "warmup_s": warmup_s,
+               "wall_s": {r.label: r.wall_time_s for r in runs}}
+
+
+def crosscheck_metrics(c: StatComparison) -> list[tuple[str, float, float, dict]]:
+    """(name, value, tolerance, extra) rows; a row passes when value <= tolerance. The
+    flux value is min(rel diff / 10 %, |diff| / CI95 half-width): <= 1 is agreement."""
+    f = c.flux
+    ratio_ci = abs(f.diff) / f.ci_half if f.ci_half > 0 else (0.0 if f.diff == 0 else math.inf)
+    s = c.summary()
+    rows = [("grains frozen wind: flux min(|dq|/q/0.1, |dq|/CI95)",
+             min(f.rel_diff / REL_TOL, ratio_ci), 1.0,
+             {"native": f.a, "lammps": f.b, "ci95_half": f.ci_half, "batches": c.batches,
+              "batch_s": c.batch_s})]
+    for which in ("u_p", "f_B"):
+        p = s[which]
+        rows.append((f"grains frozen wind: {which} bins failed",
+                     float(p["failed"]), float(p["allowed"]), {"checked": p["checked"]}))
+    return rows
