@@ -67,6 +67,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="grain sources for the wind comparison: a sources npz or a run "
                    "directory (its last stages/iter_NN/wind/sources.npz)")
     x.add_argument("--quiet", action="store_true", help="no per-metric lines")
+    x.add_argument("--dem-stats", type=float, default=0.0, metavar="SECONDS", help="also "
+                   "native vs LAMMPS statistics on a frozen wind, SECONDS simulated each")
 
     t = sub.add_parser("tradeoff", help="speed against accuracy: knob ladders, Pareto chart, "
                        "recommendation (docs/tradeoff.md)")
@@ -173,7 +175,7 @@ def _sweep(args) -> int:
 def _crosscheck(args) -> int:
     from .crosscheck import crosscheck
     rec = crosscheck(args.scene, args.out, args.overrides, sources=args.sources,
-                     quiet=args.quiet)
+                     quiet=args.quiet, dem_stats_s=args.dem_stats)
     if rec["failed"]:
         print(f"sandflow: crosscheck failed: {'; '.join(rec['failed'])} "
               f"(see {args.out}/crosscheck.md)", file=sys.stderr)
