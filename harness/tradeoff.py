@@ -35,7 +35,8 @@ import numpy as np
 
 from .backends import DEM, FLUID
 from .errors import SceneError
-from .output.rundir import atomic_write_json, atomic_write_text, read_table, table_text
+from .output.rundir import atomic_write_json, atomic_write_text, read_table
+from .output.tradeoff_report import CSV_COLUMNS, UNITS, csv_text, markdown
 from .scene import dumps, load
 from .scene.loader import BUILTIN
 from .sweep import _executor, _finished, run_point
@@ -368,82 +369,14 @@ def recommend(table: list[dict], floors: dict, tolerance: float) -> dict:
 
 # ------------------------------------------------------------------ outputs -------------
 
-CSV_COLUMNS = ("pair", "knob", "multiplier", "value", "role", "point", "status", "converged",
-               "coupling_iterations", "wall_s", "cpu_s", "cost_s", "flux_kg_per_m_s",
-               "u_star_m_per_s",
-               "err_flux", "err_u_star", "err_wind", "err_grain", "err_max", "grain_bins",
-               "error", "dir")
-TEXT_COLUMNS = ("pair", "knob", "value", "role", "point", "status", "converged", "error", "dir")
-
-
-def _csv(table: list[dict]) -> str:
-    cols = {}
-    for c in CSV_COLUMNS:
-        vals = [r.get(c) for r in table]
-        if c in TEXT_COLUMNS:
-            cols[c] = np.array(["" if v is None else str(v).lower() if isinstance(v, bool)
-                                else str(v) for v in vals], dtype=object)
-        else:
-            cols[c] = np.array([np.nan if v is None else float(v) for v in vals])
-    return table_text(cols)
-
-
-def _fmt(v, spec=".3g") -> str:
-    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
-
-
-def markdown(meta: dict, table: list[dict], floors: dict, rec: dict) -> str:
-    tol, metrics = meta["tolerance"], meta["metrics"]
-    lines = [f"# Tradeoff recommendation: scene `{meta['scene']}`", "",
-             f"Tolerance {tol:g} on the largest of the errors {', '.join(metrics)} against the "
-             "most resolved point of each ladder (see tradeoff.csv for each error).",
-             f"Cost: {meta['cost_label']}.",
-             f"Every point ran with {meta['fixed_note']}."
-             if meta["fixed_note"] else "Every point ran with the scene's own settings.", ""]
-    for pair, r in rec.items():
-        lines += [f"## {pair}", "",
-                  "| knob | cheapest within tolerance | cost s | reference (cost s) | saving "
-                  "| error | noise floor |", "| --- | --- | --- | --- | --- | --- | --- |"]
-        for knob, e in r["knobs"].items():
-            ref = f"x{e['reference_multiplier']:g} ({_fmt(e['reference_cost_s'], '.0f')})"
-            if "none" in e:
-                lines.append(f"| {knob} | none: {e['none']} | - | {ref} | - | - | "
-                             f"{_fmt(e['noise_floor'])} |")
-            else:
-                what = "the scene's value" if e["sets"] == "scene" else f"`{e['sets']}`"
-                lines.append(f"| {knob} | x{e['multiplier']:g}: {what} | {_fmt(e['cost_s'], '.0f')}"
-                             f" | {ref} | {_fmt(100 * e['saving'], '.0f')} % | "
-                             f"{_fmt(e['err_max'])} | {_fmt(e['noise_floor'])} |")
-        warns = [f"- {k}: {e['warning']}" for k, e in r["knobs"].items() if "warning" in e]
-        if warns:
-            lines += ["", "Noise:"] + warns
-        lines += [""]
-        if r["combined_sets"]:
-            lines += ["All the cheap choices together (not run together here: each was measured "
-                      "with the other knobs at the scene's values, and errors of different knobs "
-                      "can add; check with one run):", "",
-                      "    sandflow run " + meta["scene"] + " --out runs/cheap "
-                      + " ".join(f"--set {s}" for s in meta["user_sets"] + r["combined_sets"]), ""]
-        else:
-            lines += ["No knob can be made cheaper than the scene's value within the tolerance.",
-                      ""]
-    bad = [r for r in table if r["status"] != "ok"]
-    if bad:
-        lines += ["## Failed points", ""] + [
-            f"- {r['pair']} {r['point']} ({r['knob']} x{r['multiplier']:g}): {r['error']}"
-            for r in {(r["pair"], r["point"]): r for r in bad}.values()] + [""]
-    lines += ["The noise floor is the same error between the reference and the reference rerun "
-              "with another pour (bed.seed + k): an error at or below it is scatter of the "
-              "chaotic DEM, not an effect of the knob.", ""]
-    return "\n".join(lines) + "\n"
-
-
 def write_outputs(out: Path, meta: dict, points, ladders, final: bool = False) -> dict:
     table = rows(points, ladders, out, meta["min_samples"], meta["metrics"], meta["cost"])
     floors = noise_floors(table, meta["metrics"])
     rec = recommend(table, floors, meta["tolerance"])
     record = {**meta, "rows": table, "noise_floors": floors, "recommendation": rec}
-    atomic_write_text(out / "tradeoff.csv", _csv(table))
+    atomic_write_text(out / "tradeoff.csv", csv_text(table))
+    atomic_write_json(out / "columns.json", {"tradeoff.csv": {c: UNITS.get(c, "")
+                                                              for c in CSV_COLUMNS}})
     atomic_write_json(out / "tradeoff.json", record)
     if final:
         atomic_write_text(out / "recommendation.md", markdown(meta, table, floors, rec))
@@ -552,8 +485,8 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
         pt.cpu_s = rec.get("cpu_s")
         s = pt.summary
         tail = (f"flux {s.get('flux_kg_per_m_s', math.nan):.4g} kg/(m s), "
-                f"{s.get('wall_time_s', math.nan):.0f} s wall, {pt.cpu_s:.0f} s CPU" if pt.status == "ok"
-                else pt.error.splitlines()[0] if pt.error else "")
+                f"{s.get('wall_time_s', math.nan):.0f} s wall, {pt.cpu_s:.0f} s CPU"
+                if pt.status == "ok" else pt.error.splitlines()[0] if pt.error else "")
         say(f"  [{i}/{len(todo)}] {pt.pair} {pt.name}: {pt.status} {tail}")
         write_outputs(out, meta, points, lad)
 

@@ -1,4 +1,5 @@
-"""The tradeoff's Pareto chart: error against cost (CPU or wall time), one series per backend pair and knob."""
+"""The tradeoff's Pareto chart: error against cost (CPU or wall time), one series per
+backend pair and knob."""
 from __future__ import annotations
 
 import math

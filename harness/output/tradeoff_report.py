@@ -1,0 +1,81 @@
+"""The tradeoff's table (tradeoff.csv) and its recommendation in words (recommendation.md)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .rundir import table_text
+
+CSV_COLUMNS = ("pair", "knob", "multiplier", "value", "role", "point", "status", "converged",
+               "coupling_iterations", "wall_s", "cpu_s", "cost_s", "flux_kg_per_m_s",
+               "u_star_m_per_s",
+               "err_flux", "err_u_star", "err_wind", "err_grain", "err_max", "grain_bins",
+               "error", "dir")
+UNITS = {"multiplier": "1 (times the scene's value)", "wall_s": "s", "cpu_s": "s",
+         "cost_s": "s (cpu_s or wall_s, --cost)", "flux_kg_per_m_s": "kg/(m s)",
+         "u_star_m_per_s": "m/s", "err_flux": "1", "err_u_star": "1", "err_wind": "1",
+         "err_grain": "1", "err_max": "1", "grain_bins": "1", "coupling_iterations": "1"}
+TEXT_COLUMNS = ("pair", "knob", "value", "role", "point", "status", "converged", "error", "dir")
+
+
+def csv_text(table: list[dict]) -> str:
+    cols = {}
+    for c in CSV_COLUMNS:
+        vals = [r.get(c) for r in table]
+        if c in TEXT_COLUMNS:
+            cols[c] = np.array(["" if v is None else str(v).lower() if isinstance(v, bool)
+                                else str(v) for v in vals], dtype=object)
+        else:
+            cols[c] = np.array([np.nan if v is None else float(v) for v in vals])
+    return table_text(cols)
+
+
+def _fmt(v, spec=".3g") -> str:
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def markdown(meta: dict, table: list[dict], floors: dict, rec: dict) -> str:
+    tol, metrics = meta["tolerance"], meta["metrics"]
+    lines = [f"# Tradeoff recommendation: scene `{meta['scene']}`", "",
+             f"Tolerance {tol:g} on the largest of the errors {', '.join(metrics)} against the "
+             "most resolved point of each ladder (see tradeoff.csv for each error).",
+             f"Cost: {meta['cost_label']}.",
+             f"Every point ran with {meta['fixed_note']}."
+             if meta["fixed_note"] else "Every point ran with the scene's own settings.", ""]
+    for pair, r in rec.items():
+        lines += [f"## {pair}", "",
+                  "| knob | cheapest within tolerance | cost s | reference (cost s) | saving "
+                  "| error | noise floor |", "| --- | --- | --- | --- | --- | --- | --- |"]
+        for knob, e in r["knobs"].items():
+            ref = f"x{e['reference_multiplier']:g} ({_fmt(e['reference_cost_s'], '.0f')})"
+            if "none" in e:
+                lines.append(f"| {knob} | none: {e['none']} | - | {ref} | - | - | "
+                             f"{_fmt(e['noise_floor'])} |")
+            else:
+                what = "the scene's value" if e["sets"] == "scene" else f"`{e['sets']}`"
+                lines.append(f"| {knob} | x{e['multiplier']:g}: {what} | {_fmt(e['cost_s'], '.0f')}"
+                             f" | {ref} | {_fmt(100 * e['saving'], '.0f')} % | "
+                             f"{_fmt(e['err_max'])} | {_fmt(e['noise_floor'])} |")
+        warns = [f"- {k}: {e['warning']}" for k, e in r["knobs"].items() if "warning" in e]
+        if warns:
+            lines += ["", "Noise:"] + warns
+        lines += [""]
+        if r["combined_sets"]:
+            lines += ["All the cheap choices together (not run together here: each was measured "
+                      "with the other knobs at the scene's values, and errors of different knobs "
+                      "can add; check with one run):", "",
+                      "    sandflow run " + meta["scene"] + " --out runs/cheap "
+                      + " ".join(f"--set {s}" for s in meta["user_sets"] + r["combined_sets"]), ""]
+        else:
+            lines += ["No knob can be made cheaper than the scene's value within the tolerance.",
+                      ""]
+    bad = [r for r in table if r["status"] != "ok"]
+    if bad:
+        lines += ["## Failed points", ""] + [
+            f"- {r['pair']} {r['point']} ({r['knob']} x{r['multiplier']:g}): {r['error']}"
+            for r in {(r["pair"], r["point"]): r for r in bad}.values()] + [""]
+    lines += ["The noise floor is the same error between the reference and the reference rerun "
+              "with another pour (bed.seed + k): an error at or below it is scatter of the "
+              "chaotic DEM, not an effect of the knob.", ""]
+    return "\n".join(lines) + "\n"
