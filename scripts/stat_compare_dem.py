@@ -2,7 +2,9 @@
 
 Both backends start from the same bed, the DEM state at the end of a converged coupled
 run's last iteration, under the wind that iteration produced (frozen), and run for the
-same simulated time; the transport rate and the u_p and f_B profiles are compared by
+same simulated time (--wind-factor scales that wind: under the run's own wind the
+quick bed's transport dies within seconds, an absorbing state, see docs/lammps.md); the
+transport rate and the u_p and f_B profiles are compared by
 batch means (harness/grains/lammps/batchmeans.py: batches of 4 integrated
 autocorrelation times of the flux series, 95 % Welch CI of the difference, or 10 %).
 
@@ -17,7 +19,9 @@ a pair fails.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import pickle
 import sys
 import time
 from pathlib import Path
@@ -49,16 +53,33 @@ def main(argv=None) -> int:
                    default=["native:lammps-library", "lammps-library:lammps-standalone-2"])
     p.add_argument("--save", default=None, help="directory for the series (npz) and a json")
     p.add_argument("--reuse", action="store_true", help="reuse series already in --save")
+    p.add_argument("--wind-factor", type=float, default=1.0,
+                   help="scale the frozen wind (1: the run's; >1 keeps transport alive)")
+    p.add_argument("--prerun", type=float, default=0.0, help="simulated s of native DEM "
+                   "under the wind first; its final state is every set-up's start")
     a = p.parse_args(argv)
     run = Path(a.run)
     scene = load(a.scene or str(run / "scene.toml"))
     col = column(scene)
     state, wind, it = sc.checkpoint_inputs(run)
+    if a.wind_factor != 1.0:
+        wind = dataclasses.replace(wind, U_m_per_s=a.wind_factor * wind.U_m_per_s)
     print(f"bed and wind: {run} iteration {it}; {state.n} grains; U_top "
-          f"{wind.U_m_per_s[-1]:.4g} m/s; {a.time:g} s (+{a.warmup:g} s warm-up) per set-up")
+          f"{wind.U_m_per_s[-1]:.4g} m/s (x{a.wind_factor:g}); {a.time:g} s (+{a.warmup:g} s warm-up) per set-up")
     save = Path(a.save) if a.save else None
     if save:
         save.mkdir(parents=True, exist_ok=True)
+    if a.prerun > 0:
+        start = save / "prerun_state.pkl" if save else None
+        if start is not None and a.reuse and start.exists():
+            state = pickle.loads(start.read_bytes())
+        else:
+            t = time.perf_counter()
+            state = sc.prerun_state(scene, col, state, wind, a.prerun)
+            print(f"pre-run: {a.prerun:g} s of native DEM in {time.perf_counter() - t:.0f} s "
+                  "wall; its final state starts every set-up", flush=True)
+            if start is not None:
+                start.write_bytes(pickle.dumps(state))
     names = []
     for pair in a.pairs:
         names += [n for n in pair.split(":") if n not in names]

@@ -79,6 +79,23 @@ def test_ratio_mean_se_matches_monte_carlo():
     assert np.mean([e.se for e in est]) == pytest.approx(spread, rel=0.15)
 
 
+def _synthetic_run(label, flux, per_block=50, dt=1e-3):
+    nb = len(flux) // per_block
+    return sc.FrozenWindRun(label, dt, per_block, np.asarray(flux, float),
+                            np.ones((nb, 3)) * 20, np.ones((nb, 3)), 600, np.zeros(3), 3e-4)
+
+
+def test_transport_that_dies_is_flagged_not_stationary():
+    rng = np.random.default_rng(4)
+    alive = 0.05 + 0.01 * rng.standard_normal(4000)
+    dying = np.concatenate([alive[:2000], 1e-6 * rng.standard_normal(2000)])
+    assert sc.transport_died_at_s(_synthetic_run("a", alive)) is None
+    assert sc.transport_died_at_s(_synthetic_run("b", dying)) == pytest.approx(2.0)
+    c = sc.compare(_synthetic_run("a", alive), _synthetic_run("b", dying))
+    assert not c.stationary and c.died_at_s["b"] == pytest.approx(2.0)
+    assert any("died" in n for n in c.notes)
+
+
 # ---------------------------------------------------------------- with LAMMPS -----------
 
 def _inputs():

@@ -34,6 +34,22 @@ MIN_BIN_SAMPLES = 10        # grain samples per batch in a bin, in both runs, to
 REL_TOL = 0.10
 LEVEL = 0.95
 STANDALONE_CALL_S = 0.25    # simulated time per lmp process in the standalone mode
+DEAD_FRACTION = 0.01        # transport "dead": block flux below 1 % of the run's peak ...
+DEAD_MIN_S = 0.5            # ... from some time on, for at least this long to the end
+
+
+def transport_died_at_s(run: "FrozenWindRun") -> float | None:
+    """When transport stopped for good (time after the warm-up, s), or None. Under a
+    frozen wind near the threshold a resting bed is not re-entrained: the process is
+    absorbed in q = 0, it is not stationary, and batch means of it compare death times."""
+    qb = np.abs(run.flux_kg_per_m_s[:len(run.count) * run.samples_per_block].reshape(
+        len(run.count), run.samples_per_block).mean(axis=1))
+    if qb.size == 0 or qb.max() <= 0:
+        return None
+    alive = np.nonzero(qb >= DEAD_FRACTION * qb.max())[0]
+    end = (alive[-1] + 1) if alive.size else 0
+    dead_s = (len(qb) - end) * run.block_s
+    return end * run.block_s if dead_s >= DEAD_MIN_S else None
 
 
 @dataclass
@@ -175,6 +191,11 @@ class StatComparison:
     f_B: list
     allowed_failures: int            # per profile, Binomial(checked, 0.05) 95 % quantile
     notes: list = field(default_factory=list)
+    died_at_s: dict = field(default_factory=dict)   # label -> transport death time or None
+
+    @property
+    def stationary(self) -> bool:
+        return all(t is None for t in self.died_at_s.values())
 
     def failed(self, which: str) -> list:
         return [r for r in getattr(self, which) if not r["diff"].ok]
@@ -197,7 +218,8 @@ class StatComparison:
         from scipy import stats
         d = {"a": self.a, "b": self.b, "batch_s": self.batch_s, "tau_int_s": self.tau_int_s,
              "batches": self.batches, "flux": self.flux.as_dict(), "flux_lag1": self.flux_lag1,
-             "pass": self.ok, "notes": self.notes}
+             "pass": self.ok, "stationary": self.stationary, "died_at_s": self.died_at_s,
+             "notes": self.notes}
         for which in ("u_p", "f_B"):
             rows = getattr(self, which)
             d[which] = {"checked": len(rows), "failed": len(self.failed(which)),
@@ -215,6 +237,12 @@ def compare(a: FrozenWindRun, b: FrozenWindRun, *, batch_s: float | None = None,
     notes = []
     if a.label == b.label:
         raise ValueError(f"both runs are labelled {a.label!r}")
+    died = {r.label: transport_died_at_s(r) for r in (a, b)}
+    for k, t in died.items():
+        if t is not None:
+            notes.append(f"{k}: transport died at {t:.3g} s and stayed dead (frozen wind "
+                         "near threshold: an absorbing state, not a stationary process; the "
+                         "batch-means CI assumes stationarity)")
     tau = {r.label: bm.integrated_time(r.flux_kg_per_m_s, r.sample_dt_s) for r in (a, b)}
     if batch_s is None:
         batch_s = bm.BATCH_TAUS * max(tau.values())
@@ -250,7 +278,7 @@ def compare(a: FrozenWindRun, b: FrozenWindRun, *, batch_s: float | None = None,
     from scipy import stats
     allowed = int(stats.binom.ppf(0.95, len(rows_u), 1 - level)) if rows_u else 0
     return StatComparison(a.label, b.label, bs, tau, nb, flux, lag1, rows_u, rows_f, allowed,
-                          notes)
+                          notes, died)
 
 
 def report(c: StatComparison) -> str:
@@ -273,6 +301,17 @@ def report(c: StatComparison) -> str:
                         if p["failed"] else ""))
     lines += [f"  note: {n}" for n in c.notes]
     return "\n".join(lines)
+
+
+def prerun_state(scene, column, state: GrainState, wind: WindProfile, time_s: float
+                 ) -> GrainState:
+    """The native DEM's state after time_s under the frozen wind (histories dropped): a
+    common start already at the level transport settles to under that wind."""
+    from ..native import NativeDEM
+    dem = NativeDEM(scene, column)
+    st = dem.advance(state, wind, int(round(time_s / dem.cp.time_step_s)))
+    return GrainState(st.x_m, st.y_m, st.vx_m_per_s, st.vy_m_per_s, st.omega_rad_per_s,
+                      st.diameter_m, st.time_s, st.step)
 
 
 def checkpoint_inputs(run_dir: Path) -> tuple[GrainState, WindProfile, int]:
