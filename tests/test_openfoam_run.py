@@ -142,3 +142,28 @@ def test_diverging_run_raises_with_logs_kept(wind_only_scene, tmp_path, monkeypa
     assert info.value.exit_code == 3
     assert (tmp_path / "div" / "log.simpleFoam").is_file()
     assert str(tmp_path / "div") in str(info.value)
+
+
+def test_sources_of_a_coupled_run_agree_with_native(tmp_path):
+    """Issue 6's target: with the sources of a converged quick run (dense bed, saltation
+    layer, buoyancy) U within 1 % and the Reynolds stress within 5 % of u*^2. Before the
+    sink-aware relaxation (foam_case.solve_plan) this was 5.6 % and 0.136 u*^2.
+    tests/data/quick_sources.npz: stages/iter_23/wind/sources.npz of `sandflow run quick`."""
+    from harness.crosscheck import grain_sources, load_sources, wind_comparison
+    from harness.wind.native import NativeWind
+    scene = load("quick")
+    solver = OpenFOAMWind(scene)
+    arrays = load_sources(Path(__file__).parent / "data" / "quick_sources.npz",
+                          solver.column.n)
+    native = NativeWind(scene)
+    clear = native.solve(None)
+    src = grain_sources(arrays, clear.nu_t_m2_per_s)
+    prof = solver.solve(src, initial=clear, workdir=tmp_path / "w")
+    ref = native.solve(src, initial=clear)
+    c = wind_comparison(scene, prof, ref)
+    assert c["max_dU_over_U_top"] < 0.01
+    assert c["max_dReynolds_over_u_star2"] < 0.05
+    assert prof.momentum_residual < MOMENTUM_TOLERANCE
+    # the dense bed forced a slower k relaxation, and the solver says so
+    assert prof.extra["relax_k"] < foam_case.RELAX_TURBULENCE
+    assert prof.extra["relax_k"] <= 1.0 / (1.0 + prof.extra["k_sink_ratio"]) + 1e-12

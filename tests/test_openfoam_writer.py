@@ -173,3 +173,28 @@ def test_parse_log_reads_residuals_and_convergence():
     assert info["iterations"] == 2 and info["simple_converged"]
     np.testing.assert_allclose(info["residuals"]["k"], [0.5, 1e-9])
     assert not parse_log("Time = 7\n")["simple_converged"]
+
+
+def test_relaxation_keeps_the_explicit_k_sink_monotone():
+    """v1912 applies a sink explicitly: alpha must satisfy alpha <= 1/(1 + S/A) cell by
+    cell; no sink keeps the default relaxation and the default budgets."""
+    scene = load(REFERENCE_SCENE)
+    col = column(scene)
+    fields = foam_case.initial_fields(scene, col, None)
+    clear = foam_case.solve_plan(scene, col, foam_case.row_sources(scene, col, None), fields)
+    assert clear.relax_k == clear.relax_epsilon == foam_case.RELAX_TURBULENCE
+    assert clear.first_iterations == min(scene.fluid.max_iterations,
+                                         foam_case.FIRST_SEGMENT_ITERATIONS)
+    assert clear.segment_iterations % 2 == 1      # odd: a period-2 cycle cannot hide
+    beta = np.where(col.centers_m < 0, 5000.0, 0.0)
+    rows = foam_case.row_sources(scene, col, GrainSources(beta, 0 * beta, 0 * beta))
+    plan = foam_case.solve_plan(scene, col, rows, fields)
+    assert plan.sink_ratio > 1.0
+    assert plan.relax_k == pytest.approx(max(foam_case.RELAX_TURBULENCE_MIN,
+                                             1.0 / (1.0 + plan.sink_ratio)))
+    assert plan.relax_epsilon == foam_case.RELAX_TURBULENCE    # C4 = 0: no epsilon sink
+    slow = foam_case.RELAX_TURBULENCE / plan.relax_k
+    assert plan.max_iterations == int(scene.fluid.max_iterations * slow)
+    text = foam_case.case_files(scene, col, GrainSources(beta, 0 * beta, 0 * beta))[
+        "system/fvSolution"]
+    assert re.search(r"\bk\s+" + re.escape(repr(plan.relax_k)) + ";", text)

@@ -47,10 +47,18 @@ CASE_FILES = (
 SLICE_WIDTH_M = 0.01          # x and z extent of the one-cell slice (irrelevant in 1-D)
 RELAX_U = 0.99                # backends.md: converged in ~1800 iterations for 80 cells
 RELAX_TURBULENCE = 0.9
+#: floor of the k/epsilon relaxation that keeps an explicit sink stable (turbulence_relaxation)
+RELAX_TURBULENCE_MIN = 0.01
 #: OpenFOAM's normalised k/epsilon initial residual at which SIMPLE stops
 RESIDUAL_TOLERANCE = 1.0e-7
 #: SIMPLE iterations of the first run; the solver continues in segments if needed
 FIRST_SEGMENT_ITERATIONS = 1500
+#: SIMPLE iterations of each continuation run (at the default relaxation). Odd on
+#: purpose: bounded k/epsilon cells can lock the iteration into a period-2 cycle, which
+#: segment ends an even number of iterations apart would sample in the same phase and
+#: take for a steady state (measured: U moved 2.9e-4 of U_max every iteration while the
+#: segment-to-segment change was 2e-11).
+CONTINUATION_ITERATIONS = 501
 #: k below which the buoyancy linearisation G k / k_prev is not divided by k_prev
 K_FLOOR_M2_PER_S2 = 1.0e-10
 
@@ -126,14 +134,65 @@ def row_sources(scene: Scene, column: Column, sources: GrainSources | None,
     k_Sp = -f.k_drag_closure * beta
     eps_Su = np.zeros(n)
     eps_Sp = -f.c4 * f.k_drag_closure * beta
-    if previous is not None and np.any(G != 0):
-        # G ~ nu_t ~ k: linearised about the previous profile, G = G_frozen k / k_prev
-        k_prev = np.maximum(np.asarray(previous.k_m2_per_s2, float), K_FLOOR_M2_PER_S2)
+    k_frozen = src.k_frozen_m2_per_s2 if src.nu_t_frozen_m2_per_s is not None else None
+    if k_frozen is None and previous is not None:
+        k_frozen = previous.k_m2_per_s2
+    if k_frozen is not None and np.any(G != 0):
+        # G ~ nu_t ~ k: linearised about the frozen state (the sources' own k_frozen, as
+        # the native column does, else the previous profile's), G = G_frozen k / k_prev
+        k_prev = np.maximum(np.asarray(k_frozen, float), K_FLOOR_M2_PER_S2)
         k_Sp = k_Sp + G / k_prev
         eps_Sp = eps_Sp + f.c1 * (1.0 - f.c3) * G / k_prev
     return RowSources(drive_x=gx, body_x=body, Su_x=Su_x, beta_per_s=beta, u_p_m_per_s=u_p,
                       k_Su=k_Su, k_Sp=k_Sp, epsilon_Su=eps_Su, epsilon_Sp=eps_Sp,
                       buoyancy_G=G)
+
+
+@dataclass(frozen=True)
+class SolvePlan:
+    """How simpleFoam iterates one case: relaxation and iteration budgets."""
+    relax_k: float
+    relax_epsilon: float
+    first_iterations: int         # SIMPLE iterations of the first run
+    segment_iterations: int       # of each continuation run
+    max_iterations: int           # cap over all runs
+    sink_ratio: float             # max S/A of the explicit k sink over the cells (wall excluded)
+
+
+def solve_plan(scene: Scene, column: Column, rows: RowSources, fields: dict) -> SolvePlan:
+    """Relaxation factors that keep the explicit sinks stable, and budgets to match.
+
+    v1912 applies a negative Sp explicitly. With implicit under-relaxation alpha a cell's
+    update is k_new = alpha b/A + [(1 - alpha) - alpha S/A] k_old (S the sink rate, A the
+    implicit diagonal per unit volume: eps/k plus the two diffusion coefficients), so it
+    converges monotonically only for alpha <= 1/(1 + S/A). With the dense bed's k sink
+    (S/A ~ 5-50) the default 0.9 left k oscillating between bounded and large values in the
+    bed-top cells and the 'converged' state 5.6 % of U_max off the native solution
+    (docs/openfoam.md). A is taken from the starting fields, the wall cell (epsilon imposed)
+    excluded; alpha is clipped to [RELAX_TURBULENCE_MIN, RELAX_TURBULENCE]. A smaller
+    alpha slows every cell alike, so the iteration budgets (fluid.max_iterations is the
+    budget at the default relaxation) grow by RELAX_TURBULENCE / alpha."""
+    f, nu = scene.fluid, scene.air.kinematic_viscosity
+    k = np.maximum(np.asarray(fields["k"], float), 1e-300)
+    eps = np.maximum(np.asarray(fields["epsilon"], float), 1e-300)
+    nut = np.asarray(fields["nut"], float)
+    yc, dy = column.centers_m, column.heights_m
+
+    def diag(sigma):
+        cf = (nu + 0.5 * (nut[1:] + nut[:-1]) / sigma) / np.diff(yc)
+        return (np.concatenate([[0.0], cf]) + np.concatenate([cf, [0.0]])) / dy
+
+    alphas, ratios = [], []
+    for sink, implicit in ((-rows.k_Sp, eps / k + diag(f.sigma_k)),
+                           (-rows.epsilon_Sp, f.c2 * eps / k + diag(f.sigma_epsilon))):
+        ratio = float((np.maximum(sink, 0.0)[1:] / implicit[1:]).max(initial=0.0))
+        ratios.append(ratio)
+        alphas.append(min(RELAX_TURBULENCE, max(RELAX_TURBULENCE_MIN, 1.0 / (1.0 + ratio))))
+    slow = RELAX_TURBULENCE / min(alphas)
+    return SolvePlan(relax_k=alphas[0], relax_epsilon=alphas[1],
+                     first_iterations=int(min(f.max_iterations, FIRST_SEGMENT_ITERATIONS) * slow),
+                     segment_iterations=int(CONTINUATION_ITERATIONS * slow) | 1,
+                     max_iterations=int(f.max_iterations * slow), sink_ratio=ratios[0])
 
 
 def zone_name(row: int) -> str:
@@ -221,15 +280,17 @@ def case_files(scene: Scene, column: Column, sources: GrainSources | None, *,
                 common, k_Su=_num(rows.k_Su[i]), k_Sp=_num(rows.k_Sp[i]),
                 epsilon_Su=_num(rows.epsilon_Su[i]), epsilon_Sp=_num(rows.epsilon_Sp[i])))
     fields = initial_fields(scene, column, initial)
+    plan = solve_plan(scene, column, rows, fields)
     k_wall = _num(max(float(fields["k"][0]), 1e-12))
     eps_wall = _num(max(float(fields["epsilon"][0]), 1e-12))
     out = {
         "system/controlDict": _fill("system/controlDict",
-                                    end_iterations=min(f.max_iterations, FIRST_SEGMENT_ITERATIONS)),
+                                    end_iterations=plan.first_iterations),
         "system/fvSchemes": _fill("system/fvSchemes"),
         "system/fvSolution": _fill("system/fvSolution",
                                    residual_tolerance=_num(RESIDUAL_TOLERANCE),
-                                   relax_U=_num(RELAX_U), relax_turbulence=_num(RELAX_TURBULENCE)),
+                                   relax_U=_num(RELAX_U), relax_k=_num(plan.relax_k),
+                                   relax_epsilon=_num(plan.relax_epsilon)),
         "system/blockMeshDict": _block_mesh(column),
         "system/topoSetDict": _fill("system/topoSetDict", actions="\n".join(actions)),
         "system/decomposeParDict": _fill("system/decomposeParDict", nprocs=int(nprocs)),

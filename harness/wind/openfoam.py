@@ -10,9 +10,11 @@ directory with its logs is kept.
 """
 from __future__ import annotations
 
+import math
 import re
 import shutil
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,13 +28,16 @@ from .grid import column as build_column
 
 #: |drive - wall - drag| / drive above which a run is declared not converged
 MOMENTUM_TOLERANCE = 1.0e-4
-#: SIMPLE iterations per continuation segment when residualControl stopped too early
-CONTINUATION_ITERATIONS = 500
 #: in a continuation the final k, epsilon residuals must be below this times their maximum
 RESIDUAL_FALL = 1.0e-3
 RESIDUAL_FLOOR = 1.0e-6
-#: ... and U must change by less than this (relative to max U) over a segment
+#: ... and U must change by less than this (relative to max U) over a segment,
 U_CHANGE_TOLERANCE = 1.0e-6
+#: or, while the segment-to-segment changes shrink geometrically (ratio rho), the
+#: remaining iteration error they imply, d rho / (1 - rho), must be below this
+ITERATION_ERROR_TOLERANCE = 1.0e-4
+#: rho above which the changes are not taken as contracting
+CONTRACTION_LIMIT = 0.95
 _RESIDUAL_RE = re.compile(r"Solving for (\w+), Initial residual = ([^,\s]+)")
 _TIME_RE = re.compile(r"^Time = (\S+)\s*$", re.M)
 _CONVERGED_RE = re.compile(r"SIMPLE solution converged in (\S+) iterations")
@@ -104,6 +109,22 @@ def _clean_stale(case: Path) -> None:
             shutil.rmtree(p)
 
 
+def _remaining_error(changes: list) -> float:
+    """The iteration error left after the last segment, from the last two segment changes
+    of a geometrically contracting iteration: d rho / (1 - rho); inf if not contracting."""
+    if len(changes) < 2 or changes[-2] <= 0:
+        return math.inf
+    rho = changes[-1] / changes[-2]
+    return changes[-1] * rho / (1.0 - rho) if rho < CONTRACTION_LIMIT else math.inf
+
+
+def _stalled(changes: list) -> bool:
+    """The last continuation segment changed U as much as the one before (and more than
+    U_CHANGE_TOLERANCE): the iteration cycles instead of converging."""
+    return (len(changes) >= 2 and changes[-1] > U_CHANGE_TOLERANCE
+            and changes[-1] >= CONTRACTION_LIMIT * changes[-2])
+
+
 class OpenFOAMWind(WindSolver):
     """``OpenFOAMWind(scene, np=1, launcher=('mpirun', '--allow-run-as-root'))``."""
     name = "openfoam"
@@ -152,11 +173,12 @@ class OpenFOAMWind(WindSolver):
                   log_name="postProcess" + tag)
         return log
 
-    def _continue_without_residual_control(self, case: Path, latest_iteration: int) -> bool:
-        """Edit the case (PyFoam) to run CONTINUATION_ITERATIONS more SIMPLE iterations
+    def _continue_without_residual_control(self, case: Path, latest_iteration: int,
+                                           plan: foam_case.SolvePlan) -> bool:
+        """Edit the case (PyFoam) to run plan.segment_iterations more SIMPLE iterations
         from the latest time with no residualControl. False if the budget is spent."""
         from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
-        end = min(latest_iteration + CONTINUATION_ITERATIONS, self.scene.fluid.max_iterations)
+        end = min(latest_iteration + plan.segment_iterations, plan.max_iterations)
         if end <= latest_iteration:
             return False
         control = ParsedParameterFile(str(case / "system" / "controlDict"))
@@ -166,6 +188,8 @@ class OpenFOAMWind(WindSolver):
         control.writeFile()
         solution = ParsedParameterFile(str(case / "system" / "fvSolution"))
         solution["SIMPLE"]["residualControl"] = {}
+        solution["relaxationFactors"]["equations"]["k"] = plan.relax_k
+        solution["relaxationFactors"]["equations"]["epsilon"] = plan.relax_epsilon
         solution.writeFile()
         return True
 
@@ -188,24 +212,40 @@ class OpenFOAMWind(WindSolver):
         _clean_stale(case)
         files = foam_case.case_files(self.scene, self.column, sources, initial=initial,
                                      previous=previous, nprocs=self.nprocs)
+        plan = foam_case.solve_plan(
+            self.scene, self.column, foam_case.row_sources(self.scene, self.column, sources,
+                                                           previous),
+            foam_case.initial_fields(self.scene, self.column, initial))
         foam_case.write_case(files, case)
         logs = [self.run_case(case)]
-        previous_U = None
+        previous_U, changes = None, []
         while True:
-            profile, problem = self.read_results(case, sources, previous, logs, previous_U)
+            profile, problem = self.read_results(case, sources, previous, logs, previous_U,
+                                                 changes)
             if problem is None:
+                profile.extra.update(relax_k=plan.relax_k, relax_epsilon=plan.relax_epsilon,
+                                     k_sink_ratio=plan.sink_ratio)
                 return profile
             # residualControl never fired (k/epsilon residuals bounce where k is bounded)
             # or fired too early: continue from the latest time without it
-            if not self._continue_without_residual_control(case, profile.iterations):
+            if _stalled(changes):
+                # not contracting: an explicit sink overshoots (a cycle between bounded and
+                # large k or epsilon); relax the turbulence equations harder
+                plan = replace(plan, relax_k=max(foam_case.RELAX_TURBULENCE_MIN,
+                                                 plan.relax_k / 2),
+                               relax_epsilon=max(foam_case.RELAX_TURBULENCE_MIN,
+                                                 plan.relax_epsilon / 2))
+            if not self._continue_without_residual_control(case, profile.iterations, plan):
                 raise SolverError(problem, solver=self.name, where=logs[-1].name,
                                   directory=case, log_tail=launch.log_tail(logs[-1]))
             previous_U = profile.U_m_per_s
             logs.append(self.run_case(case, len(logs) + 1))
 
-    def read_results(self, case: Path, sources, previous, logs, previous_U=None):
+    def read_results(self, case: Path, sources, previous, logs, previous_U=None,
+                     changes: list | None = None):
         """(profile, problem): problem is None when the run is accepted, else why not
-        (worth continuing). Raises SolverError for what no continuation can fix."""
+        (worth continuing). Raises SolverError for what no continuation can fix.
+        changes: the max |dU|/U of the earlier continuation segments (appended to)."""
         scene, col = self.scene, self.column
         log = logs[-1]
         info = parse_log("\n".join(p.read_text(errors="replace") for p in logs))
@@ -265,9 +305,14 @@ class OpenFOAMWind(WindSolver):
             # and still-U checks, which stay.
             fell = finite and all(r[-1] < RESIDUAL_FALL * r.max() or r[-1] < RESIDUAL_FLOOR
                                   for r in (res_k, res_e))
-            ok = fell and mom_ok and d_U < U_CHANGE_TOLERANCE
+            changes = [] if changes is None else changes
+            remaining = _remaining_error(changes + [d_U])
+            changes.append(d_U)
+            still = d_U < U_CHANGE_TOLERANCE or remaining < ITERATION_ERROR_TOLERANCE
+            ok = fell and mom_ok and still
             problem = None if ok else (f"not converged (max dU/U over the last segment "
-                                       f"{d_U:.3g}) " + state)
+                                       f"{d_U:.3g}, remaining error estimate "
+                                       f"{remaining:.3g}) " + state)
         nu = scene.air.kinematic_viscosity
         rey, visc, total = profile_tools.stresses(col, Ux, nut, nu, nut_wall)
         u_star, window = profile_tools.recover_u_star(
