@@ -297,6 +297,7 @@ def rows(points: list[TPoint], ladders, out: Path, min_samples: float, metrics,
                     ("reference" if m == ref_m else "ladder"),
                     "point": p.name, "status": p.status, "resumed": p.resumed,
                     "converged": s.get("converged"),
+                    "transport_died": str(s.get("reason", "")).startswith("transport died"),
                     "coupling_iterations": s.get("coupling_iterations"),
                     "wall_s": s.get("wall_time_s") if p.status == "ok" else None,
                     "cpu_s": p.cpu_s if p.status == "ok" else None,
@@ -349,6 +350,9 @@ def recommend(table: list[dict], floors: dict, tolerance: float) -> dict:
                   and math.isfinite(r["err_max"]) and r["err_max"] <= tolerance]
             if ref["status"] != "ok":
                 entry["none"] = f"the reference point failed ({ref['error']})"
+            elif ref["transport_died"]:
+                entry["none"] = ("the reference's transport died out (no saltation left to "
+                                 "compare against)")
             elif not ok:
                 entry["none"] = "no point within the tolerance"
             else:

@@ -14,7 +14,7 @@ import pytest
 from harness.cli import main
 from harness.output.rundir import table_text
 from harness.output.tradeoff_figure import pareto_front
-from harness.tradeoff import METRICS, profile_errors
+from harness.tradeoff import METRICS, profile_errors, recommend
 
 TINY = ["bed.grains=80", "bed.depth=0.002", "dem.max_time=0.01", "dem.check_interval=0.005",
         "dem.settle_time=0.02", "coupling.window=1", "fluid.cells=20"]
@@ -171,3 +171,25 @@ def test_pareto_front():
     cost = [1.0, 2.0, 3.0, 4.0, 0.5]
     err = [0.5, 0.6, 0.1, 0.05, 0.9]
     assert pareto_front(cost, err) == [4, 0, 2, 3]
+
+
+def _row(knob, m, role, cost, err, died=False, status="ok"):
+    return {"pair": "native/native", "knob": knob, "multiplier": m, "role": role,
+            "point": f"{knob}_x{m:g}", "value": f"k.{knob}={m}", "status": status,
+            "cost_s": cost, "err_max": err, "transport_died": died, "error": ""}
+
+
+def test_recommend_rules_on_a_synthetic_table():
+    table = [_row("a", 0.5, "ladder", 10.0, 0.05), _row("a", 0.25, "ladder", 5.0, 0.3),
+             _row("a", 1.0, "reference", 20.0, 0.0),
+             _row("b", 0.5, "ladder", 10.0, 0.01), _row("b", 1.0, "reference", 20.0, 0.0,
+                                                        died=True),
+             _row("c", 0.5, "ladder", 1.0, 0.0, status="failed"),
+             _row("c", 1.0, "reference", 20.0, 0.0)]
+    floors = {"native/native|a": {"max": 0.02}, "native/native|c": {"max": 0.5}}
+    rec = recommend(table, floors, tolerance=0.1)["native/native"]
+    a, b, c = (rec["knobs"][k] for k in "abc")
+    assert a["point"] == "a_x0.5" and a["saving"] == pytest.approx(0.5) and "warning" not in a
+    assert "died out" in b["none"] and "point" not in b        # a dead reference judges nothing
+    assert c["point"] == "c_x1" and "exceeds the tolerance" in c["warning"]  # failed: skipped
+    assert rec["combined_sets"] == ["k.a=0.5", "k.c=1.0"]

@@ -8,7 +8,7 @@ import numpy as np
 from .rundir import table_text
 
 CSV_COLUMNS = ("pair", "knob", "multiplier", "value", "role", "point", "status", "converged",
-               "coupling_iterations", "wall_s", "cpu_s", "cost_s", "flux_kg_per_m_s",
+               "transport_died", "coupling_iterations", "wall_s", "cpu_s", "cost_s", "flux_kg_per_m_s",
                "u_star_m_per_s",
                "err_flux", "err_u_star", "err_wind", "err_grain", "err_max", "grain_bins",
                "error", "dir")
@@ -16,7 +16,8 @@ UNITS = {"multiplier": "1 (times the scene's value)", "wall_s": "s", "cpu_s": "s
          "cost_s": "s (cpu_s or wall_s, --cost)", "flux_kg_per_m_s": "kg/(m s)",
          "u_star_m_per_s": "m/s", "err_flux": "1", "err_u_star": "1", "err_wind": "1",
          "err_grain": "1", "err_max": "1", "grain_bins": "1", "coupling_iterations": "1"}
-TEXT_COLUMNS = ("pair", "knob", "value", "role", "point", "status", "converged", "error", "dir")
+TEXT_COLUMNS = ("pair", "knob", "value", "role", "point", "status", "converged",
+                "transport_died", "error", "dir")
 
 
 def csv_text(table: list[dict]) -> str:
@@ -70,6 +71,14 @@ def markdown(meta: dict, table: list[dict], floors: dict, rec: dict) -> str:
         else:
             lines += ["No knob can be made cheaper than the scene's value within the tolerance.",
                       ""]
+    dead = {(r["pair"], r["point"]): r for r in table if r.get("transport_died")}
+    if dead:
+        lines += ["## Points where transport died out", "",
+                  "Saltation stopped in these runs (the coupler's 'transport died out'): their "
+                  "flux is ~0, so their errors, or the errors against them, say that the "
+                  "setting can lose the transport, not how accurate it is.", ""] + [
+            f"- {p} {n} (flux {_fmt(r['flux_kg_per_m_s'])} kg/(m s))"
+            for (p, n), r in dead.items()] + [""]
     bad = [r for r in table if r["status"] != "ok"]
     if bad:
         lines += ["## Failed points", ""] + [
