@@ -284,7 +284,8 @@ def _grain_stat_part(scene, col, time_s: float, run_dir, log) -> tuple[list, dic
     the flux and the u_p / f_B bins by batch means."""
     names = [("grains frozen wind: flux min(|dq|/q/0.1, |dq|/CI95)", 1.0),
              ("grains frozen wind: u_p bins failed", 0.0),
-             ("grains frozen wind: f_B bins failed", 0.0)]
+             ("grains frozen wind: f_B bins failed", 0.0),
+             ("grains frozen wind: runs whose transport died", 0.0)]
     try:
         from .grains.lammps_env import import_lammps
         import_lammps()

@@ -222,9 +222,11 @@ def test_crosscheck_statistics_part_from_a_run_directory(tmp_path):
     metrics, seconds = cc._grain_stat_part(scene, col, 0.1, tmp_path / "run", lines.append)
     assert [m["name"] for m in metrics] == [
         "grains frozen wind: flux min(|dq|/q/0.1, |dq|/CI95)",
-        "grains frozen wind: u_p bins failed", "grains frozen wind: f_B bins failed"]
+        "grains frozen wind: u_p bins failed", "grains frozen wind: f_B bins failed",
+        "grains frozen wind: runs whose transport died"]
     for m in metrics:
         assert m["pass"] == (m["value"] <= m["tolerance"])
         assert "iteration 1" in m["inputs"]
+    assert metrics[3]["value"] == 0.0        # 0.1 s: too short for transport to die
     assert metrics[1]["checked"] > 0 and "grains frozen wind" in seconds
     assert any("flux q: native" in line for line in lines)

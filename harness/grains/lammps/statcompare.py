@@ -212,7 +212,9 @@ class StatComparison:
 
     @property
     def ok(self) -> bool:
-        return self.flux.ok and all(self.profiles_ok.values())
+        """Agreement: both runs stationary (transport alive to the end), the flux and both
+        profiles within the bounds."""
+        return self.stationary and self.flux.ok and all(self.profiles_ok.values())
 
     def summary(self) -> dict:
         from scipy import stats
@@ -300,6 +302,8 @@ def report(c: StatComparison) -> str:
                      + (f"; failed at y = {', '.join(f'{y * 1e3:.2f}' for y in p['failed_bins_y_m'])} mm"
                         if p["failed"] else ""))
     lines += [f"  note: {n}" for n in c.notes]
+    lines.append(f"  verdict: {'PASS' if c.ok else 'FAIL'}" + ("" if c.stationary else
+                 " (not stationary: the runs' means are not comparable by batch means)"))
     return "\n".join(lines)
 
 
@@ -382,4 +386,7 @@ def crosscheck_metrics(c: StatComparison) -> list[tuple[str, float, float, dict]
         p = s[which]
         rows.append((f"grains frozen wind: {which} bins failed",
                      float(p["failed"]), float(p["allowed"]), {"checked": p["checked"]}))
+    dead = {k: v for k, v in c.died_at_s.items() if v is not None}
+    rows.append(("grains frozen wind: runs whose transport died", float(len(dead)), 0.0,
+                 {"died_at_s": dead}))
     return rows
