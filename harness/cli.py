@@ -25,6 +25,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"sandflow {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
+    def mpi_args(sp):
+        sp.add_argument("--np", type=int, default=None, metavar="N",
+                        help="MPI ranks for OpenFOAM (decomposePar + parallel simpleFoam) and "
+                        "LAMMPS (standalone lmp); default: the machine profile's, else 1")
+        sp.add_argument("--machine", default=None, metavar="TOML",
+                        help="machine profile: launchers (mpirun, srun, ...) and ranks; "
+                        "default $SANDFLOW_MACHINE, else local mpirun (harness/machine.py)")
+
     def scene_args(sp):
         sp.add_argument("scene", help="built-in scene name (paper, quick) or a TOML file")
         sp.add_argument("--set", dest="overrides", action="append", default=[],
@@ -44,6 +52,17 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", action="store_true",
                    help="continue the interrupted run in --out from its last finished "
                    "coupling iteration (same scene, --set and backends as it was started with)")
+    mpi_args(r)
+
+    rr = sub.add_parser("rerun", help="one coupling iteration of a run again, by hand, from "
+                        "the state the run kept; compared with the record")
+    rr.add_argument("run_dir", help="a sandflow run directory")
+    rr.add_argument("iteration", type=int, help="the coupling iteration (1, 2, ...)")
+    rr.add_argument("--out", default=None, help="directory for the rerun (default "
+                    "RUN_DIR/reruns/iter_NN; refused if not empty)")
+    rr.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
+    rr.add_argument("--quiet", action="store_true", help="no progress lines")
+    mpi_args(rr)
 
     w = sub.add_parser("sweep", help="run a parameter grid: one run directory per point")
     w.add_argument("scene", help="built-in scene name (paper, quick) or a TOML file")
@@ -152,7 +171,15 @@ def _check(args) -> int:
 def _run(args) -> int:
     from .run import run_scene
     run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
-              fluid=args.fluid, dem=args.dem, quiet=args.quiet, resume=args.resume)
+              fluid=args.fluid, dem=args.dem, quiet=args.quiet, resume=args.resume,
+              ranks=args.np, machine=args.machine)
+    return 0
+
+
+def _rerun(args) -> int:
+    from .rerun import rerun_iteration
+    rerun_iteration(args.run_dir, args.iteration, args.out, force=args.force, ranks=args.np,
+                    machine=args.machine, quiet=args.quiet)
     return 0
 
 
@@ -195,7 +222,7 @@ def main(argv=None) -> int:
         args = _parser().parse_args(argv)
         return {"check": _check, "run": _run, "view": _view,
                 "sweep": _sweep, "crosscheck": _crosscheck,
-                "tradeoff": _tradeoff}[args.command](args)
+                "tradeoff": _tradeoff, "rerun": _rerun}[args.command](args)
     except SandflowError as exc:
         print(f"sandflow: error: {exc}", file=sys.stderr)
         return exc.exit_code

@@ -9,10 +9,13 @@ how to wrap it in an MPI launcher, where its log goes and what a failure looks l
   stderr together), so a user can read it next to the case.
 - A non-zero exit raises ``SolverError`` (exit 3) naming the command, the exit status,
   the case directory and the tail of the log.
+- Every command, exactly as run, is appended to ``commands.sh`` in its directory, with
+  the environment variables the harness set, so the directory can be rerun by hand.
 """
 from __future__ import annotations
 
 import os
+import shlex
 import shutil
 import subprocess
 from pathlib import Path
@@ -67,13 +70,44 @@ def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
     return "\n".join(text[-lines:])
 
 
+COMMANDS_FILE = "commands.sh"
+_COMMANDS_HEADER = """#!/bin/sh
+# The commands sandflow ran in this directory, in order, exactly as run (with the
+# environment variables it set). Rerun them by hand with: sh commands.sh
+# Continuation segments of a steady solve ran after sandflow edited controlDict and
+# fvSolution (startFrom latestTime); those files now hold the last segment's settings.
+set -e
+cd "$(dirname "$0")"
+"""
+
+
+def record_command(cwd: Path, cmd: Sequence[str], env: Mapping[str, str],
+                   log: Path | None = None) -> Path:
+    """Append one command line to ``cwd/commands.sh`` (created with a header)."""
+    path = Path(cwd) / COMMANDS_FILE
+    changed = {k: v for k, v in env.items() if os.environ.get(k) != v and k != "PWD"}
+    line = " ".join(f"{k}={shlex.quote(v)}" for k, v in sorted(changed.items()))
+    line = (line + " " if line else "") + " ".join(shlex.quote(str(c)) for c in cmd)
+    if log is not None:
+        line += f" > {shlex.quote(Path(log).name)} 2>&1"
+    new = not path.exists()
+    with open(path, "a") as fh:
+        if new:
+            fh.write(_COMMANDS_HEADER)
+        fh.write(line + "\n")
+    if new:
+        path.chmod(0o755)
+    return path
+
+
 def run(args: Sequence[str], *, cwd: Path, env: Mapping[str, str], solver: str,
         log_name: str | None = None, nprocs: int = 1,
         launcher: Sequence[str] = DEFAULT_MPI_LAUNCHER, parallel_flag: str | None = None,
-        timeout_s: float | None = None) -> Path:
+        timeout_s: float | None = None, np_flag: str = "-np") -> Path:
     """Run one command in cwd, its output in ``cwd/log.<log_name or args[0]>``.
 
-    nprocs > 1 wraps the command as ``launcher... -np N exe args... [parallel_flag]``;
+    nprocs > 1 wraps the command as ``launcher... NP_FLAG N exe args... [parallel_flag]``
+    (launcher and np_flag from the machine profile, harness/machine.py);
     the launcher is looked up next to the executable first (so a virtualenv's MPICH
     ``mpirun`` never shadows the MPI the code was built with). Returns the log path.
     """
@@ -91,11 +125,12 @@ def run(args: Sequence[str], *, cwd: Path, env: Mapping[str, str], solver: str,
         if mpi is None:
             raise SolverError(f"MPI launcher '{launcher[0]}' not found", solver=solver,
                               where=" ".join(args), directory=cwd)
-        cmd = [mpi, *launcher[1:], "-np", str(nprocs), *cmd]
+        cmd = [mpi, *launcher[1:], np_flag, str(nprocs), *cmd]
         if parallel_flag:
             cmd.append(parallel_flag)
     env = dict(env)
     env["PWD"] = str(cwd.resolve())   # OpenFOAM warns when PWD is not the cwd
+    record_command(cwd, cmd, env, log)
     with open(log, "w") as fh:
         fh.write("# " + " ".join(cmd) + "\n")
         fh.flush()

@@ -13,6 +13,7 @@ from . import __version__
 from .backends import grain_solver, wind_solver
 from .coupling import Coupler
 from .errors import SandflowError, SceneError
+from .machine import Machine, load_machine
 from .output import tables
 from .output.progress import Progress
 from .output.rundir import RunDir
@@ -106,13 +107,62 @@ def _resume_check(out, scene, fluid: str, dem: str, force: bool) -> dict | None:
     return None
 
 
+MACHINE_FILE = "stages/machine.json"
+RERUN_FILE = "rerun.sh"
+
+
+def backend_options(fluid: str, dem: str, ranks: int, machine: Machine
+                    ) -> tuple[dict, dict, list]:
+    """Constructor keywords of the two backends for ``ranks`` MPI ranks on ``machine``, and
+    the names of the codes the ranks apply to (the native solvers are serial)."""
+    wind_kw, dem_kw, applies = {}, {}, []
+    if fluid == "openfoam":
+        wind_kw = dict(np=ranks, launcher=machine.openfoam.command,
+                       np_flag=machine.openfoam.np_flag)
+        applies.append("openfoam")
+    if dem == "lammps":
+        # the library mode is one rank (no mpi4py in the wheel); MPI means standalone lmp
+        dem_kw = dict(mode="standalone" if ranks > 1 else "library", np=ranks)
+        if ranks > 1:
+            dem_kw.update(launcher=machine.lammps.command, np_flag=machine.lammps.np_flag)
+        applies.append("lammps")
+    return wind_kw, dem_kw, applies
+
+
+def _write_rerun_script(folder: Path, run_dir: Path, it: int) -> None:
+    """stages/iter_NN/rerun.sh: this iteration again, by hand, from the one before."""
+    import shlex
+    import sys
+    path = folder / RERUN_FILE
+    if path.exists() or it < 1:
+        return
+    path.write_text(
+        "#!/bin/sh\n"
+        f"# Rerun coupling iteration {it} of this run by hand: the DEM stage with the wind\n"
+        f"# frozen (from the state after iteration {it - 1}), the source relaxation and the\n"
+        "# wind solve, into ../../reruns/ (or --out DIR), compared with what this directory\n"
+        "# recorded. Extra arguments go to `sandflow rerun` (see --help).\n"
+        f"exec {shlex.quote(sys.executable)} -m harness rerun "
+        f"{shlex.quote(str(run_dir))} {it} \"$@\"\n")
+    path.chmod(0o755)
+
+
 def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem="native",
-              quiet=False, resume=False) -> dict:
+              quiet=False, resume=False, ranks: int | None = None,
+              machine: Machine | str | None = None) -> dict:
     """Run a scene into the run directory ``out``. ``resume``: continue the interrupted
     run in ``out`` from its last finished coupling iteration (same scene, overrides and
-    backends); a finished run is left as it is."""
+    backends); a finished run is left as it is. ``ranks``: MPI ranks for OpenFOAM and
+    LAMMPS (default: the machine profile's); ``machine``: a Machine or a profile path
+    (default $SANDFLOW_MACHINE, else local mpirun)."""
     t_start = time.monotonic()
     scene = load(scene_ref, list(overrides))
+    if not isinstance(machine, Machine):
+        machine = load_machine(machine)
+    ranks = machine.np if ranks is None else int(ranks)
+    if ranks < 1:
+        raise SceneError(f"--np {ranks}: must be at least 1", "--np", ranks)
+    wind_kw, dem_kw, parallel_codes = backend_options(fluid, dem, ranks, machine)
     if resume:
         finished = _resume_check(out, scene, fluid, dem, force)
         if finished is not None:
@@ -123,21 +173,28 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         RunDir.check(out, force)
     # build the solvers before touching the run directory: a missing backend is bad input
     col = column(scene)
-    wind = wind_solver(fluid, scene)
-    grains = grain_solver(dem, scene, col) if scene.has_grains else None
+    wind = wind_solver(fluid, scene, **wind_kw)
+    grains = grain_solver(dem, scene, col, **dem_kw) if scene.has_grains else None
     rd = RunDir(out, force=force or resume)
     if not resume:
         rd.write_text("scene.toml", dumps(scene))
         rd.write_json("check.json", report(scene))
         rd.write_json(BACKENDS_FILE, {"fluid": fluid, "dem": dem})
+    parallel = machine.record(ranks, parallel_codes)
+    rd.write_json(MACHINE_FILE, parallel)   # a resumed run records where it went on
     progress = Progress(quiet=quiet)
     progress.say(f"sandflow run '{scene.name}' -> {rd.path} (fluid {fluid}, dem {dem})"
+                 + (f", {ranks} MPI ranks for {' and '.join(parallel_codes)}"
+                    if ranks > 1 and parallel_codes else "")
                  + (" resuming" if resume else ""))
+    if ranks > 1 and not parallel_codes:
+        progress.say(f"note: --np {ranks} has no effect: the native backends run serially")
     vers = versions(wind, grains)
 
     def stage_dir(it: int, kind: str) -> Path:
         p = rd.file(f"stages/iter_{it:02d}/{kind}")
         p.mkdir(parents=True, exist_ok=True)
+        _write_rerun_script(p.parent, rd.path, it)
         return p
 
     from .output.vtk import VtkWriter
@@ -153,7 +210,8 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
             "scene": scene.name, "converged": False, "reason": f"failed: {exc}",
             "coupling_iterations": max(len(coupler.history) - 1, 0),
             "wall_time_s": time.monotonic() - t_start,
-            "backends": {"fluid": fluid, "dem": dem}, "versions": vers})
+            "backends": {"fluid": fluid, "dem": dem}, "versions": vers,
+            "parallel": parallel})
         raise
     tables.write_wind_profile(rd, scene, result.wind, result.wind_clear, result.sources)
     vtk.wind(result.iterations + 1, result.wind, result.sources, name="wind_result.vtu")
@@ -164,6 +222,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         from .output import figures
         figures.write_all(rd, scene, result)
     summary = summarise(scene, result, time.monotonic() - t_start, fluid, dem, vers)
+    summary["parallel"] = parallel
     rd.write_json("summary.json", summary)
     verdict = "converged" if summary["converged"] else "NOT converged"
     progress.say(f"{verdict}: {summary['reason']}")

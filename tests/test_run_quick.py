@@ -217,3 +217,25 @@ def test_collision_frequency_peaks_near_the_initial_surface(run):
     g = read_table(run / "grain_profile.csv")
     peak = g["y_over_d"][np.argmax(g["collision_rate"])]
     assert -30 < peak < 30
+
+
+def test_each_iteration_can_be_rerun_by_hand_and_matches_its_record(run, tmp_path):
+    """Issue 10: any stage can be rerun by hand. stages/iter_NN/rerun.sh names the command;
+    the native rerun of an iteration from the previous one's checkpoint is bit-identical."""
+    import subprocess
+    import sys
+    script = run / "stages" / "iter_03" / "rerun.sh"
+    text = script.read_text()
+    assert " rerun " in text and f"{run}" in text and " 3 " in text
+    assert (run / "stages" / "iter_00" / "rerun.sh").exists() is False   # iteration 0: the bed
+    out = tmp_path / "again"
+    proc = subprocess.run(["sh", str(script), "--out", str(out), "--quiet"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads((out / "rerun.json").read_text())
+    assert res["iteration"] == 3 and res["recorded"] and res["identical"], res
+    assert res["flux_kg_per_m_s"] == res["recorded_flux_kg_per_m_s"] and res["max_dU_over_U_top"] == 0
+    # the machine record: serial, native backends take no ranks
+    par = json.loads((run / "stages" / "machine.json").read_text())
+    assert par["np"] == 1 and par["applies_to"] == [] and par["machine"] == "local"
+    assert text.split("exec ", 1)[1].startswith(sys.executable)   # the run's interpreter

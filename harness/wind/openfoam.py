@@ -107,6 +107,8 @@ def _clean_stale(case: Path) -> None:
             pass
         if stale and p.is_dir():
             shutil.rmtree(p)
+        elif p.name == launch.COMMANDS_FILE:   # a new solve records its own commands
+            p.unlink()
 
 
 def _remaining_error(changes: list) -> float:
@@ -126,12 +128,13 @@ def _stalled(changes: list) -> bool:
 
 
 class OpenFOAMWind(WindSolver):
-    """``OpenFOAMWind(scene, np=1, launcher=('mpirun', '--allow-run-as-root'))``."""
+    """``OpenFOAMWind(scene, np=1, launcher=('mpirun', '--allow-run-as-root'), np_flag='-np')``
+    (launcher and np_flag: the machine profile's [openfoam], harness/machine.py)."""
     name = "openfoam"
 
     def __init__(self, scene: Scene, np: int = 1,
                  launcher: tuple[str, ...] = launch.DEFAULT_MPI_LAUNCHER,
-                 timeout_s: float | None = 600.0):
+                 timeout_s: float | None = 600.0, np_flag: str = "-np"):
         if int(np) < 1:
             raise ValueError("np must be >= 1")
         try:
@@ -143,6 +146,7 @@ class OpenFOAMWind(WindSolver):
         self.column = build_column(scene)
         self.nprocs = int(np)
         self.launcher = tuple(launcher)
+        self.np_flag = np_flag
         self.timeout_s = timeout_s
         self.env = launch.openfoam_environment()
 
@@ -151,7 +155,7 @@ class OpenFOAMWind(WindSolver):
         return launch.run(args, cwd=case, env=self.env, solver=self.name, log_name=log_name,
                           nprocs=self.nprocs if parallel else 1, launcher=self.launcher,
                           parallel_flag="-parallel" if parallel else None,
-                          timeout_s=self.timeout_s)
+                          timeout_s=self.timeout_s, np_flag=self.np_flag)
 
     def run_case(self, case: Path, segment: int = 1) -> Path:
         """blockMesh, topoSet, [decomposePar] (first segment only), then simpleFoam

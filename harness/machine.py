@@ -1,0 +1,119 @@
+"""Machine profiles: how MPI jobs are launched here, kept out of the scene (physics) and
+out of the code (no launcher is hard-coded beyond the local default).
+
+A profile is a small TOML file given with ``sandflow run --machine FILE`` (or the
+environment variable SANDFLOW_MACHINE); without one the local profile below is used::
+
+    name = "my-cluster"          # recorded in the run directory
+    np = 4                       # MPI ranks for OpenFOAM and LAMMPS (--np overrides)
+
+    [openfoam]                   # decomposePar + parallel simpleFoam
+    launcher = ["srun", "--mpi=pmix"]
+    np_flag = "-n"
+
+    [lammps]                     # the standalone lmp (the library mode is serial)
+    launcher = ["srun", "--mpi=pmi2"]
+    np_flag = "-n"
+
+The two codes have separate launchers because they are built against different MPIs:
+Debian's OpenFOAM against Open MPI, the PyPI LAMMPS wheel against MPICH. A launcher
+named plain ``mpirun`` is resolved next to the code's executable first (OpenFOAM:
+/usr/bin; LAMMPS: the virtualenv's MPICH ``mpirun``), so the two never cross.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from .errors import SceneError
+
+ENV_VAR = "SANDFLOW_MACHINE"
+
+
+@dataclass(frozen=True)
+class Launcher:
+    command: tuple[str, ...]          # the launcher and its fixed arguments
+    np_flag: str = "-np"              # the flag that takes the rank count
+
+    def wrap(self, np: int, executable_and_args: list[str], resolved: str) -> list[str]:
+        """``resolved`` is the launcher executable's path (command[0] looked up)."""
+        return [resolved, *self.command[1:], self.np_flag, str(int(np)), *executable_and_args]
+
+
+@dataclass(frozen=True)
+class Machine:
+    name: str = "local"
+    np: int = 1
+    openfoam: Launcher = field(default_factory=lambda: Launcher(("mpirun",
+                                                                 "--allow-run-as-root")))
+    lammps: Launcher = field(default_factory=lambda: Launcher(("mpirun",)))
+    source: str = "built in"
+
+    def record(self, np: int, applies_to: list[str]) -> dict:
+        """What the run directory keeps about the parallel setup."""
+        return {"machine": self.name, "profile": self.source, "np": int(np),
+                "applies_to": applies_to,
+                "openfoam_launcher": list(self.openfoam.command) + [self.openfoam.np_flag],
+                "lammps_launcher": list(self.lammps.command) + [self.lammps.np_flag]}
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _launcher(raw, key: str, default: Launcher) -> Launcher:
+    if raw is None:
+        return default
+    if not isinstance(raw, dict):
+        raise SceneError(f"machine profile: [{key}] must be a table", key, raw)
+    unknown = set(raw) - {"launcher", "np_flag"}
+    if unknown:
+        raise SceneError(f"machine profile: unknown key(s) {sorted(unknown)} in [{key}] "
+                         "(known: launcher, np_flag)", f"{key}.{sorted(unknown)[0]}", None)
+    cmd = raw.get("launcher", list(default.command))
+    if (not isinstance(cmd, list) or not cmd
+            or not all(isinstance(c, str) and c for c in cmd)):
+        raise SceneError(f"machine profile: {key}.launcher = {cmd!r}: must be a non-empty "
+                         "list of strings, e.g. [\"mpirun\"] or [\"srun\", \"--mpi=pmix\"]",
+                         f"{key}.launcher", cmd)
+    flag = raw.get("np_flag", default.np_flag)
+    if not isinstance(flag, str) or not flag.startswith("-"):
+        raise SceneError(f"machine profile: {key}.np_flag = {flag!r}: must be an option "
+                         "such as \"-np\" (mpirun) or \"-n\" (srun)", f"{key}.np_flag", flag)
+    return Launcher(tuple(cmd), flag)
+
+
+def load_machine(path: str | os.PathLike | None = None) -> Machine:
+    """The profile in ``path`` (else $SANDFLOW_MACHINE, else the built-in local one)."""
+    path = path if path is not None else os.environ.get(ENV_VAR) or None
+    if path is None:
+        return Machine()
+    p = Path(path).expanduser()
+    try:
+        import tomllib
+    except ImportError:   # Python < 3.11
+        import tomli as tomllib
+    try:
+        raw = tomllib.loads(p.read_text())
+    except OSError as exc:
+        raise SceneError(f"--machine {path}: cannot read it ({exc.strerror})", "--machine",
+                         str(path)) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"--machine {path}: not valid TOML ({exc})", "--machine",
+                         str(path)) from None
+    unknown = set(raw) - {"name", "np", "openfoam", "lammps"}
+    if unknown:
+        raise SceneError(f"machine profile {p}: unknown key(s) {sorted(unknown)} (known: "
+                         "name, np, [openfoam], [lammps])", sorted(unknown)[0], None)
+    base = Machine()
+    np = raw.get("np", 1)
+    if not isinstance(np, int) or isinstance(np, bool) or np < 1:
+        raise SceneError(f"machine profile {p}: np = {np!r}: must be an integer >= 1", "np", np)
+    name = raw.get("name", p.stem)
+    if not isinstance(name, str) or not name:
+        raise SceneError(f"machine profile {p}: name = {name!r}: must be a non-empty string",
+                         "name", name)
+    return Machine(name=name, np=np,
+                   openfoam=_launcher(raw.get("openfoam"), "openfoam", base.openfoam),
+                   lammps=_launcher(raw.get("lammps"), "lammps", base.lammps),
+                   source=str(p.resolve()))

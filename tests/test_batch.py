@@ -1,0 +1,124 @@
+"""Batch use (issue 10): machine profiles, recorded command lines, MPI ranks."""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reference import REFERENCE_SCENE
+from harness import launch
+from harness.cli import main
+from harness.errors import SceneError
+from harness.machine import Machine, load_machine
+
+
+def _profile(tmp_path, text: str) -> Path:
+    p = tmp_path / "machine.toml"
+    p.write_text(text)
+    return p
+
+
+def test_a_cluster_profile_gives_its_launchers(tmp_path):
+    m = load_machine(_profile(tmp_path, """
+name = "cluster"
+np = 4
+[openfoam]
+launcher = ["srun", "--mpi=pmix"]
+np_flag = "-n"
+[lammps]
+launcher = ["srun", "--mpi=pmi2"]
+np_flag = "-n"
+"""))
+    assert m.name == "cluster" and m.np == 4
+    assert m.openfoam.wrap(4, ["simpleFoam", "-parallel"], "/usr/bin/srun") == [
+        "/usr/bin/srun", "--mpi=pmix", "-n", "4", "simpleFoam", "-parallel"]
+    rec = m.record(4, ["openfoam"])
+    assert rec["openfoam_launcher"] == ["srun", "--mpi=pmix", "-n"]
+    assert rec["lammps_launcher"] == ["srun", "--mpi=pmi2", "-n"]
+    assert rec["profile"].endswith("machine.toml")
+
+
+def test_no_profile_is_local_mpirun(monkeypatch):
+    monkeypatch.delenv("SANDFLOW_MACHINE", raising=False)
+    m = load_machine(None)
+    assert m == Machine() and m.openfoam.command[0] == "mpirun" and m.np == 1
+
+
+@pytest.mark.parametrize("text, field", [
+    ("np = 0", "np"),
+    ("np = 1.5", "np"),
+    ('[openfoam]\nlauncher = "mpirun"', "openfoam.launcher"),
+    ('[lammps]\nlauncher = []', "lammps.launcher"),
+    ('[openfoam]\nnp_flag = "n"', "openfoam.np_flag"),
+    ('[openfoam]\nranks = 2', "openfoam.ranks"),
+    ('cores = 2', "cores"),
+])
+def test_bad_profiles_are_refused_naming_the_field(tmp_path, text, field):
+    with pytest.raises(SceneError) as err:
+        load_machine(_profile(tmp_path, text))
+    assert err.value.field == field
+
+
+def test_bad_profile_or_rank_count_exits_2_before_anything_runs(tmp_path, capsys):
+    bad = _profile(tmp_path, "np = -1")
+    out = tmp_path / "run"
+    assert main(["run", "quick", "--out", str(out), "--machine", str(bad), "--quiet"]) == 2
+    assert "np = -1" in capsys.readouterr().err and not out.exists()
+    assert main(["run", "quick", "--out", str(out), "--np", "0", "--quiet"]) == 2
+    assert "--np 0" in capsys.readouterr().err and not out.exists()
+    assert main(["run", "quick", "--out", str(out), "--machine", str(tmp_path / "nope.toml"),
+                 "--quiet"]) == 2
+    assert "cannot read" in capsys.readouterr().err
+
+
+def test_every_command_is_recorded_and_the_record_reruns(tmp_path):
+    case = tmp_path / "case"
+    case.mkdir()
+    env = dict(launch.os.environ, SANDFLOW_TEST_VAR="a b")
+    log = launch.run(["sh", "-c", 'echo "$SANDFLOW_TEST_VAR" > out.txt; echo done'],
+                     cwd=case, env=env, solver="test", log_name="first")
+    launch.run(["ls"], cwd=case, env=env, solver="test")
+    script = (case / launch.COMMANDS_FILE).read_text().splitlines()
+    body = [line for line in script if not line.startswith("#") and line.strip()]
+    assert body[:2] == ["set -e", 'cd "$(dirname "$0")"']
+    assert body[2].startswith("SANDFLOW_TEST_VAR='a b' ") and body[2].endswith("> log.first 2>&1")
+    assert body[3].endswith("ls > log.ls 2>&1") and len(body) == 4
+    (case / "out.txt").unlink()
+    log.unlink()
+    subprocess.run(["sh", str(case / launch.COMMANDS_FILE)], check=True, cwd=tmp_path)
+    assert (case / "out.txt").read_text() == "a b\n" and "done" in log.read_text()
+
+
+@pytest.mark.openfoam
+def test_openfoam_two_ranks_recorded_and_rerunnable_by_hand(tmp_path):
+    """--np 2: decomposePar + mpirun -np 2 simpleFoam -parallel; the run directory records
+    the launcher and ranks, and the case's commands.sh reproduces the solve by hand."""
+    out = tmp_path / "run"
+    assert main(["run", str(REFERENCE_SCENE), "--set", "bed.grains=0", "--fluid", "openfoam",
+                 "--np", "2", "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    par = summary["parallel"]
+    assert par["np"] == 2 and par["applies_to"] == ["openfoam"]
+    assert par["openfoam_launcher"] == ["mpirun", "--allow-run-as-root", "-np"]
+    assert json.loads((out / "stages" / "machine.json").read_text()) == par
+    case = out / "stages" / "iter_00" / "wind"
+    assert (case / "processor0").is_dir() and (case / "processor1").is_dir()
+    commands = (case / launch.COMMANDS_FILE).read_text()
+    assert "decomposePar" in commands and "reconstructPar" in commands
+    assert " -np 2 " in commands and "simpleFoam -parallel > log.simpleFoam" in commands
+    # by hand: a copy with only the inputs, then its commands.sh
+    copy = tmp_path / "by_hand"
+    copy.mkdir()
+    for name in ("0", "constant", "system", launch.COMMANDS_FILE):
+        src = case / name
+        (shutil.copytree if src.is_dir() else shutil.copy)(src, copy / name)
+    shutil.rmtree(copy / "constant" / "polyMesh", ignore_errors=True)
+    subprocess.run(["sh", str(copy / launch.COMMANDS_FILE)], check=True, timeout=600)
+    from harness.wind.openfoam import _latest_time_dir, _read_field
+    a = _read_field(_latest_time_dir(case) / "U")[:, 0]
+    b = _read_field(_latest_time_dir(copy) / "U")[:, 0]
+    assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a))
