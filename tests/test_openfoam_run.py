@@ -166,4 +166,5 @@ def test_sources_of_a_coupled_run_agree_with_native(tmp_path):
     assert prof.momentum_residual < MOMENTUM_TOLERANCE
     # the dense bed forced a slower k relaxation, and the solver says so
     assert prof.extra["relax_k"] < foam_case.RELAX_TURBULENCE
-    assert prof.extra["relax_k"] <= 1.0 / (1.0 + prof.extra["k_sink_ratio"]) + 1e-12
+    assert prof.extra["relax_k"] <= max(foam_case.RELAX_TURBULENCE_MIN,
+                                        1.0 / (1.0 + prof.extra["k_sink_ratio"])) + 1e-12

@@ -47,8 +47,10 @@ CASE_FILES = (
 SLICE_WIDTH_M = 0.01          # x and z extent of the one-cell slice (irrelevant in 1-D)
 RELAX_U = 0.99                # backends.md: converged in ~1800 iterations for 80 cells
 RELAX_TURBULENCE = 0.9
-#: floor of the k/epsilon relaxation that keeps an explicit sink stable (turbulence_relaxation)
+#: floor of the k/epsilon relaxation that keeps an explicit sink stable (solve_plan)
 RELAX_TURBULENCE_MIN = 0.01
+#: cells with k below this fraction of the column's maximum do not set the relaxation
+SIGNIFICANT_K_FRACTION = 1.0e-3
 #: OpenFOAM's normalised k/epsilon initial residual at which SIMPLE stops
 RESIDUAL_TOLERANCE = 1.0e-7
 #: SIMPLE iterations of the first run; the solver continues in segments if needed
@@ -168,9 +170,9 @@ def solve_plan(scene: Scene, column: Column, rows: RowSources, fields: dict) -> 
     converges monotonically only for alpha <= 1/(1 + S/A). With the dense bed's k sink
     (S/A ~ 5-50) the default 0.9 left k oscillating between bounded and large values in the
     bed-top cells and the 'converged' state 5.6 % of U_max off the native solution
-    (docs/openfoam.md). A is taken from the starting fields, the wall cell (epsilon imposed)
-    excluded; alpha is clipped to [RELAX_TURBULENCE_MIN, RELAX_TURBULENCE]. A smaller
-    alpha slows every cell alike, so the iteration budgets (fluid.max_iterations is the
+    (docs/openfoam.md). A is taken from the starting fields, over the cells with a
+    significant k (the wall cell, epsilon imposed, excluded); alpha is clipped to
+    [RELAX_TURBULENCE_MIN, RELAX_TURBULENCE]. A smaller alpha slows every cell alike, so the iteration budgets (fluid.max_iterations is the
     budget at the default relaxation) grow by RELAX_TURBULENCE / alpha."""
     f, nu = scene.fluid, scene.air.kinematic_viscosity
     k = np.maximum(np.asarray(fields["k"], float), 1e-300)
@@ -182,10 +184,16 @@ def solve_plan(scene: Scene, column: Column, rows: RowSources, fields: dict) -> 
         cf = (nu + 0.5 * (nut[1:] + nut[:-1]) / sigma) / np.diff(yc)
         return (np.concatenate([[0.0], cf]) + np.concatenate([cf, [0.0]])) / dy
 
+    # cells whose k is negligible (deep in the bed, k ~ 1e-13 or bounded at kMin) carry no
+    # stress whatever they do; their S/A (up to ~250 there) would force alpha to its floor
+    # and a ~90000-iteration solve for nothing. If they or others do cycle, the solver sees
+    # a stalled segment and halves alpha (openfoam.py).
+    cells = np.arange(column.n) > 0
+    cells &= k > SIGNIFICANT_K_FRACTION * k.max()
     alphas, ratios = [], []
     for sink, implicit in ((-rows.k_Sp, eps / k + diag(f.sigma_k)),
                            (-rows.epsilon_Sp, f.c2 * eps / k + diag(f.sigma_epsilon))):
-        ratio = float((np.maximum(sink, 0.0)[1:] / implicit[1:]).max(initial=0.0))
+        ratio = float((np.maximum(sink, 0.0)[cells] / implicit[cells]).max(initial=0.0))
         ratios.append(ratio)
         alphas.append(min(RELAX_TURBULENCE, max(RELAX_TURBULENCE_MIN, 1.0 / (1.0 + ratio))))
     slow = RELAX_TURBULENCE / min(alphas)

@@ -216,11 +216,11 @@ class OpenFOAMWind(WindSolver):
         _clean_stale(case)
         files = foam_case.case_files(self.scene, self.column, sources, initial=initial,
                                      previous=previous, nprocs=self.nprocs)
-        plan = foam_case.solve_plan(
-            self.scene, self.column, foam_case.row_sources(self.scene, self.column, sources,
-                                                           previous),
-            foam_case.initial_fields(self.scene, self.column, initial))
+        rows = foam_case.row_sources(self.scene, self.column, sources, previous)
+        plan = foam_case.solve_plan(self.scene, self.column, rows,
+                                    foam_case.initial_fields(self.scene, self.column, initial))
         foam_case.write_case(files, case)
+        ceiling = (foam_case.RELAX_TURBULENCE, foam_case.RELAX_TURBULENCE)
         logs = [self.run_case(case)]
         previous_U, changes = None, []
         while True:
@@ -232,18 +232,28 @@ class OpenFOAMWind(WindSolver):
                 return profile
             # residualControl never fired (k/epsilon residuals bounce where k is bounded)
             # or fired too early: continue from the latest time without it
-            if _stalled(changes):
-                # not contracting: an explicit sink overshoots (a cycle between bounded and
-                # large k or epsilon); relax the turbulence equations harder
-                plan = replace(plan, relax_k=max(foam_case.RELAX_TURBULENCE_MIN,
-                                                 plan.relax_k / 2),
-                               relax_epsilon=max(foam_case.RELAX_TURBULENCE_MIN,
-                                                 plan.relax_epsilon / 2))
+            plan, ceiling = self._replan(plan, ceiling, rows, profile, changes)
             if not self._continue_without_residual_control(case, profile.iterations, plan):
                 raise SolverError(problem, solver=self.name, where=logs[-1].name,
                                   directory=case, log_tail=launch.log_tail(logs[-1]))
             previous_U = profile.U_m_per_s
             logs.append(self.run_case(case, len(logs) + 1))
+
+    def _replan(self, plan, ceiling, rows, profile, changes):
+        """The relaxation of the next continuation segment: the stability limit of the
+        current fields (it rises as k dies away in the bed), never above a ceiling that
+        halves each time a segment stalls (a cycle the limit did not foresee)."""
+        if _stalled(changes):
+            ceiling = tuple(max(foam_case.RELAX_TURBULENCE_MIN, a / 2)
+                            for a in (plan.relax_k, plan.relax_epsilon))
+        now = foam_case.solve_plan(self.scene, self.column, rows, dict(
+            k=profile.k_m2_per_s2, epsilon=profile.epsilon_m2_per_s3,
+            nut=profile.nu_t_m2_per_s))
+        relax_k, relax_e = min(now.relax_k, ceiling[0]), min(now.relax_epsilon, ceiling[1])
+        slow = foam_case.RELAX_TURBULENCE / min(relax_k, relax_e)
+        return replace(plan, relax_k=relax_k, relax_epsilon=relax_e,
+                       segment_iterations=int(foam_case.CONTINUATION_ITERATIONS * slow) | 1,
+                       sink_ratio=now.sink_ratio), ceiling
 
     def read_results(self, case: Path, sources, previous, logs, previous_U=None,
                      changes: list | None = None):
