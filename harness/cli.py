@@ -77,6 +77,7 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--fluid", default="native", help="wind backend: native | openfoam")
     w.add_argument("--dem", default="native", help="grain backend: native | lammps")
     w.add_argument("--quiet", action="store_true", help="no progress lines")
+    mpi_args(w)
 
     x = sub.add_parser("crosscheck", help="native solvers against OpenFOAM and LAMMPS on "
                        "identical inputs; writes DIR/crosscheck.{json,md}")
@@ -186,7 +187,8 @@ def _rerun(args) -> int:
 def _sweep(args) -> int:
     from .sweep import sweep
     rec = sweep(args.scene, args.out, args.overrides, workers=args.workers,
-                scheduler=args.scheduler, fluid=args.fluid, dem=args.dem, quiet=args.quiet)
+                scheduler=args.scheduler, fluid=args.fluid, dem=args.dem, quiet=args.quiet,
+                ranks=args.np, machine=args.machine)
     failed = [p for p in rec["points"] if p["status"] != "ok"]
     if not args.quiet:
         print(f"{len(rec['points']) - len(failed)} of {len(rec['points'])} points ok; "

@@ -92,12 +92,14 @@ def grid(sets) -> tuple[list[tuple[str, list[str]]], list[Point]]:
     return axes, points
 
 
-def run_point(scene_ref: str, out: str, overrides, fluid: str, dem: str) -> dict:
-    """Run one point into ``out`` (a worker's entry: never raises, returns its record)."""
+def run_point(scene_ref: str, out: str, overrides, fluid: str, dem: str,
+              ranks: int | None = None, machine: str | None = None) -> dict:
+    """Run one point into ``out`` (a worker's entry: never raises, returns its record).
+    ranks, machine: MPI ranks and machine profile of the point's external codes."""
     from .run import run_scene
     try:
         s = run_scene(scene_ref, out, overrides=list(overrides), force=True, fluid=fluid,
-                      dem=dem, quiet=True)
+                      dem=dem, quiet=True, ranks=ranks, machine=machine)
         return {"status": "ok", "summary": s, "error": ""}
     except Exception as exc:  # noqa: BLE001 - a failed point is data, not a crash
         summary = {}
@@ -190,12 +192,16 @@ def _write_outputs(out: Path, meta: dict, axes, points: list[Point]) -> None:
 
 
 def sweep(scene_ref, out, sets=(), *, workers: int = 1, scheduler: str | None = None,
-          fluid: str = "native", dem: str = "native", quiet: bool = False) -> dict:
+          fluid: str = "native", dem: str = "native", quiet: bool = False,
+          ranks: int | None = None, machine: str | None = None) -> dict:
     """Run the grid of ``sets`` into ``out``; return the sweep record (as in sweep.json).
 
     Raises SceneError only for a sweep that cannot start (bad --set syntax, unknown
     backend, --out not a sweep directory, no Dask, scheduler unreachable)."""
     t0 = time.monotonic()
+    if machine:   # workers may start elsewhere: hand them an absolute path, checked here
+        from .machine import load_machine
+        machine = load_machine(machine).source
     say = (lambda *_: None) if quiet else (lambda msg: print(msg, flush=True))
     if int(workers) < 1:
         raise SceneError(f"--workers {workers}: must be a whole number >= 1", "--workers", workers)
@@ -246,12 +252,13 @@ def sweep(scene_ref, out, sets=(), *, workers: int = 1, scheduler: str | None = 
 
     if engine is None:
         for i, pt in enumerate(todo, 1):
-            finish(pt, run_point(ref, str(out / "points" / pt.name), pt.overrides, fluid, dem), i)
+            finish(pt, run_point(ref, str(out / "points" / pt.name), pt.overrides, fluid, dem,
+                                 ranks, machine), i)
     else:
         submit, as_completed, close = engine
         try:
             futures = {submit(run_point, ref, str(out / "points" / pt.name), pt.overrides,
-                              fluid, dem): pt for pt in todo}
+                              fluid, dem, ranks, machine): pt for pt in todo}
             for i, fut in enumerate(as_completed(list(futures)), 1):
                 try:
                     rec = fut.result()
