@@ -23,25 +23,33 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
                  title: str = "", cost_label: str = "CPU time of the point (s)") -> Path:
     """Two panels (flux error; largest of ``metrics``) against the cost, log axes. A
     reference point (error 0) is drawn on the bottom edge as a hollow marker; each knob's
-    noise floor is a dashed line in its colour; the Pareto front of each pair a grey step."""
+    noise floor is a dashed line in its colour; the Pareto front of each pair a grey step; a
+    run whose transport died out has a black cross; a ladder whose reference died out is
+    left out (its errors measure nothing) and named in the title."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    dead_refs = {(r["pair"], r["knob"]) for r in table
+                 if r["role"] == "reference" and r.get("transport_died")}
     lad = [r for r in table if r["role"] != "noise" and r["status"] == "ok"
-           and r.get("cost_s") is not None]
+           and r.get("cost_s") is not None and (r["pair"], r["knob"]) not in dead_refs]
     panels = (("err_flux", "flux", "relative flux error"),
               ("err_max", "max", f"largest error ({', '.join(metrics)})"))
     pairs = list(dict.fromkeys(r["pair"] for r in table))
     knobs = list(dict.fromkeys(r["knob"] for r in table))
     colours = {k: plt.cm.tab10(i % 10) for i, k in enumerate(knobs)}
     markers = dict(zip(pairs, "osD^v<>"))
-    fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
+    fig, axes = plt.subplots(1, 2, figsize=(13, 6.5))
     for ax, (col, fkey, label) in zip(axes, panels):
         pos = [r[col] for r in lad if math.isfinite(r[col]) and r[col] > 0]
-        fl = [v[fkey] for v in floors.values() if math.isfinite(v.get(fkey, math.nan))
-              and v[fkey] > 0]
+        fl = [v[fkey] for k, v in floors.items() if v.get(fkey) is not None
+              and math.isfinite(v[fkey]) and v[fkey] > 0
+              and tuple(k.split("|")) not in dead_refs]
         bottom = min(pos + fl + [tolerance]) / 4
+        if not lad:
+            ax.text(0.5, 0.5, "no ladder with a live reference", transform=ax.transAxes,
+                    ha="center")
         for pair in pairs:
             for knob in knobs:
                 rs = sorted((r for r in lad if r["pair"] == pair and r["knob"] == knob
@@ -56,10 +64,13 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
                     ax.annotate(f"x{r['multiplier']:g}", (r["cost_s"], max(r[col], bottom)),
                                 textcoords="offset points", xytext=(4, 3), fontsize=7,
                                 color=colours[knob])
+                    if r.get("transport_died"):
+                        ax.plot([r["cost_s"]], [max(r[col], bottom)], "kx", ms=9, mew=1.5)
                     if r["role"] == "reference":
                         ax.plot([r["cost_s"]], [bottom], marker=markers[pair], ms=10,
                                 mfc="none", color=colours[knob])
                 fv = floors.get(f"{pair}|{knob}", {}).get(fkey, math.nan)
+                fv = math.nan if fv is None else fv
                 if math.isfinite(fv) and fv > 0:
                     ax.axhline(fv, color=colours[knob], ls="--", lw=0.9, alpha=0.7)
             prs = [r for r in lad if r["pair"] == pair and math.isfinite(r[col])]
@@ -80,9 +91,14 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
         ax.grid(True, which="both", alpha=0.25)
     axes[0].plot([], [], "k--", lw=0.9, label="noise floor (reference rerun, other seed)")
     axes[0].plot([], [], "ko", mfc="none", ms=10, label="reference (error 0, on the edge)")
-    axes[0].legend(fontsize=7, loc="best")
-    fig.suptitle(title)
-    fig.tight_layout()
+    axes[0].plot([], [], "kx", ms=9, mew=1.5, label="transport died out in this run")
+    fig.legend(*axes[0].get_legend_handles_labels(), fontsize=8, loc="lower center",
+               ncol=4, frameon=False)
+    if dead_refs:
+        title += ("\nnot drawn (the reference's transport died out): "
+                  + ", ".join(f"{p} {k}" for p, k in sorted(dead_refs)))
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
