@@ -28,6 +28,7 @@ import json
 import math
 import os
 import pickle
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -114,6 +115,7 @@ class CouplingResult:
     sources: GrainSources | None
     history: list = field(default_factory=list)
     stage_wind: WindProfile | None = None   # the frozen wind the final DEM stage ran under
+    warnings: list = field(default_factory=list)   # grains at the top/below the floor, ...
 
 
 class Coupler:
@@ -131,10 +133,19 @@ class Coupler:
         self.on_iteration = on_iteration or (lambda history: None)
         self.on_wind = on_wind or (lambda it, wind, sources: None)
         self.history: list[dict] = []
+        self.warnings: list[str] = []
 
     def _say(self, text: str) -> None:
         if self.progress is not None:
             self.progress.stage(text)
+
+    def _warn(self, it: int, stage: GrainStageResult) -> None:
+        """Say (even when quiet) what the stage's profiles cannot show."""
+        text = _stage_warning(self.scene, stage)
+        if text:
+            self.warnings.append(f"iteration {it}: {text}")
+            stream = getattr(self.progress, "stream", None) or sys.stderr
+            print(f"sandflow: warning: iteration {it}: {text}", file=stream, flush=True)
 
     def run(self) -> CouplingResult:
         sc = self.scene
@@ -193,6 +204,7 @@ class Coupler:
                     raise SolverError("wind became non-finite", solver="coupler",
                                       where=f"iteration {it}")
             stages.append(stage)
+            self._warn(it, stage)
             applied_hist.append(applied)
             winds.append(new_wind.U_m_per_s)
             du, dq = _window_change(winds, [s.stats.flux_kg_per_m_s for s in stages], K)
@@ -222,6 +234,15 @@ class Coupler:
                           f"wind change {du:.3g} < {sc.coupling.wind_tolerance}, flux change "
                           f"{dq:.3g} < {sc.coupling.grain_tolerance} (iteration {it})")
                 break
+            failure = _oscillation(applied_hist, stages, wind.column.heights_m, K,
+                                   sc.coupling.wind_tolerance)
+            if failure is not None:
+                w = sc.coupling.relaxation
+                hint = ("over-relaxes the sources (<= 1 keeps each applied source between "
+                        "the old and the new; 0.5 is the default)" if w > 1 else
+                        f"is too large for this scene: try {w / 2:g}")
+                raise SolverError(f"{failure}; coupling.relaxation = {w} {hint}",
+                                  solver="coupler", where=f"iteration {it}")
             if it >= 2 * K and _collapsed(stages, K):
                 reason = (f"transport died out: the mean flux of the last {K} iterations is "
                           "below 1% of its peak; the wind over the resting bed cannot "
@@ -233,6 +254,14 @@ class Coupler:
         n = min(K, len(stages))
         stats = average_statistics([s.stats for s in stages[-n:]], sc.bed.depth,
                                    sc.sand.diameter)
+        for key in ("samples_near_top", "samples_below_floor"):   # counts: summed
+            if key in stats.extra:
+                stats.extra[key] = int(sum(s.stats.extra.get(key, 0) for s in stages[-n:]))
+        if "empty_bins" in stats.extra:
+            occupied = np.nonzero(stats.samples > 0)[0]
+            stats.extra["empty_bins"] = int(np.count_nonzero(stats.samples == 0))
+            stats.extra["empty_bins_below_top_grain"] = int(np.count_nonzero(
+                stats.samples[:occupied[-1]] == 0)) if occupied.size else 0
         mean_sources = average_sources(applied_hist[-n:])
         final_wind = self.wind.solve(mean_sources, initial=wind,
                                      workdir=self.stage_dir(len(stages), "wind_mean"))
@@ -244,7 +273,8 @@ class Coupler:
             intervals=[r for s in stages[-n:] for r in s.intervals], snapshots=snapshots,
             wall_time_s=float(sum(s.wall_time_s for s in stages[-n:])))
         return CouplingResult(converged, reason, len(self.history) - 1, clear, final_wind,
-                              final_stage, mean_sources, self.history, stage_wind)
+                              final_stage, mean_sources, self.history, stage_wind,
+                              list(self.warnings))
 
     def _load_done(self) -> list[dict]:
         """Records of the leading run of finished iterations (empty unless resuming)."""
@@ -303,3 +333,57 @@ def _collapsed(stages: list, K: int) -> bool:
     stage flux seen (what is left is the creep of a bed at rest, jiggling about zero)."""
     q = np.array([s.stats.flux_kg_per_m_s for s in stages])
     return bool(abs(np.mean(q[-K:])) < 0.01 * np.max(np.abs(q)))
+
+
+def _oscillation(applied: list, stages: list, heights_m: np.ndarray, K: int,
+                 tolerance: float) -> str | None:
+    """'oscillating: ...' or 'diverging: ...' when the applied sources alternate, else None.
+
+    v_n = beta_n dy per cell (m/s), d_n = v_n - v_(n-1). Flagged when every one of the last
+    2K-1 pairs of successive changes points the opposite way (d_n . d_(n-1) < 0) and the
+    mean |d| over the last K changes exceeds ``tolerance`` of the mean |v|: the relaxed
+    iteration swings from one side of the fixed point to the other instead of settling
+    (a noise-driven iteration at relaxation 0.5 alternates in about 30% of the pairs) and
+    the swing has not halved against the K changes before. Diverging: it grew by more
+    than 2x. Clipped: cells where the over-relaxed beta went below zero (set to 0) while
+    the DEM's was positive."""
+    if len(applied) < 2 * K + 1:
+        return None
+    v = np.array([s.beta_per_s * heights_m for s in applied[-(2 * K + 1):]])
+    d = np.diff(v, axis=0)
+    if not np.all(np.sum(d[1:] * d[:-1], axis=1) < 0):
+        return None
+    size = np.linalg.norm(d, axis=1)
+    last, before = float(np.mean(size[-K:])), float(np.mean(size[:K]))
+    scale = float(np.mean(np.linalg.norm(v[-K:], axis=1)))
+    rel = last / max(scale, 1e-300)
+    if rel <= tolerance:
+        return None
+    growth = last / max(before, 1e-300)
+    if growth < 0.5:            # a swing that is dying out: the iteration may yet settle
+        return None
+    kind = "diverging" if growth > 2.0 else "oscillating"
+    clipped = sum(int(np.count_nonzero((a.beta_per_s == 0.0) & (s.sources.beta_per_s > 0.0)))
+                  for a, s in zip(applied[-K:], stages[-K:]))
+    return (f"{kind}: the applied drag sources swung back and forth in each of the last "
+            f"{2 * K} iterations, by {rel:.3g} of their size per iteration (coupling."
+            f"wind_tolerance {tolerance}), {growth:.3g}x the swing of the {K} before"
+            + (f"; {clipped} cell values overshot below zero and were clipped" if clipped
+               else ""))
+
+
+def _stage_warning(scene: Scene, stage: GrainStageResult) -> str:
+    """Grains that reached the domain top or fell below the floor in a stage: counted in
+    its statistics (extra), named here; '' if none."""
+    ex = stage.stats.extra
+    parts = []
+    hits = int(ex.get("top_wall_hits", 0) or 0)
+    top = int(ex.get("samples_near_top", 0) or 0)
+    if hits or top:
+        parts.append(f"grains reached the domain top ({hits} reflections at the top wall, "
+                     f"{top} grain samples in the top bin): raise domain.height = "
+                     f"{scene.domain.height} m, the flux and profiles there are truncated")
+    low = int(ex.get("samples_below_floor", 0) or 0)
+    if low:
+        parts.append(f"{low} grain samples below the floor (counted in the lowest bin)")
+    return "; ".join(parts)

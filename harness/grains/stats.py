@@ -10,6 +10,8 @@ into time averages. Definitions (docs/dem.md):
 - C = sum of sphere volumes / (bin height * width * d) per sample, averaged (the slab
   represented by the 2-D DEM is one mean diameter d thick);
 - u_p = mean horizontal velocity of the grains in a bin (NaN where no grain was seen);
+  ``coverage()`` counts the empty bins and the samples at the top or below the floor
+  (statistics put them in ``extra``: nothing is averaged away silently);
 - f_B = grain samples per bin / (all samples * bin height): integrates to 1;
 - collision rate = grain-grain contact onsets located at the contact point, per unit
   volume (bin height * width * d) and time; floor onsets per unit floor area and time;
@@ -83,6 +85,8 @@ class Accumulator:
     cell_c: np.ndarray = field(default=None)
     cell_cu: np.ndarray = field(default=None)
     cell_vol: np.ndarray = field(default=None)
+    near_top: int = 0                        # grain samples within one bin of the top
+    below_floor: int = 0                     # grain samples with the centre below the floor
 
     def __post_init__(self):
         nb, nc = self.geom.nbins, self.geom.column.n
@@ -99,6 +103,8 @@ class Accumulator:
         vol = math.pi / 6.0 * d ** 3
         b = g.bin_of(y)
         nb = g.nbins
+        self.near_top += int(np.count_nonzero(y > g.top_m - g.bin_height_m))
+        self.below_floor += int(np.count_nonzero(y < -g.bed_depth_m))
         self.count += np.bincount(b, minlength=nb)
         self.volume += np.bincount(b, weights=vol, minlength=nb)
         self.u_sum += np.bincount(b, weights=u, minlength=nb)
@@ -133,6 +139,8 @@ class Accumulator:
         out.time_s = self.time_s + other.time_s
         out.floor_onsets = self.floor_onsets + other.floor_onsets
         out.flux_sum = self.flux_sum + other.flux_sum
+        out.near_top = self.near_top + other.near_top
+        out.below_floor = self.below_floor + other.below_floor
         for name in ("count", "volume", "u_sum", "onsets", "cell_c", "cell_cu", "cell_vol"):
             setattr(out, name, getattr(self, name) + getattr(other, name))
         return out
@@ -161,13 +169,28 @@ class Accumulator:
         t = self.time_s
         rate = self.onsets / (bin_vol * t) if t > 0 else np.zeros_like(C)
         floor = self.floor_onsets / (g.width_m * g.thickness_m * t) if t > 0 else 0.0
+        extra = dict(extra or {})
+        extra.update(self.coverage())
         return GrainStatistics(
             y_m=0.5 * (edges[1:] + edges[:-1]), bin_height_m=g.bin_height_m, C=C,
             u_p_m_per_s=u, f_B_per_m=f_B, collision_rate_per_m3_s=rate, samples=count,
             floor_collisions_per_m2_s=float(floor), flux_kg_per_m_s=self.flux_kg_per_m_s,
             bed_surface_m=bed_surface_m(0.5 * (edges[1:] + edges[:-1]), C, g.bed_depth_m,
                                         g.thickness_m),
-            averaging_time_s=float(t), extra=dict(extra or {}))
+            averaging_time_s=float(t), extra=extra)
+
+    def coverage(self) -> dict:
+        """What the profiles cannot show: grain samples that reached the top bin or fell
+        below the floor (clamped into the end bins), and the empty bins (u_p is NaN
+        there) below the highest occupied one (a hole in the bed or the saltation layer)."""
+        occupied = np.nonzero(self.count > 0)[0]
+        holes = 0
+        if occupied.size:
+            holes = int(np.count_nonzero(self.count[:occupied[-1]] == 0))
+        return {"samples_near_top": int(self.near_top),
+                "samples_below_floor": int(self.below_floor),
+                "empty_bins": int(np.count_nonzero(self.count == 0)),
+                "empty_bins_below_top_grain": holes}
 
     def sources(self) -> GrainSources:
         g = self.geom

@@ -254,10 +254,24 @@ class Engine:
         i, j = int(self.perm[self.err[0]]), int(self.err[1])
         j = int(self.perm[j]) if j >= 0 else -1
         who = f"grain {i}" + (f" and grain {j}" if j >= 0 else "")
+        text = _STATUS_TEXT.get(status, "unknown failure")
+        if status == K.BAD_POSITION:
+            k = int(self.err[0])
+            y = float(self.y[k])
+            text = (f"grain lost through the floor (centre at y = {y:.3g} m)"
+                    if math.isfinite(y) and y <= -self.rad[k] else
+                    "non-finite or out-of-domain grain position")
         raise SolverError(
-            f"{_STATUS_TEXT.get(status, 'unknown failure')} ({who}; dt = "
-            f"{self.cp.time_step_s:.3g} s, stable limit {self.cp.critical_time_step_s:.3g} s)",
+            f"{text} ({who}; {self._step_setting()}: dt = {self.cp.time_step_s:.3g} s, "
+            f"stable limit {self.cp.critical_time_step_s:.3g} s)",
             solver="native DEM", where=f"step {self.step_count + done + 1}, {who}")
+
+    def _step_setting(self) -> str:
+        """The scene key that set the step, with its value (for error messages)."""
+        dem = self.scene.dem
+        key = (f"dem.time_step = {dem.time_step:g}" if dem.time_step is not None else
+               f"dem.steps_per_contact = {dem.steps_per_contact:g}")
+        return key + (", dem.allow_unstable = true" if dem.allow_unstable else "")
 
     def quench(self) -> None:
         """Set all velocities and spins to zero (bed preparation only)."""
