@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,11 +93,15 @@ COST_FILE = "cost.json"
 
 
 def run_point_timed(scene_ref: str, out: str, overrides, fluid: str, dem: str) -> dict:
-    """``sweep.run_point`` and the CPU time it took (a worker's entry; never raises). The
-    CPU time is what a point costs whatever else shares the machine; kept in cost.json."""
-    c0 = time.process_time()
+    """``sweep.run_point`` and the CPU time it took, its external programs included (a
+    worker's entry; never raises). The CPU time is what a point costs whatever else shares
+    the machine; kept in cost.json."""
+    def cpu() -> float:   # this process and its finished children (simpleFoam, mpirun)
+        t = os.times()
+        return t.user + t.system + t.children_user + t.children_system
+    c0 = cpu()
     rec = run_point(scene_ref, out, overrides, fluid, dem)
-    rec["cpu_s"] = time.process_time() - c0
+    rec["cpu_s"] = cpu() - c0
     if rec["status"] == "ok":
         atomic_write_json(Path(out) / COST_FILE, {"cpu_s": rec["cpu_s"]})
     return rec
