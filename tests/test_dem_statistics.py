@@ -230,3 +230,35 @@ def test_crosscheck_statistics_part_from_a_run_directory(tmp_path):
     assert metrics[3]["value"] == 0.0        # 0.1 s: too short for transport to die
     assert metrics[1]["checked"] > 0 and "grains frozen wind" in seconds
     assert any("flux q: native" in line for line in lines)
+
+
+@pytest.mark.lammps
+def test_cli_resume_of_a_lammps_run_repeats_the_uninterrupted_one(tmp_path):
+    """`sandflow run --dem lammps --resume` after iteration 2 of 3 (its marker removed, as
+    a kill during iteration 3 leaves it) ends with the same history and flux. Both runs
+    are fresh processes, as a user's are."""
+    import json
+    import shutil
+    import subprocess
+    repo = Path(__file__).resolve().parents[1]
+    sets = [a for s in RESUME_SETS + ["coupling.max_iterations=3", "coupling.window=1",
+                                      "coupling.wind_tolerance=1e-9",
+                                      "coupling.grain_tolerance=1e-9"] for a in ("--set", s)]
+    straight, cut = tmp_path / "straight", tmp_path / "cut"
+
+    def run(out, *extra):
+        subprocess.run([sys.executable, "-m", "harness", "run", "quick", "--dem", "lammps",
+                        "--out", str(out), "--quiet", *sets, *extra], cwd=repo, check=True)
+    run(straight)
+    shutil.copytree(straight, cut)
+    (cut / "stages" / "iter_03" / "done.json").unlink()
+    (cut / "summary.json").unlink()
+    run(cut, "--resume")
+    a = json.loads((straight / "summary.json").read_text())
+    b = json.loads((cut / "summary.json").read_text())
+    assert a["coupling_iterations"] == b["coupling_iterations"] == 3
+    assert b["flux_kg_per_m_s"] == a["flux_kg_per_m_s"]
+    strip = lambda line: line.rsplit(",", 1)[0]     # the last column is the wall time
+    hist = [[strip(r) for r in (d / "history.csv").read_text().splitlines()]
+            for d in (straight, cut)]
+    assert len(hist[0]) == 5 and hist[1] == hist[0]

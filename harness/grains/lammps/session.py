@@ -205,6 +205,14 @@ class LibrarySession(_Base):
             self.pour_damping = False
             self._started = False   # the fix set changed: the next run sets up again
 
+    def quench(self) -> None:
+        """All velocities and spins to zero (bed preparation only, as the native bed.py)."""
+        self.command("velocity all set 0.0 0.0 0.0")
+        self.command("set group all omega 0.0 0.0 0.0")
+        self._started = False       # forces depend on the velocities: set up again
+        st = self._extract()
+        self._state = st
+
     def _extract(self) -> GrainState:
         L = self.lmp.numpy
         n = int(self.lmp.extract_global("nlocal"))
@@ -281,6 +289,11 @@ class StandaloneSession(_Base):
     def stop_pour_damping(self) -> None:
         self.pour_damping_per_s = 0.0
 
+    def quench(self) -> None:
+        """All velocities and spins to zero at the start of the next run (bed
+        preparation only, as the native bed.py)."""
+        self._quench = True
+
     def command_line(self) -> list[str]:
         exe = [str(lammps_env.lmp_executable()), "-in", "input.lammps", "-log", "log.lammps",
                "-screen", "none", "-nocite", "-var", "statedir", "."]
@@ -294,7 +307,9 @@ class StandaloneSession(_Base):
         spec = writer.RunSpec(standalone=True, from_restart=self.from_restart,
                               drag=self.drag and self.wind_U is not None,
                               start_step=st0.step, steps=int(steps), sample_every=every,
-                              pour_damping_per_s=self.pour_damping_per_s)
+                              pour_damping_per_s=self.pour_damping_per_s,
+                              quench=getattr(self, "_quench", False))
+        self._quench = False
         text = writer.input_text(self.scene, self.column, self.wind_U, spec)
         (self.workdir / "input.lammps").write_text(text)
         for name in ("samples.dump", "final.dump"):

@@ -2,7 +2,8 @@
 
 - prepare: the native pour's initial positions (harness.grains.native.bed.pour, the same
   seeded rules), settled by LAMMPS with the native schedule: dem.settle_time, the first
-  half with the extra damping -c m v (c = bed.POUR_DAMPING_PER_S), no wind.
+  half with the extra damping -c m v (c = bed.POUR_DAMPING_PER_S), then the quench (all
+  velocities and spins 0), then the second half undamped; no wind.
 - run_stage: the native stage loop: samples every dem.sample_every steps into the shared
   statistics (harness.grains.stats), intervals of dem.check_interval judged by the shared
   rule (harness.grains.convergence), the last two intervals averaged into the result.
@@ -104,6 +105,7 @@ class LammpsDEM(GrainSolver):
             done += k
             if done == half:
                 s.stop_pour_damping()
+                s.quench()
             if progress is not None:
                 progress(done * dt, total * dt, "settling the bed (LAMMPS)")
         self._session = s

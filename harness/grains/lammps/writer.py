@@ -45,6 +45,7 @@ class RunSpec:
     sample_every: int = 1
     thermo_every: int = 100000
     pour_damping_per_s: float = 0.0   # extra viscous damping -c m v (settling only)
+    quench: bool = False              # set all velocities and spins to 0 first (settling)
 
 
 def _number(name: str, value) -> str:
@@ -111,7 +112,7 @@ def slot_values(scene: Scene, column: Column, wind_U_m_per_s, run: RunSpec) -> d
         "disc": scene.contact.inertia == "disc",
         "thermo_every": run.thermo_every, "start_step": run.start_step,
         "sample_every": run.sample_every, "steps": run.steps,
-        "pour_damping_per_s": run.pour_damping_per_s,
+        "pour_damping_per_s": run.pour_damping_per_s, "quench": run.quench,
     }
 
 
