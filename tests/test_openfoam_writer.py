@@ -198,3 +198,22 @@ def test_relaxation_keeps_the_explicit_k_sink_monotone():
     text = foam_case.case_files(scene, col, GrainSources(beta, 0 * beta, 0 * beta))[
         "system/fvSolution"]
     assert re.search(r"\bk\s+" + re.escape(repr(plan.relax_k)) + ";", text)
+
+
+def test_a_positive_buoyancy_production_is_a_source_never_a_growth_rate():
+    """G > 0 (C rising upward, inside a packed bed) as Sp = G/k_prev reached 5e8 1/s with
+    k_prev ~ 1e-10 and drove k to 3e11; it must enter as a constant source."""
+    scene = load(REFERENCE_SCENE)
+    col = column(scene)
+    n = col.n
+    bed = col.centers_m < 0
+    conc = np.where(bed, np.linspace(0.3, 0.5, n), 0.0)   # rises upward inside the bed
+    src = GrainSources(np.where(bed, 3000.0, 0.0), np.zeros(n), conc,
+                       nu_t_frozen_m2_per_s=np.full(n, 1e-5),
+                       k_frozen_m2_per_s2=np.full(n, 1e-12))
+    rows = foam_case.row_sources(scene, col, src)
+    pos = rows.buoyancy_G > 0
+    assert pos.any() and (rows.buoyancy_G < 0).any()
+    assert np.all(rows.k_Sp <= 0) and np.all(rows.epsilon_Sp <= 0)
+    np.testing.assert_allclose(rows.k_Su[pos], rows.buoyancy_G[pos])
+    assert np.all(rows.epsilon_Su[pos] > 0) and np.all(rows.k_Su[~pos] == 0)

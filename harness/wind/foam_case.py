@@ -15,9 +15,10 @@ Physics (per unit mass of air, the same as the native column):
   epsilon: + C1 (1 - C3) G eps/k - C4 k_drag_closure beta eps
   G = ((sigma - rho)/rho) g (nu_t_frozen / Sc) dC/dy (eq. 9, nu_t frozen). A fixed G < 0
   has no positive-k solution where it exceeds the shear production, so it enters
-  linearised about the previous profile, G k / k_prev (k: Sp += G / k_prev; epsilon:
+  linearised about the frozen state, G k / k_prev (k: Sp += G / k_prev; epsilon:
   Sp += C1 (1 - C3) G / k_prev, since G eps/k = G_frozen eps / k_prev). At a coupled fixed
-  point (k = k_prev) it is the live term. Without a previous profile it is left out.
+  point (k = k_prev) it is the live term. A G > 0 is a constant source (k: Su += G;
+  epsilon: Su += C1 (1 - C3) G (eps/k)_frozen). Without a frozen state it is left out.
   Note: v1912's SemiImplicitSource adds fvm::SuSp(Sp) on the right-hand side, so a
   negative Sp (a sink) is applied explicitly (docs/openfoam.md).
 """
@@ -142,9 +143,20 @@ def row_sources(scene: Scene, column: Column, sources: GrainSources | None,
     if k_frozen is not None and np.any(G != 0):
         # G ~ nu_t ~ k: linearised about the frozen state (the sources' own k_frozen, as
         # the native column does, else the previous profile's), G = G_frozen k / k_prev
+        # Only a sink (G < 0) is linearised: a positive G/k_prev as Sp is an implicit
+        # growth rate, and with k_prev ~ 1e-10 in the bed it reached 5e8 1/s and drove k to
+        # 3e11 m^2/s^2 there (measured). A positive G is a constant k source, as in the
+        # native column; its epsilon term C1 (1-C3) G eps/k takes eps/k of the frozen state,
+        # Cmu k_frozen / nu_t_frozen (native: the live eps/k; both are the same at a
+        # coupled fixed point, and G > 0 occurs only inside the bed, where k ~ 0).
         k_prev = np.maximum(np.asarray(k_frozen, float), K_FLOOR_M2_PER_S2)
-        k_Sp = k_Sp + G / k_prev
-        eps_Sp = eps_Sp + f.c1 * (1.0 - f.c3) * G / k_prev
+        sink = G < 0
+        k_Sp = k_Sp + np.where(sink, G / k_prev, 0.0)
+        k_Su = k_Su + np.where(sink, 0.0, G)
+        eps_Sp = eps_Sp + np.where(sink, f.c1 * (1.0 - f.c3) * G / k_prev, 0.0)
+        nut_prev = np.maximum(np.asarray(nu_t, float), 1e-300)
+        eps_Su = eps_Su + np.where(sink, 0.0,
+                                   f.c1 * (1.0 - f.c3) * G * f.c_mu * k_prev / nut_prev)
     return RowSources(drive_x=gx, body_x=body, Su_x=Su_x, beta_per_s=beta, u_p_m_per_s=u_p,
                       k_Su=k_Su, k_Sp=k_Sp, epsilon_Su=eps_Su, epsilon_Sp=eps_Sp,
                       buoyancy_G=G)

@@ -36,6 +36,10 @@ U_CHANGE_TOLERANCE = 1.0e-6
 #: or, while the segment-to-segment changes shrink geometrically (ratio rho), the
 #: remaining iteration error they imply, d rho / (1 - rho), must be below this
 ITERATION_ERROR_TOLERANCE = 1.0e-4
+#: starts of one case (the relaxation halved each time a run blows up under a sink)
+MAX_ATTEMPTS = 5
+#: k above this times u*^2/sqrt(Cmu) anywhere is a run-away, not a solution
+K_RUNAWAY_FACTOR = 100.0
 #: rho above which the changes are not taken as contracting
 CONTRACTION_LIMIT = 0.95
 _RESIDUAL_RE = re.compile(r"Solving for (\w+), Initial residual = ([^,\s]+)")
@@ -100,7 +104,7 @@ def _clean_stale(case: Path) -> None:
     if not case.exists():
         return
     for p in case.iterdir():
-        stale = p.name.startswith("processor") or p.name == "postProcessing"
+        stale = p.name.startswith(("processor", "attempt_")) or p.name == "postProcessing"
         try:
             stale = stale or float(p.name) > 0
         except ValueError:
@@ -212,6 +216,10 @@ class OpenFOAMWind(WindSolver):
         return self._solve_case(case, sources, initial, previous)
 
     def _solve_case(self, case: Path, sources, initial, previous) -> WindProfile:
+        """Write and solve one case. A run that blows up (a signal such as SIGFPE, or k
+        running away) while an explicit sink is present is started again from its
+        initial fields with the k/epsilon relaxation halved; the logs of the failed
+        attempt are kept in attempt_N/."""
         case.mkdir(parents=True, exist_ok=True)
         _clean_stale(case)
         files = foam_case.case_files(self.scene, self.column, sources, initial=initial,
@@ -219,8 +227,49 @@ class OpenFOAMWind(WindSolver):
         rows = foam_case.row_sources(self.scene, self.column, sources, previous)
         plan = foam_case.solve_plan(self.scene, self.column, rows,
                                     foam_case.initial_fields(self.scene, self.column, initial))
-        foam_case.write_case(files, case)
-        ceiling = (foam_case.RELAX_TURBULENCE, foam_case.RELAX_TURBULENCE)
+        sinks = rows.k_Sp.min(initial=0.0) < 0 or rows.epsilon_Sp.min(initial=0.0) < 0
+        for attempt in range(1, MAX_ATTEMPTS + 1):
+            foam_case.write_case(files, case)
+            if attempt > 1:
+                self._set_relaxation(case, plan)
+            try:
+                # after a blow-up the relaxation that blew up is never reached again
+                ceiling = ((foam_case.RELAX_TURBULENCE,) * 2 if attempt == 1
+                           else (plan.relax_k, plan.relax_epsilon))
+                return self._iterate_case(case, sources, previous, rows, plan, ceiling)
+            except SolverError as exc:
+                blew_up = getattr(exc, "returncode", 0) < 0 or getattr(exc, "runaway", False)
+                floor = foam_case.RELAX_TURBULENCE_MIN
+                if not (sinks and blew_up and min(plan.relax_k, plan.relax_epsilon) > floor
+                        and attempt < MAX_ATTEMPTS):
+                    raise
+                kept = case / f"attempt_{attempt}"
+                kept.mkdir(exist_ok=True)
+                for log in case.glob("log.*"):
+                    log.replace(kept / log.name)
+                _clean_stale(case)
+                slow = 2.0 * foam_case.RELAX_TURBULENCE / min(plan.relax_k, plan.relax_epsilon)
+                plan = replace(plan, relax_k=max(floor, plan.relax_k / 2),
+                               relax_epsilon=max(floor, plan.relax_epsilon / 2),
+                               first_iterations=int(foam_case.FIRST_SEGMENT_ITERATIONS * slow),
+                               segment_iterations=int(foam_case.CONTINUATION_ITERATIONS * slow) | 1,
+                               max_iterations=max(plan.max_iterations, int(
+                                   self.scene.fluid.max_iterations * slow)))
+        raise AssertionError("unreachable")
+
+    def _set_relaxation(self, case: Path, plan) -> None:
+        from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
+        control = ParsedParameterFile(str(case / "system" / "controlDict"))
+        control["endTime"] = control["writeInterval"] = min(plan.first_iterations,
+                                                            plan.max_iterations)
+        control.writeFile()
+        solution = ParsedParameterFile(str(case / "system" / "fvSolution"))
+        solution["relaxationFactors"]["equations"]["k"] = plan.relax_k
+        solution["relaxationFactors"]["equations"]["epsilon"] = plan.relax_epsilon
+        solution.writeFile()
+
+    def _iterate_case(self, case: Path, sources, previous, rows, plan, ceiling
+                      ) -> WindProfile:
         logs = [self.run_case(case)]
         previous_U, changes = None, []
         while True:
@@ -289,6 +338,15 @@ class OpenFOAMWind(WindSolver):
         Ux = U[:, 0]
         if not all(np.all(np.isfinite(a)) for a in (Ux, k, eps, nut, wss)):
             raise fail("non-finite fields (the run diverged)")
+        k_wall = scene.wind.u_star ** 2 / math.sqrt(scene.fluid.c_mu)
+        if k.max() > K_RUNAWAY_FACTOR * k_wall:
+            i = int(np.argmax(k))
+            err = fail(f"k ran away: {k[i]:.3g} m^2/s^2 in cell {i} (y = "
+                       f"{col.centers_m[i]:.4g} m), over {K_RUNAWAY_FACTOR:g} times "
+                       f"u*^2/sqrt(Cmu) = {k_wall:.3g}; a source term grows k there "
+                       "(see constant/fvOptions)")
+            err.runaway = True
+            raise err
         wall = float(-wss[0])
         rows = foam_case.row_sources(scene, col, sources, previous)
         budget = profile_tools.momentum_budget(col, rows.body_x, rows.beta_per_s,
