@@ -138,6 +138,28 @@ def _check_out(out: Path) -> None:
                              "another", "--out", str(out))
 
 
+def run_all(engine, todo: list, func, args_of, finish) -> None:
+    """func(*args_of(pt)) for every point, in-process (engine None) or on the engine of
+    _executor; finish(pt, record, i) as each completes. A lost worker fails its point
+    only."""
+    if engine is None:
+        for i, pt in enumerate(todo, 1):
+            finish(pt, func(*args_of(pt)), i)
+        return
+    submit, as_completed, close = engine
+    try:
+        futures = {submit(func, *args_of(pt)): pt for pt in todo}
+        for i, fut in enumerate(as_completed(list(futures)), 1):
+            try:
+                rec = fut.result()
+            except Exception as exc:  # noqa: BLE001 - a lost worker fails its point only
+                rec = {"status": "failed", "summary": {},
+                       "error": f"{type(exc).__name__}: {exc}"}
+            finish(futures[fut], rec, i)
+    finally:
+        close()
+
+
 def _executor(workers: int, scheduler: str | None):
     """(submit(fn, *args) -> future, as_completed(futures), close()) for the chosen engine."""
     if scheduler:
@@ -250,24 +272,9 @@ def sweep(scene_ref, out, sets=(), *, workers: int = 1, scheduler: str | None = 
         say(f"  [{i}/{len(todo)}] {pt.name}: {pt.status} {tail}")
         _write_outputs(out, meta, axes, points)  # the table is current after every point
 
-    if engine is None:
-        for i, pt in enumerate(todo, 1):
-            finish(pt, run_point(ref, str(out / "points" / pt.name), pt.overrides, fluid, dem,
-                                 ranks, machine), i)
-    else:
-        submit, as_completed, close = engine
-        try:
-            futures = {submit(run_point, ref, str(out / "points" / pt.name), pt.overrides,
-                              fluid, dem, ranks, machine): pt for pt in todo}
-            for i, fut in enumerate(as_completed(list(futures)), 1):
-                try:
-                    rec = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a lost worker fails its point only
-                    rec = {"status": "failed", "summary": {},
-                           "error": f"{type(exc).__name__}: {exc}"}
-                finish(futures[fut], rec, i)
-        finally:
-            close()
+    run_all(engine, todo, run_point, lambda pt: (ref, str(out / "points" / pt.name),
+                                                 pt.overrides, fluid, dem, ranks, machine),
+            finish)
 
     if len(axes) == 1 and axes[0][0] == "wind.u_star":
         from .output.sweep_figure import flux_vs_u_star

@@ -40,7 +40,7 @@ from .output.rundir import atomic_write_json, atomic_write_text, read_table
 from .output.tradeoff_report import CSV_COLUMNS, UNITS, csv_text, markdown
 from .scene import dumps, load
 from .scene.loader import BUILTIN
-from .sweep import _executor, _finished, run_point
+from .sweep import _executor, _finished, run_all, run_point
 
 METRICS = ("flux", "u_star", "wind", "grain")
 COST_LABEL = {"cpu": "CPU time of the point (s)", "wall": "wall time of the point (s)"}
@@ -504,22 +504,7 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
         return ref, str(point_dir(out, pt)), pt.overrides, fluid, dem
 
     engine = _executor(int(workers), None) if todo and workers > 1 else None
-    if engine is None:
-        for i, pt in enumerate(todo, 1):
-            finish(pt, run_point_timed(*args(pt)), i)
-    else:
-        submit, as_completed, close = engine
-        try:
-            futures = {submit(run_point_timed, *args(pt)): pt for pt in todo}
-            for i, fut in enumerate(as_completed(list(futures)), 1):
-                try:
-                    rec = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a lost worker fails its point only
-                    rec = {"status": "failed", "summary": {},
-                           "error": f"{type(exc).__name__}: {exc}"}
-                finish(futures[fut], rec, i)
-        finally:
-            close()
+    run_all(engine, todo, run_point_timed, args, finish)
     meta["wall_time_s"] = time.monotonic() - t0
     return write_outputs(out, meta, points, lad, final=True)
 
