@@ -223,6 +223,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         figures.write_all(rd, scene, result)
     summary = summarise(scene, result, time.monotonic() - t_start, fluid, dem, vers)
     summary["parallel"] = parallel
+    summary["warnings"] = list(getattr(result, "warnings", []) or [])   # also on stderr
     rd.write_json("summary.json", summary)
     verdict = "converged" if summary["converged"] else "NOT converged"
     progress.say(f"{verdict}: {summary['reason']}")
