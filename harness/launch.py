@@ -74,16 +74,15 @@ COMMANDS_FILE = "commands.sh"
 _COMMANDS_HEADER = """#!/bin/sh
 # The commands sandflow ran in this directory, in order, exactly as run (with the
 # environment variables it set). Rerun them by hand with: sh commands.sh
-# Continuation segments of a steady solve ran after sandflow edited controlDict and
-# fvSolution (startFrom latestTime); those files now hold the last segment's settings.
 set -e
 cd "$(dirname "$0")"
 """
 
 
 def record_command(cwd: Path, cmd: Sequence[str], env: Mapping[str, str],
-                   log: Path | None = None) -> Path:
-    """Append one command line to ``cwd/commands.sh`` (created with a header)."""
+                   log: Path | None = None, note: str = "") -> Path:
+    """Append one command line to ``cwd/commands.sh`` (created with a header, plus
+    ``note`` as comment lines)."""
     path = Path(cwd) / COMMANDS_FILE
     changed = {k: v for k, v in env.items() if os.environ.get(k) != v and k != "PWD"}
     line = " ".join(f"{k}={shlex.quote(v)}" for k, v in sorted(changed.items()))
@@ -93,7 +92,8 @@ def record_command(cwd: Path, cmd: Sequence[str], env: Mapping[str, str],
     new = not path.exists()
     with open(path, "a") as fh:
         if new:
-            fh.write(_COMMANDS_HEADER)
+            fh.write(_COMMANDS_HEADER.replace('set -e', "".join(
+                f"# {line}\n" for line in note.splitlines()) + "set -e"))
         fh.write(line + "\n")
     if new:
         path.chmod(0o755)
@@ -103,7 +103,7 @@ def record_command(cwd: Path, cmd: Sequence[str], env: Mapping[str, str],
 def run(args: Sequence[str], *, cwd: Path, env: Mapping[str, str], solver: str,
         log_name: str | None = None, nprocs: int = 1,
         launcher: Sequence[str] = DEFAULT_MPI_LAUNCHER, parallel_flag: str | None = None,
-        timeout_s: float | None = None, np_flag: str = "-np") -> Path:
+        timeout_s: float | None = None, np_flag: str = "-np", note: str = "") -> Path:
     """Run one command in cwd, its output in ``cwd/log.<log_name or args[0]>``.
 
     nprocs > 1 wraps the command as ``launcher... NP_FLAG N exe args... [parallel_flag]``
@@ -130,7 +130,7 @@ def run(args: Sequence[str], *, cwd: Path, env: Mapping[str, str], solver: str,
             cmd.append(parallel_flag)
     env = dict(env)
     env["PWD"] = str(cwd.resolve())   # OpenFOAM warns when PWD is not the cwd
-    record_command(cwd, cmd, env, log)
+    record_command(cwd, cmd, env, log, note)
     with open(log, "w") as fh:
         fh.write("# " + " ".join(cmd) + "\n")
         fh.flush()

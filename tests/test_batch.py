@@ -122,3 +122,27 @@ def test_openfoam_two_ranks_recorded_and_rerunnable_by_hand(tmp_path):
     a = _read_field(_latest_time_dir(case) / "U")[:, 0]
     b = _read_field(_latest_time_dir(copy) / "U")[:, 0]
     assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a))
+
+
+@pytest.mark.lammps
+def test_lammps_two_ranks_recorded_and_commands_kept(tmp_path):
+    """--dem lammps --np 2: the standalone lmp under the profile's launcher (the mpich
+    wheel's mpirun), recorded in summary.json and in the stage's commands.sh."""
+    sets = [a for s in ["bed.grains=120", "dem.settle_time=0.02", "dem.check_interval=0.005",
+                        "dem.max_time=0.01", "coupling.max_iterations=1", "coupling.window=1"]
+            for a in ("--set", s)]
+    out = tmp_path / "run"
+    assert main(["run", "quick", "--dem", "lammps", "--np", "2", "--out", str(out),
+                 "--quiet", *sets]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    par = summary["parallel"]
+    assert par["np"] == 2 and par["applies_to"] == ["lammps"]
+    assert par["lammps_launcher"] == ["mpirun", "-np"]
+    assert summary["versions"].get("lammps_mode") == "standalone"
+    # one LAMMPS session serves the whole run: its directory is the bed stage's
+    commands = (out / "stages" / "iter_00" / "dem" / "lammps" / launch.COMMANDS_FILE).read_text()
+    lines = [line for line in commands.splitlines() if "lmp" in line and "-in" in line]
+    assert lines and all(" -np 2 " in line for line in lines)
+    assert "continuing from the restart" in commands
+    from harness.grains import lammps_env
+    assert f"{lammps_env.mpirun_executable()} -np 2 " in lines[0]   # the wheel's MPICH

@@ -159,7 +159,10 @@ class OpenFOAMWind(WindSolver):
         return launch.run(args, cwd=case, env=self.env, solver=self.name, log_name=log_name,
                           nprocs=self.nprocs if parallel else 1, launcher=self.launcher,
                           parallel_flag="-parallel" if parallel else None,
-                          timeout_s=self.timeout_s, np_flag=self.np_flag)
+                          timeout_s=self.timeout_s, np_flag=self.np_flag, note=(
+                              "Continuation segments ran after sandflow edited controlDict "
+                              "and fvSolution\n(startFrom latestTime, relaxation); those "
+                              "files now hold the last segment's settings."))
 
     def run_case(self, case: Path, segment: int = 1) -> Path:
         """blockMesh, topoSet, [decomposePar] (first segment only), then simpleFoam

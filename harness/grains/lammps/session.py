@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import SolverError
+from ...launch import find_executable, record_command
 from ...physics.drag import drag_linear_coefficient
 from ...scene.model import Scene
 from ...wind.grid import Column
@@ -271,9 +272,11 @@ class StandaloneSession(_Base):
 
     def __init__(self, scene, column, workdir, state, wind_U_m_per_s=None, *, np_: int = 1,
                  pour_damping_per_s: float = 0.0, drag: bool = True,
-                 timeout_s: float | None = None, restart: bytes | None = None):
+                 timeout_s: float | None = None, restart: bytes | None = None,
+                 launcher: tuple[str, ...] = ("mpirun",), np_flag: str = "-np"):
         super().__init__(scene, column, workdir, state, wind_U_m_per_s, restart)
         self.np, self.drag, self.timeout_s = int(np_), drag, timeout_s
+        self.launcher, self.np_flag = tuple(launcher), np_flag
         self.pour_damping_per_s = pour_damping_per_s
         self.from_restart = self.restart_given
         self.log = self.workdir / "log.lammps"
@@ -298,7 +301,15 @@ class StandaloneSession(_Base):
         exe = [str(lammps_env.lmp_executable()), "-in", "input.lammps", "-log", "log.lammps",
                "-screen", "none", "-nocite", "-var", "statedir", "."]
         if self.np > 1:
-            return [str(lammps_env.mpirun_executable()), "-np", str(self.np), *exe]
+            name = self.launcher[0]
+            # plain mpirun: the mpich wheel's (liblammps' MPI), never the system Open MPI
+            mpi = (str(lammps_env.mpirun_executable()) if name == "mpirun"
+                   else find_executable(name))
+            if mpi is None:
+                raise SolverError(f"MPI launcher '{name}' not found (machine profile "
+                                  "[lammps] launcher)", solver=SOLVER, where="lmp",
+                                  directory=self.workdir)
+            return [mpi, *self.launcher[1:], self.np_flag, str(self.np), *exe]
         return exe
 
     def run(self, steps: int, sample_every: int = 0) -> list[Sample]:
@@ -315,8 +326,13 @@ class StandaloneSession(_Base):
         for name in ("samples.dump", "final.dump"):
             (self.workdir / name).unlink(missing_ok=True)
         cmd = self.command_line()
+        env = lammps_env.subprocess_environment()
+        record_command(self.workdir, cmd, env, self.workdir / "stdout.lammps", note=(
+            "lmp ran once per DEM check interval, each run continuing from the restart and\n"
+            "state files the previous one left here; input.lammps holds the last interval's\n"
+            "input, so rerunning the last line repeats the last interval."))
         try:
-            proc = subprocess.run(cmd, cwd=self.workdir, env=lammps_env.subprocess_environment(),
+            proc = subprocess.run(cmd, cwd=self.workdir, env=env,
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                   stdin=subprocess.DEVNULL, timeout=self.timeout_s, check=False)
         except subprocess.TimeoutExpired:

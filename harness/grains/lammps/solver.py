@@ -46,7 +46,11 @@ SETTLE_CHUNK_STEPS = 20000
 class LammpsDEM(GrainSolver):
     name = "lammps"
 
-    def __init__(self, scene: Scene, column: Column, mode: str = "library", np: int = 1):
+    def __init__(self, scene: Scene, column: Column, mode: str = "library", np: int = 1,
+                 launcher: tuple[str, ...] = ("mpirun",), np_flag: str = "-np"):
+        """launcher, np_flag: how the standalone lmp is started on np > 1 ranks (the
+        machine profile's [lammps]; a plain 'mpirun' is the mpich wheel's, matching
+        liblammps' MPI)."""
         if mode not in MODES:
             raise SceneError(f"--dem lammps: mode must be one of {MODES}, got {mode!r}",
                              "mode", mode)
@@ -60,6 +64,7 @@ class LammpsDEM(GrainSolver):
             raise SceneError(f"--dem lammps: LAMMPS is not available here ({exc})",
                              "--dem", "lammps") from None
         self.scene, self.column, self.mode, self.np = scene, column, mode, int(np)
+        self.launcher, self.np_flag = tuple(launcher), np_flag
         self.cp = contact_parameters(scene)
         self.geom = Geometry.for_scene(scene, column)
         self._session = None
@@ -76,7 +81,8 @@ class LammpsDEM(GrainSolver):
                                   pour_damping_per_s=damping, drag=drag, restart=restart)
         return StandaloneSession(self.scene, self.column, workdir, state, wind_U,
                                  np_=self.np, pour_damping_per_s=damping, drag=drag,
-                                 restart=restart)
+                                 restart=restart, launcher=self.launcher,
+                                 np_flag=self.np_flag)
 
     def _ensure_home(self, workdir: Path | None) -> Path:
         if self._home is None:
