@@ -268,3 +268,20 @@ def test_openfoam_strong_drag_converges_or_fails_loudly():
         assert e.exit_code == 3 and "not converged" in str(e) and "iterations" in str(e)
     else:
         assert q.converged and q.momentum_residual < 1e-3 and np.isfinite(q.U_m_per_s).all()
+
+
+def test_a_flux_falling_through_the_window_vetoes_convergence():
+    """The window means of quick's old 'converged' iteration 23 matched while its flux fell
+    through the last window; _flux_trend must see that, and pass a noisy steady window."""
+    from harness.coupling.coupler import TREND_SIGNIFICANCE, _flux_trend
+    falling = [0.069, 0.063, 0.065, 0.043, 0.037, 0.030, 0.018, 0.017]   # quick, it 16-23
+    drift, p = _flux_trend(falling, 8)
+    assert drift < -1.0 and p < 0.001
+    rng = np.random.default_rng(3)
+    vetoed = 0
+    for _ in range(200):   # steady flux, 30 % stage-to-stage noise: rarely vetoed
+        d, pv = _flux_trend(list(0.05 * (1 + 0.3 * rng.standard_normal(8))), 8)
+        vetoed += pv < TREND_SIGNIFICANCE and abs(d) >= 0.15
+    assert vetoed <= 0.1 * 200
+    assert _flux_trend([0.05] * 8, 8) == (0.0, 1.0)     # flat: no trend
+    assert _flux_trend([0.05, 0.04], 8) == (0.0, 1.0)   # too short to judge

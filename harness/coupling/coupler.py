@@ -12,7 +12,11 @@ Convergence (documented in the README): stages are short (dem.max_time), so one 
 flux is noisy; after iteration i >= 2K (K = coupling.window) the run is converged when the
 mean of the last K iterations differs from the mean of the K before by
   max_y |dU(y)| / U(top) < coupling.wind_tolerance   and
-  |dq| / q < coupling.grain_tolerance.
+  |dq| / q < coupling.grain_tolerance,
+and the flux has no trend over the last window: a least-squares slope whose drift across
+the window is >= coupling.grain_tolerance of the mean with a two-sided p < 0.05 vetoes
+convergence (two window means can match while the flux falls through the last window: on
+quick the old rule stopped at such a point, drift -123 %, p < 0.001).
 The result is the average over the last K stages, with the wind re-solved once from the
 mean applied sources of that window.
 
@@ -228,12 +232,21 @@ class Coupler:
                                   f"kg/(m s), u* {new_wind.u_star_recovered_m_per_s:.4g} m/s; "
                                   f"window means: dU/U_top {du:.3g}, dq/q {dq:.3g}")
             wind = new_wind
+            drift, p_drift = _flux_trend([s.stats.flux_kg_per_m_s for s in stages], K)
+            trending = p_drift < TREND_SIGNIFICANCE and abs(drift) >= sc.coupling.grain_tolerance
             if du < sc.coupling.wind_tolerance and dq < sc.coupling.grain_tolerance:
-                converged = True
-                reason = (f"window means of the last {K} iterations against the {K} before: "
-                          f"wind change {du:.3g} < {sc.coupling.wind_tolerance}, flux change "
-                          f"{dq:.3g} < {sc.coupling.grain_tolerance} (iteration {it})")
-                break
+                if trending:   # two window means can match while the flux runs away or dies
+                    self._say(f"window means agree at iteration {it}, but the flux drifts by "
+                              f"{drift:+.0%} over the last {K} iterations (p = {p_drift:.2g}):"
+                              " not a steady state yet")
+                else:
+                    converged = True
+                    reason = (f"window means of the last {K} iterations against the {K} "
+                              f"before: wind change {du:.3g} < {sc.coupling.wind_tolerance}, "
+                              f"flux change {dq:.3g} < {sc.coupling.grain_tolerance}; flux drift "
+                              f"over the last window {drift:+.3g} (p = {p_drift:.2g}) "
+                              f"(iteration {it})")
+                    break
             failure = _oscillation(applied_hist, stages, wind.column.heights_m, K,
                                    sc.coupling.wind_tolerance)
             if failure is not None:
@@ -313,6 +326,25 @@ class Coupler:
             "flux_change": dq,
             "wall_time_s": wall_s,
         }
+
+
+#: a linear flux trend over the last window with a two-sided p-value below this (and a
+#: drift of at least coupling.grain_tolerance) vetoes convergence
+TREND_SIGNIFICANCE = 0.05
+
+
+def _flux_trend(fluxes: list, K: int) -> tuple[float, float]:
+    """(drift, p): the least-squares slope of the last K stage fluxes times K over their
+    mean (the relative change across the window), and the two-sided p-value of that slope
+    (t-test, K-2 degrees of freedom). (0, 1) when there is no trend to test."""
+    y = np.asarray(fluxes[-K:], dtype=float)
+    if len(y) < max(K, 3) or not np.all(np.isfinite(y)) or np.mean(y) <= 0:
+        return 0.0, 1.0
+    from scipy import stats
+    fit = stats.linregress(np.arange(len(y), dtype=float), y)
+    if not np.isfinite(fit.pvalue):   # a perfectly flat (or perfectly linear) window
+        return float(fit.slope * len(y) / np.mean(y)), 0.0 if fit.slope != 0 else 1.0
+    return float(fit.slope * len(y) / np.mean(y)), float(fit.pvalue)
 
 
 def _window_change(winds: list, fluxes: list, K: int) -> tuple[float, float]:
