@@ -148,7 +148,8 @@ def test_sources_of_a_coupled_run_agree_with_native(tmp_path):
     """Issue 6's target: with the sources of a converged quick run (dense bed, saltation
     layer, buoyancy) U within 1 % and the Reynolds stress within 5 % of u*^2. Before the
     sink-aware relaxation (foam_case.solve_plan) this was 5.6 % and 0.136 u*^2.
-    tests/data/quick_sources.npz: stages/iter_23/wind/sources.npz of `sandflow run quick`."""
+    tests/data/quick_sources.npz: stages/iter_21/wind/sources.npz of `sandflow run quick`
+    (1 m domain, monotone dC/dy)."""
     from harness.crosscheck import grain_sources, load_sources, wind_comparison
     from harness.wind.native import NativeWind
     scene = load("quick")

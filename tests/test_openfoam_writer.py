@@ -203,7 +203,7 @@ def test_relaxation_keeps_the_explicit_k_sink_monotone():
 def test_a_positive_buoyancy_production_is_a_source_never_a_growth_rate():
     """G > 0 (C rising upward, inside a packed bed) as Sp = G/k_prev reached 5e8 1/s with
     k_prev ~ 1e-10 and drove k to 3e11; it must enter as a constant source."""
-    scene = load(REFERENCE_SCENE)
+    scene = load(REFERENCE_SCENE, ['fluid.buoyancy_gradient="raw"'])   # keep the rise
     col = column(scene)
     n = col.n
     bed = col.centers_m < 0
@@ -217,3 +217,25 @@ def test_a_positive_buoyancy_production_is_a_source_never_a_growth_rate():
     assert np.all(rows.k_Sp <= 0) and np.all(rows.epsilon_Sp <= 0)
     np.testing.assert_allclose(rows.k_Su[pos], rows.buoyancy_G[pos])
     assert np.all(rows.epsilon_Su[pos] > 0) and np.all(rows.k_Su[~pos] == 0)
+
+
+def test_monotone_buoyancy_gradient_removes_inversions_only():
+    """The default dC/dy comes from the non-increasing least-squares fit of C: no G > 0
+    from bin-to-bin noise, and a C that already falls with height is left as it is."""
+    from harness.wind.profile_tools import buoyancy_gradient, gauss_gradient, non_increasing_fit
+    scene = load(REFERENCE_SCENE)
+    col = column(scene)
+    rng = np.random.default_rng(7)
+    falling = np.where(col.centers_m < 0, 0.55, 0.55 * np.exp(-col.centers_m / 2e-3))
+    np.testing.assert_array_equal(buoyancy_gradient(falling, col), gauss_gradient(falling, col))
+    noisy = np.clip(falling * (1 + 0.3 * rng.standard_normal(col.n)), 0, 0.9)
+    assert np.any(gauss_gradient(noisy, col) > 0)
+    g = buoyancy_gradient(noisy, col)
+    assert np.all(g <= 0)
+    fit = non_increasing_fit(noisy, col.heights_m)
+    assert np.all(np.diff(fit) <= 0)
+    assert np.sum(fit * col.heights_m) == pytest.approx(np.sum(noisy * col.heights_m))  # mass kept
+    rows = foam_case.row_sources(scene, col, GrainSources(
+        np.zeros(col.n), np.zeros(col.n), noisy, nu_t_frozen_m2_per_s=np.full(col.n, 1e-3),
+        k_frozen_m2_per_s2=np.full(col.n, 0.1)))
+    assert np.all(rows.buoyancy_G <= 0) and np.all(rows.k_Su == 0)

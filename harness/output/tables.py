@@ -8,7 +8,7 @@ import numpy as np
 from ..physics.constants import GRAVITY_M_PER_S2
 from ..wind.base import GrainSources, WindProfile
 from ..wind.loglaw import log_law_U
-from ..wind.profile_tools import gauss_gradient
+from ..wind.profile_tools import buoyancy_gradient
 from .rundir import RunDir
 
 WIND_UNITS = {
@@ -27,7 +27,7 @@ GRAIN_UNITS = {
 def buoyancy_production(scene, wind: WindProfile, conc: np.ndarray) -> np.ndarray:
     """G of eq. 9, ((sigma-rho)/rho) g nu_t/Sc dC/dy, m^2/s^3 (for reporting), with the
     Gauss-linear gradient both wind backends use."""
-    dcdy = gauss_gradient(conc, wind.column)
+    dcdy = buoyancy_gradient(conc, wind.column, scene.fluid.buoyancy_gradient)
     s, a = scene.sand, scene.air
     return (s.density - a.density) / a.density * GRAVITY_M_PER_S2 * \
         wind.nu_t_m2_per_s / scene.fluid.schmidt * dcdy

@@ -158,10 +158,16 @@ class Fluid:
     buoyancy: str = spec("frozen", "-", "nu_t in the buoyancy production G (eq. 9): 'live' "
                          "or 'frozen' from the previous wind solve (what OpenFOAM can do)",
                          rule="choice", choices=("live", "frozen"), source="chosen")
+    buoyancy_gradient: str = spec("monotone", "-", "dC/dy in G (eq. 9): 'monotone', of the "
+                                  "non-increasing least-squares fit of C(y) (inversions between "
+                                  "bins are sampling noise of short DEM stages), or 'raw'",
+                                  rule="choice", choices=("monotone", "raw"),
+                                  source="chosen (docs/wind.md)")
     tolerance: float = spec(1.0e-8, "1", "steady-state residual tolerance of the wind solve",
                             rule="fraction", source="chosen")
-    max_iterations: int = spec(20000, "1", "cap on pseudo-time iterations of one wind solve",
-                               rule="int_positive", source="chosen")
+    max_iterations: int = spec(60000, "1", "cap on pseudo-time iterations of one wind solve "
+                               "(OpenFOAM: SIMPLE iterations at the default relaxation; a 1 m "
+                               "column needed > 20000)", rule="int_positive", source="chosen")
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,7 @@ from ..physics.constants import GRAVITY_M_PER_S2
 from ..scene.model import Scene
 from .base import GrainSources, WindProfile
 from .grid import Column
-from .profile_tools import gauss_gradient
+from .profile_tools import buoyancy_gradient
 
 TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "foam_case"
 CASE_FILES = (
@@ -130,7 +130,7 @@ def row_sources(scene: Scene, column: Column, sources: GrainSources | None,
     if nu_t is not None and np.any(conc != 0):
         reduced = (scene.sand.density - scene.air.density) / scene.air.density
         G = reduced * GRAVITY_M_PER_S2 * (np.asarray(nu_t, float) / f.schmidt) \
-            * gauss_gradient(conc, column)
+            * buoyancy_gradient(conc, column, f.buoyancy_gradient)
     else:
         G = np.zeros(n)
     k_Su = np.zeros(n)

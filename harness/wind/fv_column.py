@@ -34,6 +34,7 @@ from ..physics.constants import GRAVITY_M_PER_S2
 from ..scene.model import Scene
 from .base import GrainSources
 from .grid import Column
+from .profile_tools import buoyancy_gradient
 from .wallfunctions import epsilon_wall, nut_rough_wall, y_plus_lam
 
 TINY = 1e-300
@@ -83,8 +84,7 @@ class ColumnModel:
         f, faces = scene.fluid, col.faces_m
         yc, dy = col.centers_m, col.heights_m
         conc = np.asarray(src.concentration, dtype=float)
-        cf = np.concatenate([[conc[0]], _interp_w(conc, faces, yc), [conc[-1]]])
-        dcdy = np.diff(cf) / dy
+        dcdy = buoyancy_gradient(conc, col, f.buoyancy_gradient)
         rho, sig = scene.air.density, scene.sand.density
         g_x = scene.wind.u_star ** 2 / scene.domain.height
         return ColumnModel(
@@ -176,11 +176,6 @@ class ColumnModel:
         out = self.evaluate(xs[..., 0], xs[..., 1], xs[..., 2], U_drag)
         shape = x.shape
         return out["r"].reshape(shape), out["s"].reshape(shape) + TINY
-
-
-def _interp_w(a, faces, yc):
-    w = (yc[1:] - faces[1:-1]) / np.diff(yc)
-    return w * a[:-1] + (1.0 - w) * a[1:]
 
 
 

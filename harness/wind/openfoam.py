@@ -211,7 +211,8 @@ class OpenFOAMWind(WindSolver):
             tempfile.mkdtemp(prefix="sandflow-openfoam-"))
         previous = initial
         stratified = sources is not None and np.any(
-            profile_tools.gauss_gradient(sources.concentration, self.column) != 0)
+            profile_tools.buoyancy_gradient(sources.concentration, self.column,
+                                            self.scene.fluid.buoyancy_gradient) != 0)
         if previous is None and stratified:
             # the buoyancy terms are linearised about a previous profile (foam_case):
             # without one, take it from a predictor solve without buoyancy
@@ -305,6 +306,8 @@ class OpenFOAMWind(WindSolver):
         slow = foam_case.RELAX_TURBULENCE / min(relax_k, relax_e)
         return replace(plan, relax_k=relax_k, relax_epsilon=relax_e,
                        segment_iterations=int(foam_case.CONTINUATION_ITERATIONS * slow) | 1,
+                       max_iterations=max(plan.max_iterations,
+                                          int(self.scene.fluid.max_iterations * slow)),
                        sink_ratio=now.sink_ratio), ceiling
 
     def read_results(self, case: Path, sources, previous, logs, previous_U=None,

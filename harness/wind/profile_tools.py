@@ -29,6 +29,39 @@ def gauss_gradient(a, column: Column) -> np.ndarray:
     return np.diff(af) / column.heights_m
 
 
+def non_increasing_fit(a, weights) -> np.ndarray:
+    """The weighted least-squares non-increasing sequence closest to a (pool adjacent
+    violators): a concentration profile without its bin-to-bin inversions."""
+    vals, wts, counts = [], [], []
+    for v, w in zip(np.asarray(a, float), np.asarray(weights, float)):
+        vals.append(v)
+        wts.append(w)
+        counts.append(1)
+        while len(vals) > 1 and vals[-2] < vals[-1]:      # a rise: pool the two blocks
+            w2 = wts[-2] + wts[-1]
+            v2 = (vals[-2] * wts[-2] + vals[-1] * wts[-1]) / w2
+            c2 = counts[-2] + counts[-1]
+            del vals[-2:], wts[-2:], counts[-2:]
+            vals.append(v2)
+            wts.append(w2)
+            counts.append(c2)
+    return np.repeat(vals, counts)
+
+
+def buoyancy_gradient(concentration, column: Column, mode: str = "monotone") -> np.ndarray:
+    """dC/dy for the buoyancy production G (eq. 9), 1/m: the Gauss-linear gradient of C,
+    or ('monotone') of its non-increasing fit weighted by cell height. The time-averaged C
+    of a short DEM stage rises between neighbouring bins by sampling noise; taken as
+    unstable stratification, each rise is a turbulence source G > 0 (with OpenFOAM one
+    fed a second, near-still k-epsilon state; docs/openfoam.md)."""
+    c = np.asarray(concentration, float)
+    if mode == "monotone":
+        c = non_increasing_fit(c, column.heights_m)
+    elif mode != "raw":
+        raise ValueError(f"buoyancy gradient mode {mode!r}")
+    return gauss_gradient(c, column)
+
+
 def stresses(column: Column, U_m_per_s, nu_t_m2_per_s, nu_m2_per_s: float,
              nu_t_wall_m2_per_s: float, faces: bool = False):
     """(reynolds, viscous, total) at cell centres: face stresses (wall face
