@@ -68,11 +68,11 @@ def test_set_overrides_with_validation():
     ("contact.restitution=1.5", r"strictly between 0 and 1"),
     ("contact.inertia='cube'", r"must be one of 'sphere', 'disc'"),
     ("dem.allow_unstable=3", r"must be true or false"),
-    ("bed.depth=0.5", r"bed.depth = 0.5 m: the bed must be shallower than domain.height"),
+    ("bed.depth=1.5", r"bed.depth = 1.5 m: the bed must be shallower than domain.height"),
     ("bed.grains=5", r"at least 3 largest grain diameters wide"),
     ("dem.steps_per_contact=2", r"exceeds the stable limit .* dem.allow_unstable"),
     ("dem.time_step=2e-4", r"dem.time_step = 0.0002: DEM step 0.0002 s exceeds the stable"),
-    ("fluid.first_cell_height=0.01", r"exceed domain.height"),
+    ("fluid.first_cell_height=0.02", r"exceed domain.height"),
     ("sand.density=1.0", r"must exceed air.density"),
 ])
 def test_rejections_name_field_value_and_rule(override, pattern):
