@@ -184,8 +184,9 @@ def solve_plan(scene: Scene, column: Column, rows: RowSources, fields: dict) -> 
     bed-top cells and the 'converged' state 5.6 % of U_max off the native solution
     (docs/openfoam.md). A is taken from the starting fields, over the cells with a
     significant k (the wall cell, epsilon imposed, excluded); alpha is clipped to
-    [RELAX_TURBULENCE_MIN, RELAX_TURBULENCE]. A smaller alpha slows every cell alike, so the iteration budgets (fluid.max_iterations is the
-    budget at the default relaxation) grow by RELAX_TURBULENCE / alpha."""
+    [RELAX_TURBULENCE_MIN, RELAX_TURBULENCE]. A smaller alpha slows every cell alike, so
+    the iteration budgets (fluid.max_iterations is the budget at the default relaxation)
+    grow by RELAX_TURBULENCE / alpha (relaxed_plan)."""
     f, nu = scene.fluid, scene.air.kinematic_viscosity
     k = np.maximum(np.asarray(fields["k"], float), 1e-300)
     eps = np.maximum(np.asarray(fields["epsilon"], float), 1e-300)
@@ -208,11 +209,22 @@ def solve_plan(scene: Scene, column: Column, rows: RowSources, fields: dict) -> 
         ratio = float((np.maximum(sink, 0.0)[cells] / implicit[cells]).max(initial=0.0))
         ratios.append(ratio)
         alphas.append(min(RELAX_TURBULENCE, max(RELAX_TURBULENCE_MIN, 1.0 / (1.0 + ratio))))
-    slow = RELAX_TURBULENCE / min(alphas)
-    return SolvePlan(relax_k=alphas[0], relax_epsilon=alphas[1],
+    return relaxed_plan(scene, alphas[0], alphas[1], ratios[0])
+
+
+def relaxed_plan(scene: Scene, relax_k: float, relax_epsilon: float, sink_ratio: float,
+                 previous: SolvePlan | None = None) -> SolvePlan:
+    """The plan for these relaxation factors: every budget scales with
+    RELAX_TURBULENCE / min(alpha); the cap never shrinks below a previous plan's."""
+    f = scene.fluid
+    slow = RELAX_TURBULENCE / min(relax_k, relax_epsilon)
+    cap = int(f.max_iterations * slow)
+    return SolvePlan(relax_k=relax_k, relax_epsilon=relax_epsilon,
                      first_iterations=int(min(f.max_iterations, FIRST_SEGMENT_ITERATIONS) * slow),
                      segment_iterations=int(CONTINUATION_ITERATIONS * slow) | 1,
-                     max_iterations=int(f.max_iterations * slow), sink_ratio=ratios[0])
+                     max_iterations=cap if previous is None else max(previous.max_iterations,
+                                                                      cap),
+                     sink_ratio=sink_ratio)
 
 
 def zone_name(row: int) -> str:

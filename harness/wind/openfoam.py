@@ -14,7 +14,6 @@ import math
 import re
 import shutil
 import tempfile
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -124,6 +123,24 @@ def _remaining_error(changes: list) -> float:
     return changes[-1] * rho / (1.0 - rho) if rho < CONTRACTION_LIMIT else math.inf
 
 
+def _edit_case(case: Path, plan: foam_case.SolvePlan, end: int,
+               continuation: bool = False) -> None:
+    """Set the case's end iteration and k/epsilon relaxation (PyFoam); a continuation
+    also starts from the latest time and drops residualControl."""
+    from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
+    control = ParsedParameterFile(str(case / "system" / "controlDict"))
+    if continuation:
+        control["startFrom"] = "latestTime"
+    control["endTime"] = control["writeInterval"] = end
+    control.writeFile()
+    solution = ParsedParameterFile(str(case / "system" / "fvSolution"))
+    if continuation:
+        solution["SIMPLE"]["residualControl"] = {}
+    solution["relaxationFactors"]["equations"]["k"] = plan.relax_k
+    solution["relaxationFactors"]["equations"]["epsilon"] = plan.relax_epsilon
+    solution.writeFile()
+
+
 def _stalled(changes: list) -> bool:
     """The last continuation segment changed U as much as the one before (and more than
     U_CHANGE_TOLERANCE): the iteration cycles instead of converging."""
@@ -186,22 +203,12 @@ class OpenFOAMWind(WindSolver):
 
     def _continue_without_residual_control(self, case: Path, latest_iteration: int,
                                            plan: foam_case.SolvePlan) -> bool:
-        """Edit the case (PyFoam) to run plan.segment_iterations more SIMPLE iterations
-        from the latest time with no residualControl. False if the budget is spent."""
-        from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
+        """Edit the case to run plan.segment_iterations more SIMPLE iterations from the
+        latest time with no residualControl. False if the budget is spent."""
         end = min(latest_iteration + plan.segment_iterations, plan.max_iterations)
         if end <= latest_iteration:
             return False
-        control = ParsedParameterFile(str(case / "system" / "controlDict"))
-        control["startFrom"] = "latestTime"
-        control["endTime"] = end
-        control["writeInterval"] = end
-        control.writeFile()
-        solution = ParsedParameterFile(str(case / "system" / "fvSolution"))
-        solution["SIMPLE"]["residualControl"] = {}
-        solution["relaxationFactors"]["equations"]["k"] = plan.relax_k
-        solution["relaxationFactors"]["equations"]["epsilon"] = plan.relax_epsilon
-        solution.writeFile()
+        _edit_case(case, plan, end, continuation=True)
         return True
 
     # -- the interface ---------------------------------------------------------------
@@ -235,7 +242,7 @@ class OpenFOAMWind(WindSolver):
         for attempt in range(1, MAX_ATTEMPTS + 1):
             foam_case.write_case(files, case)
             if attempt > 1:
-                self._set_relaxation(case, plan)
+                _edit_case(case, plan, min(plan.first_iterations, plan.max_iterations))
             try:
                 # after a blow-up the relaxation that blew up is never reached again
                 ceiling = ((foam_case.RELAX_TURBULENCE,) * 2 if attempt == 1
@@ -252,25 +259,10 @@ class OpenFOAMWind(WindSolver):
                 for log in case.glob("log.*"):
                     log.replace(kept / log.name)
                 _clean_stale(case)
-                slow = 2.0 * foam_case.RELAX_TURBULENCE / min(plan.relax_k, plan.relax_epsilon)
-                plan = replace(plan, relax_k=max(floor, plan.relax_k / 2),
-                               relax_epsilon=max(floor, plan.relax_epsilon / 2),
-                               first_iterations=int(foam_case.FIRST_SEGMENT_ITERATIONS * slow),
-                               segment_iterations=int(foam_case.CONTINUATION_ITERATIONS * slow) | 1,
-                               max_iterations=max(plan.max_iterations, int(
-                                   self.scene.fluid.max_iterations * slow)))
+                plan = foam_case.relaxed_plan(self.scene, max(floor, plan.relax_k / 2),
+                                              max(floor, plan.relax_epsilon / 2),
+                                              plan.sink_ratio, plan)
         raise AssertionError("unreachable")
-
-    def _set_relaxation(self, case: Path, plan) -> None:
-        from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
-        control = ParsedParameterFile(str(case / "system" / "controlDict"))
-        control["endTime"] = control["writeInterval"] = min(plan.first_iterations,
-                                                            plan.max_iterations)
-        control.writeFile()
-        solution = ParsedParameterFile(str(case / "system" / "fvSolution"))
-        solution["relaxationFactors"]["equations"]["k"] = plan.relax_k
-        solution["relaxationFactors"]["equations"]["epsilon"] = plan.relax_epsilon
-        solution.writeFile()
 
     def _iterate_case(self, case: Path, sources, previous, rows, plan, ceiling
                       ) -> WindProfile:
@@ -302,13 +294,9 @@ class OpenFOAMWind(WindSolver):
         now = foam_case.solve_plan(self.scene, self.column, rows, dict(
             k=profile.k_m2_per_s2, epsilon=profile.epsilon_m2_per_s3,
             nut=profile.nu_t_m2_per_s))
-        relax_k, relax_e = min(now.relax_k, ceiling[0]), min(now.relax_epsilon, ceiling[1])
-        slow = foam_case.RELAX_TURBULENCE / min(relax_k, relax_e)
-        return replace(plan, relax_k=relax_k, relax_epsilon=relax_e,
-                       segment_iterations=int(foam_case.CONTINUATION_ITERATIONS * slow) | 1,
-                       max_iterations=max(plan.max_iterations,
-                                          int(self.scene.fluid.max_iterations * slow)),
-                       sink_ratio=now.sink_ratio), ceiling
+        return foam_case.relaxed_plan(self.scene, min(now.relax_k, ceiling[0]),
+                                      min(now.relax_epsilon, ceiling[1]), now.sink_ratio,
+                                      plan), ceiling
 
     def read_results(self, case: Path, sources, previous, logs, previous_U=None,
                      changes: list | None = None):
