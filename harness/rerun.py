@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .backends import grain_solver, wind_solver
-from .coupling.coupler import load_checkpoint, relax_sources
+from .coupling.coupler import coupling_step, load_checkpoint
 from .errors import SceneError
 from .machine import load_machine
 from .output.rundir import RunDir
@@ -83,10 +83,8 @@ def rerun_iteration(run_dir, iteration: int, out=None, *, force: bool = False,
     wind_dir.mkdir(parents=True, exist_ok=True)
     if not quiet:
         print(f"sandflow rerun: iteration {it} of {run} -> {rd.path}", flush=True)
-    stage = grains.run_stage(frozen, workdir=dem_dir)
-    applied = relax_sources(applied, stage.sources, scene.coupling.relaxation,
-                            frozen.nu_t_m2_per_s, frozen.k_m2_per_s2)
-    new_wind = wind.solve(applied, initial=frozen, workdir=wind_dir)
+    stage, applied, new_wind = coupling_step(scene, grains, wind, frozen, applied, dem_dir,
+                                             wind_dir, it)
     flux = float(stage.stats.flux_kg_per_m_s)
     result = {"run_dir": str(run), "iteration": it, "backends": backends,
               "wall_time_s": time.monotonic() - t0, "flux_kg_per_m_s": flux,

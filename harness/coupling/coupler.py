@@ -60,6 +60,22 @@ def _save_sources(folder, applied: GrainSources, raw: GrainSources) -> None:
     tmp.replace(Path(folder) / "sources.npz")
 
 
+def coupling_step(scene: Scene, grains: GrainSolver, wind_solver: WindSolver,
+                  wind: WindProfile, applied: GrainSources, dem_dir, wind_dir, it: int,
+                  progress=None) -> tuple[GrainStageResult, GrainSources, WindProfile]:
+    """One coupling iteration (steps 2-4): the DEM stage with ``wind`` frozen, the sources
+    relaxed against the previously ``applied`` ones (and kept in wind_dir), the wind
+    re-solved with them. The coupler and ``sandflow rerun`` both run exactly this."""
+    stage = grains.run_stage(wind, workdir=dem_dir, progress=progress)
+    applied = relax_sources(applied, stage.sources, scene.coupling.relaxation,
+                            wind.nu_t_m2_per_s, wind.k_m2_per_s2)
+    _save_sources(wind_dir, applied, stage.sources)
+    new_wind = wind_solver.solve(applied, initial=wind, workdir=wind_dir)
+    if not np.isfinite(new_wind.U_m_per_s).all():
+        raise SolverError("wind became non-finite", solver="coupler", where=f"iteration {it}")
+    return stage, applied, new_wind
+
+
 CHECKPOINT_FILE = "checkpoint.pkl"
 DONE_FILE = "done.json"
 
@@ -197,16 +213,9 @@ class Coupler:
             else:
                 self._say(f"coupling iteration {it}/{sc.coupling.max_iterations}: DEM with "
                           "the wind frozen")
-                stage = self.grains.run_stage(wind, workdir=self.stage_dir(it, "dem"),
-                                              progress=self.progress)
-                applied = relax_sources(applied, stage.sources, sc.coupling.relaxation,
-                                        wind.nu_t_m2_per_s, wind.k_m2_per_s2)
-                _save_sources(self.stage_dir(it, "wind"), applied, stage.sources)
-                new_wind = self.wind.solve(applied, initial=wind,
-                                           workdir=self.stage_dir(it, "wind"))
-                if not np.isfinite(new_wind.U_m_per_s).all():
-                    raise SolverError("wind became non-finite", solver="coupler",
-                                      where=f"iteration {it}")
+                stage, applied, new_wind = coupling_step(
+                    sc, self.grains, self.wind, wind, applied, self.stage_dir(it, "dem"),
+                    self.stage_dir(it, "wind"), it, self.progress)
             stages.append(stage)
             self._warn(it, stage)
             applied_hist.append(applied)

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ...errors import SolverError
+from ... import launch
 from ...launch import find_executable, record_command
 from ...physics.drag import drag_linear_coefficient
 from ...scene.model import Scene
@@ -48,10 +49,7 @@ class Sample:
 
 
 def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
-    try:
-        return "\n".join(Path(path).read_text(errors="replace").splitlines()[-lines:])
-    except OSError:
-        return ""
+    return launch.log_tail(path, lines)
 
 
 def check_styles(lmp) -> None:
