@@ -149,18 +149,23 @@ def test_sources_of_a_coupled_run_agree_with_native(tmp_path):
     layer, buoyancy) U within 1 % and the Reynolds stress within 5 % of u*^2. Before the
     sink-aware relaxation (foam_case.solve_plan) this was 5.6 % and 0.136 u*^2.
     tests/data/quick_sources.npz: stages/iter_21/wind/sources.npz of `sandflow run quick`
-    (1 m domain, monotone dC/dy)."""
+    (1 m domain, monotone dC/dy).
+    Both start from the log law, as a coupled run's first wind solve does: OpenFOAM first
+    solves the clear-air column (clear_air/) and starts from that, since from the log law's
+    uniform k SIMPLE took > 138 000 iterations at alpha_k 0.014 on this column."""
     from harness.crosscheck import grain_sources, load_sources, wind_comparison
+    from harness.wind.loglaw import log_law_wind
     from harness.wind.native import NativeWind
     scene = load("quick")
     solver = OpenFOAMWind(scene)
     arrays = load_sources(Path(__file__).parent / "data" / "quick_sources.npz",
                           solver.column.n)
     native = NativeWind(scene)
-    clear = native.solve(None)
-    src = grain_sources(arrays, clear.nu_t_m2_per_s)
-    prof = solver.solve(src, initial=clear, workdir=tmp_path / "w")
-    ref = native.solve(src, initial=clear)
+    start = log_law_wind(scene, solver.column)
+    src = grain_sources(arrays, start.nu_t_m2_per_s)
+    prof = solver.solve(src, initial=start, workdir=tmp_path / "w")
+    ref = native.solve(src, initial=start)
+    assert (tmp_path / "w" / "clear_air" / "log.simpleFoam").exists()
     c = wind_comparison(scene, prof, ref)
     assert c["max_dU_over_U_top"] < 0.01
     assert c["max_dReynolds_over_u_star2"] < 0.05

@@ -70,7 +70,10 @@ def coupling_step(scene: Scene, grains: GrainSolver, wind_solver: WindSolver,
     applied = relax_sources(applied, stage.sources, scene.coupling.relaxation,
                             wind.nu_t_m2_per_s, wind.k_m2_per_s2)
     _save_sources(wind_dir, applied, stage.sources)
-    new_wind = wind_solver.solve(applied, initial=wind, workdir=wind_dir)
+    if progress is not None:
+        progress.stage(f"coupling iteration {it}: wind ({wind_solver.name}) with the "
+                       "sources frozen")
+    new_wind = wind_solver.solve(applied, initial=wind, workdir=wind_dir, progress=progress)
     if not np.isfinite(new_wind.U_m_per_s).all():
         raise SolverError("wind became non-finite", solver="coupler", where=f"iteration {it}")
     return stage, applied, new_wind

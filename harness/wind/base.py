@@ -67,9 +67,10 @@ class WindSolver(abc.ABC):
 
     @abc.abstractmethod
     def solve(self, sources: GrainSources | None, *, initial: WindProfile | None = None,
-              workdir: Path | None = None) -> WindProfile:
+              workdir: Path | None = None, progress=None) -> WindProfile:
         """Solve to steady state. Raise SolverError (exit 3) on failure, never
-        return non-finite fields."""
+        return non-finite fields. ``progress`` (harness.output.progress.Progress or None)
+        gets a line per unit of long work (OpenFOAM: each SIMPLE segment)."""
 
     def versions(self) -> dict:
         return {}

@@ -11,6 +11,9 @@ from .base import WindProfile
 from .grid import Column
 
 
+SOLVER_NAME = "log law"   # WindProfile.solver of a log-law guess (not a k-epsilon solution)
+
+
 def log_law_U(y_m, u_star, kappa, y0_m):
     """U = u*/kappa ln((y + y0)/y0) above y = 0 and 0 at and below it, m/s."""
     y = np.asarray(y_m, dtype=float)
@@ -32,4 +35,4 @@ def log_law_wind(scene: Scene, column: Column, surface_m: float = 0.0) -> WindPr
                        viscous_stress_m2_per_s2=np.zeros(column.n),
                        total_stress_m2_per_s2=tau, wall_shear_m2_per_s2=us * us,
                        u_star_recovered_m_per_s=us, momentum_residual=0.0, iterations=0,
-                       converged=True, solver="log law")
+                       converged=True, solver=SOLVER_NAME)

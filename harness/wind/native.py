@@ -118,7 +118,7 @@ class NativeWind(WindSolver):
         return ab
 
     def solve(self, sources: GrainSources | None, *, initial: WindProfile | None = None,
-              workdir: Path | None = None) -> WindProfile:
+              workdir: Path | None = None, progress=None) -> WindProfile:
         t0 = time.perf_counter()
         n = self.column.n
         src = sources or GrainSources.none(n)

@@ -21,7 +21,7 @@ import numpy as np
 from .. import launch
 from ..errors import SceneError, SolverError
 from ..scene.model import Scene
-from . import foam_case, profile_tools
+from . import foam_case, loglaw, profile_tools
 from .base import GrainSources, WindProfile, WindSolver
 from .grid import column as build_column
 
@@ -169,6 +169,7 @@ class OpenFOAMWind(WindSolver):
         self.launcher = tuple(launcher)
         self.np_flag = np_flag
         self.timeout_s = timeout_s
+        self._progress = None   # set by each solve()
         self.env = launch.openfoam_environment()
 
     # -- running ---------------------------------------------------------------------
@@ -213,9 +214,17 @@ class OpenFOAMWind(WindSolver):
 
     # -- the interface ---------------------------------------------------------------
     def solve(self, sources: GrainSources | None, *, initial: WindProfile | None = None,
-              workdir: Path | None = None) -> WindProfile:
+              workdir: Path | None = None, progress=None) -> WindProfile:
         case = Path(workdir) if workdir is not None else Path(
             tempfile.mkdtemp(prefix="sandflow-openfoam-"))
+        self._progress = progress
+        if sources is not None and (initial is None or initial.solver == loglaw.SOLVER_NAME):
+            # SIMPLE drains a k that is far from the bed's (the log law's uniform
+            # u*^2/sqrt(Cmu) down into the bed) only at the small k relaxation the bed's
+            # explicit sink allows: from quick's log law > 138 000 iterations at alpha_k
+            # 0.014 without converging; from this column's clear-air solution, 18 000 at
+            # 0.23. So start from that (about 2 000 iterations at alpha_k 0.9).
+            initial = self._solve_case(case / "clear_air", None, initial, None)
         previous = initial
         stratified = sources is not None and np.any(
             profile_tools.buoyancy_gradient(sources.concentration, self.column,
@@ -278,6 +287,13 @@ class OpenFOAMWind(WindSolver):
             # residualControl never fired (k/epsilon residuals bounce where k is bounded)
             # or fired too early: continue from the latest time without it
             plan, ceiling = self._replan(plan, ceiling, rows, profile, changes)
+            if self._progress is not None:
+                change = f"U change {changes[-1]:.2g} of U_max over the last segment, " \
+                    if changes else ""
+                self._progress.say(f"    openfoam {case.name}: {profile.iterations} SIMPLE "
+                                   f"iterations, {change}next {plan.segment_iterations} at "
+                                   f"alpha_k {plan.relax_k:.3g} (budget "
+                                   f"{plan.max_iterations})")
             if not self._continue_without_residual_control(case, profile.iterations, plan):
                 raise SolverError(problem, solver=self.name, where=logs[-1].name,
                                   directory=case, log_tail=launch.log_tail(logs[-1]))
