@@ -239,3 +239,33 @@ def test_monotone_buoyancy_gradient_removes_inversions_only():
         np.zeros(col.n), np.zeros(col.n), noisy, nu_t_frozen_m2_per_s=np.full(col.n, 1e-3),
         k_frozen_m2_per_s2=np.full(col.n, 0.1)))
     assert np.all(rows.buoyancy_G <= 0) and np.all(rows.k_Su == 0)
+
+
+def test_replace_internal_field_swaps_only_the_cell_values():
+    """The extrapolation writes new cell values into a written field file and keeps the
+    rest (header, boundaryField) as it was; a list of the wrong length is refused."""
+    scene = load("quick")
+    col = column(scene)
+    files = foam_case.case_files(scene, col, None, initial=None, previous=None, nprocs=1)
+    for name, vector in (("0/U", True), ("0/k", False)):
+        text = files[name]
+        values = np.linspace(1.0, 2.0, col.n)
+        new = foam_case.replace_internal_field(text, values)
+        assert new.split("internalField")[0] == text.split("internalField")[0]
+        assert new.split("boundaryField")[1] == text.split("boundaryField")[1]
+        again = foam_case.replace_internal_field(new, values)
+        assert again == new
+        first = "(1.0 0 0)" if vector else "\n1.0\n"
+        assert first in new.split("boundaryField")[0]
+        with pytest.raises(ValueError):
+            foam_case.replace_internal_field(text, values[:-1])
+
+
+def test_extrapolation_only_for_a_steady_geometric_decay():
+    from harness.wind.openfoam import _extrapolation_factor
+    assert _extrapolation_factor([8e-4, 4e-4, 2e-4]) == pytest.approx(1.0)     # rho 0.5
+    assert _extrapolation_factor([1e-3, 9e-4, 8.1e-4]) == pytest.approx(9.0)   # rho 0.9
+    assert _extrapolation_factor([4e-4, 2e-4]) is None                      # too few
+    assert _extrapolation_factor([1e-3, 9e-4, 5e-4]) is None                # rate changed
+    assert _extrapolation_factor([1e-3, 1e-3, 1e-3]) is None                # not contracting
+    assert _extrapolation_factor([1e-3, 1e-4, 1e-5]) is None                # fast already

@@ -25,6 +25,7 @@ Physics (per unit mass of air, the same as the native column):
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from string import Template
@@ -229,6 +230,21 @@ def relaxed_plan(scene: Scene, relax_k: float, relax_epsilon: float, sink_ratio:
 
 def zone_name(row: int) -> str:
     return f"row{row:04d}"
+
+
+_INTERNAL_RE = re.compile(r"internalField\s+nonuniform\s+List<(scalar|vector)>\s*(\d+)\s*"
+                          r"\(.*?\)\s*;", re.S)
+
+
+def replace_internal_field(text: str, values: np.ndarray) -> str:
+    """An OpenFOAM field file's text with its nonuniform internalField replaced by
+    ``values`` (one per cell; for a vector field the x components, y and z set to 0).
+    ValueError if the file has no nonuniform list of that length."""
+    m = _INTERNAL_RE.search(text)
+    if m is None or int(m.group(2)) != len(values):
+        raise ValueError(f"no nonuniform internalField of {len(values)} values")
+    new = "internalField   " + _internal_field(values, vector=m.group(1) == "vector") + ";"
+    return text[:m.start()] + new + text[m.end():]
 
 
 def _internal_field(values: np.ndarray, vector: bool = False) -> str:

@@ -41,6 +41,14 @@ MAX_ATTEMPTS = 5
 K_RUNAWAY_FACTOR = 100.0
 #: rho above which the changes are not taken as contracting
 CONTRACTION_LIMIT = 0.95
+# Extrapolation of a slowly contracting continuation (serial only): when three successive
+# segments shrank U's change by a steady ratio rho (within EXTRAPOLATION_SPREAD, rho in
+# EXTRAPOLATION_RATIOS), the fields jump to x + rho/(1-rho) (x - x_prev), the fixed point
+# of that geometric decay, and SIMPLE continues from there; acceptance still needs two
+# fresh contracting segments of SIMPLE's own iteration.
+EXTRAPOLATION_RATIOS = (0.5, 0.98)
+EXTRAPOLATION_SPREAD = 0.05
+MAX_EXTRAPOLATIONS = 10
 _RESIDUAL_RE = re.compile(r"Solving for (\w+), Initial residual = ([^,\s]+)")
 _TIME_RE = re.compile(r"^Time = (\S+)\s*$", re.M)
 _CONVERGED_RE = re.compile(r"SIMPLE solution converged in (\S+) iterations")
@@ -141,6 +149,35 @@ def _edit_case(case: Path, plan: foam_case.SolvePlan, end: int,
     solution.writeFile()
 
 
+def _extrapolation_factor(changes: list) -> float | None:
+    """rho/(1-rho) when the last three segment changes contract at a steady rate rho,
+    else None."""
+    if len(changes) < 3 or min(changes[-3:]) <= 0:
+        return None
+    r1, r2 = changes[-2] / changes[-3], changes[-1] / changes[-2]
+    lo, hi = EXTRAPOLATION_RATIOS
+    if lo <= r1 <= hi and lo <= r2 <= hi and abs(r1 - r2) <= EXTRAPOLATION_SPREAD:
+        return r2 / (1.0 - r2)
+    return None
+
+
+def _write_extrapolation(case: Path, scene: Scene, now, before, factor: float):
+    """Replace the latest time's U, k, epsilon, nut with the geometric extrapolation
+    now + factor (now - before) (k, epsilon kept >= 1/10 of their current values); returns
+    the extrapolated U."""
+    latest = _latest_time_dir(case)
+    jump = lambda a, b: a + factor * (a - b)  # noqa: E731
+    U = jump(now.U_m_per_s, before.U_m_per_s)
+    k = np.maximum(jump(now.k_m2_per_s2, before.k_m2_per_s2), 0.1 * now.k_m2_per_s2)
+    eps = np.maximum(jump(now.epsilon_m2_per_s3, before.epsilon_m2_per_s3),
+                     0.1 * now.epsilon_m2_per_s3)
+    for name, values in (("U", U), ("k", k), ("epsilon", eps),
+                         ("nut", scene.fluid.c_mu * k * k / eps)):
+        path = latest / name
+        path.write_text(foam_case.replace_internal_field(path.read_text(), values))
+    return U
+
+
 def _stalled(changes: list) -> bool:
     """The last continuation segment changed U as much as the one before (and more than
     U_CHANGE_TOLERANCE): the iteration cycles instead of converging."""
@@ -155,7 +192,8 @@ class OpenFOAMWind(WindSolver):
 
     def __init__(self, scene: Scene, np: int = 1,
                  launcher: tuple[str, ...] = launch.DEFAULT_MPI_LAUNCHER,
-                 timeout_s: float | None = 600.0, np_flag: str = "-np"):
+                 timeout_s: float | None = 600.0, np_flag: str = "-np",
+                 extrapolate: bool = True):
         if int(np) < 1:
             raise ValueError("np must be >= 1")
         try:
@@ -170,6 +208,7 @@ class OpenFOAMWind(WindSolver):
         self.np_flag = np_flag
         self.timeout_s = timeout_s
         self._progress = None   # set by each solve()
+        self.extrapolate = bool(extrapolate)
         self.env = launch.openfoam_environment()
 
     # -- running ---------------------------------------------------------------------
@@ -180,7 +219,10 @@ class OpenFOAMWind(WindSolver):
                           timeout_s=self.timeout_s, np_flag=self.np_flag, note=(
                               "Continuation segments ran after sandflow edited controlDict "
                               "and fvSolution\n(startFrom latestTime, relaxation); those "
-                              "files now hold the last segment's settings."))
+                              "files now hold the last segment's settings. A serial\nsolve "
+                              "may also have replaced the latest U, k, epsilon, nut with an "
+                              "extrapolation\n(progress lines, profile extra "
+                              "'extrapolations')."))
 
     def run_case(self, case: Path, segment: int = 1) -> Path:
         """blockMesh, topoSet, [decomposePar] (first segment only), then simpleFoam
@@ -276,17 +318,20 @@ class OpenFOAMWind(WindSolver):
     def _iterate_case(self, case: Path, sources, previous, rows, plan, ceiling
                       ) -> WindProfile:
         logs = [self.run_case(case)]
-        previous_U, changes = None, []
+        previous_U, changes, before, jumps = None, [], None, 0
         while True:
             profile, problem = self.read_results(case, sources, previous, logs, previous_U,
                                                  changes)
             if problem is None:
                 profile.extra.update(relax_k=plan.relax_k, relax_epsilon=plan.relax_epsilon,
-                                     k_sink_ratio=plan.sink_ratio)
+                                     k_sink_ratio=plan.sink_ratio, extrapolations=jumps)
                 return profile
             # residualControl never fired (k/epsilon residuals bounce where k is bounded)
             # or fired too early: continue from the latest time without it
-            plan, ceiling = self._replan(plan, ceiling, rows, profile, changes)
+            # right after a jump the modes it excited make U's change non-monotone for a
+            # segment or two: that is not a stall
+            plan, ceiling = self._replan(plan, ceiling, rows, profile,
+                                         changes if jumps == 0 or len(changes) >= 3 else [])
             if self._progress is not None:
                 change = f"U change {changes[-1]:.2g} of U_max over the last segment, " \
                     if changes else ""
@@ -298,6 +343,16 @@ class OpenFOAMWind(WindSolver):
                 raise SolverError(problem, solver=self.name, where=logs[-1].name,
                                   directory=case, log_tail=launch.log_tail(logs[-1]))
             previous_U = profile.U_m_per_s
+            factor = _extrapolation_factor(changes)
+            if (self.extrapolate and self.nprocs == 1 and factor is not None
+                    and jumps < MAX_EXTRAPOLATIONS):
+                previous_U = _write_extrapolation(case, self.scene, profile, before, factor)
+                jumps += 1
+                changes.clear()   # acceptance needs fresh segments from the new start
+                if self._progress is not None:
+                    self._progress.say(f"    openfoam {case.name}: extrapolated the "
+                                       f"geometric decay (rho/(1-rho) = {factor:.3g})")
+            before = profile
             logs.append(self.run_case(case, len(logs) + 1))
 
     def _replan(self, plan, ceiling, rows, profile, changes):
