@@ -126,8 +126,14 @@ def test_vtk_files_match_the_profiles(run, summary):
     np.testing.assert_allclose(snap.point_data["radius"], 0.5 * fig2["diameter_m"], rtol=1e-12)
     assert snap.point_data["velocity"].shape == (len(fig2["y_m"]), 3)
     cc = snap.point_data["contact_count"]
+    d = load("quick").sand.diameter
     deep = fig2["y_m"] < -0.5 * load("quick").bed.depth
-    assert np.mean(cc[deep]) > 2.0          # packed bed: grains touch their neighbours
+    flying = fig2["y_m"] > 10 * d
+    # packed grains touch their neighbours, grains in flight hardly ever. Quick's 5 d bed
+    # carries little weight, so its contacts open and close with every impact: a mean of
+    # 0.74-2.9 per deep grain over a run's snapshots (3.4 in the former 20 d bed)
+    assert np.mean(cc[deep]) > 0.5
+    assert not flying.any() or np.mean(cc[flying]) < 0.2 * np.mean(cc[deep])
     # every file reads back, with the fields it promises and finite values
     files = sorted(vtk.glob("*.vtu"))
     assert {p.name for p in files} == {e.get("file") for e in entries + grains}
