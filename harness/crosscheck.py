@@ -43,8 +43,13 @@ NOT_RUN = (
      "seconds of DEM time per backend); ask for it with --dem-stats SECONDS (native vs LAMMPS, "
      "batch means), the full version is scripts/stat_compare_dem.py."),
     ("coupled: native/native against OpenFOAM/LAMMPS at convergence",
-     "two full coupled runs to convergence cost tens of minutes on this machine; the "
-     "per-backend comparisons above cover each solver on identical inputs."),
+     "two full coupled runs to convergence cost tens of minutes on this machine; ask for it "
+     "with --coupled A,B (run directories or backend pairs) and a seed scatter (--scatter "
+     "RUN_OR_SWEEP_DIRS or --seeds N), see harness/crosscheck_coupled.py."),
+)
+SKIPPED_BY_COUPLED_ONLY = (
+    ("wind: native column against OpenFOAM", "--coupled-only"),
+    ("grains: native DEM against LAMMPS (micro-cases)", "--coupled-only"),
 )
 
 
@@ -329,7 +334,8 @@ def _plot(path: Path, title: str, foam: WindProfile, native: WindProfile) -> Pat
     return path
 
 
-def _markdown(scene_name, metrics, plots, not_run, seconds, src, note="") -> str:
+def _markdown(scene_name, metrics, plots, not_run, seconds, src, note="",
+              sections=()) -> str:
     ok = all(m["pass"] for m in metrics)
     lines = [f"# sandflow crosscheck: {scene_name}", "",
              f"Verdict: **{'PASS' if ok else 'FAIL'}** "
@@ -346,20 +352,27 @@ def _markdown(scene_name, metrics, plots, not_run, seconds, src, note="") -> str
                      f"{'yes' if m['pass'] else 'NO'} | {note} |")
     lines += ["", "## Not run", ""]
     lines += [f"- {name}: not run; {why}" for name, why in not_run]
-    if plots:
+    wind_plots = [p for p in plots if p.stem.startswith("wind_")]
+    if wind_plots:
         lines += ["", "## Wind profiles", ""]
-        lines += [f"![{p.stem}]({p.name})" for p in plots]
+        lines += [f"![{p.stem}]({p.name})" for p in wind_plots]
+    for text in sections:
+        lines += ["", text.rstrip("\n")]
     lines += ["", "## Wall time", ""]
     lines += [f"- {k}: {v:.2f} s" for k, v in seconds.items()]
     return "\n".join(lines) + "\n"
 
 
 def crosscheck(scene_name, out, overrides=(), sources=None, quiet=False,
-               dem_stats_s: float = 0.0) -> dict:
+               dem_stats_s: float = 0.0, coupled: str | None = None, scatter=(),
+               seeds: int = 0, coupled_only: bool = False) -> dict:
     """Run every comparison, write DIR/crosscheck.{json,md} and the plots; return the
     record ({'pass': bool, 'metrics': [...], ...}). Bad input raises SceneError first.
     dem_stats_s > 0: also the native/LAMMPS statistics on a frozen wind, that many
-    simulated seconds each (inputs: the run directory given as sources, if any)."""
+    simulated seconds each (inputs: the run directory given as sources, if any).
+    coupled 'A,B' (run directories or backend pairs): also the coupled runs at convergence
+    against the seed scatter of the ``scatter`` run/sweep directories and ``seeds`` extra
+    native/native pours (crosscheck_coupled); coupled_only: only that part."""
     from .scene import load
     from .wind.grid import column
     log = (lambda s: None) if quiet else print
@@ -367,8 +380,17 @@ def crosscheck(scene_name, out, overrides=(), sources=None, quiet=False,
     scene = load(scene_name, list(overrides))
     col = column(scene)
     src_arrays = load_sources(sources, col.n) if sources is not None else None
+    plan = None
+    if coupled is not None:
+        from . import crosscheck_coupled as cc
+        plan = cc.prepare(scene, coupled, scatter, seeds)   # bad input: exit 2 before runs
+    elif coupled_only or scatter or seeds:
+        raise SceneError("--coupled-only, --scatter and --seeds need --coupled A,B",
+                         "--coupled", None)
     outp = RunDir.check(out)
     outp.mkdir(parents=True, exist_ok=True)
+    if coupled_only:
+        return _coupled_only(scene, scene_name, overrides, outp, plan, quiet, log, t_all)
     wind_metrics, plots, seconds = _wind_part(scene, outp, src_arrays, log)
     grain_scene, note = scene, ""
     if scene.bed.grains == 0:   # no periodic slab to put the micro-cases in: the scene's bed
@@ -388,17 +410,44 @@ def crosscheck(scene_name, out, overrides=(), sources=None, quiet=False,
         grain_metrics += stat_metrics
         seconds.update(ssec)
         not_run = tuple(n for n in NOT_RUN if not n[0].startswith("grains: statistical"))
+    sections = []
+    if plan is not None:
+        from .crosscheck_coupled import coupled_part
+        cm, cplots, csec, cmd = coupled_part(scene_name, scene, overrides, outp, plan, quiet,
+                                             log)
+        grain_metrics += cm
+        plots += cplots
+        seconds.update(csec)
+        sections.append(cmd)
+        not_run = tuple(n for n in not_run if not n[0].startswith("coupled"))
     seconds["total"] = time.perf_counter() - t_all
     metrics = wind_metrics + grain_metrics
     src = None if src_arrays is None else str(src_arrays["path"])
+    return _write(outp, scene, overrides, src, metrics, plots, not_run, seconds, note,
+                  sections, quiet)
+
+
+def _coupled_only(scene, scene_name, overrides, outp, plan, quiet, log, t_all) -> dict:
+    from .crosscheck_coupled import coupled_part
+    metrics, plots, seconds, cmd = coupled_part(scene_name, scene, overrides, outp, plan,
+                                                quiet, log)
+    seconds["total"] = time.perf_counter() - t_all
+    not_run = SKIPPED_BY_COUPLED_ONLY + tuple(n for n in NOT_RUN
+                                              if n[0].startswith("grains: statistical"))
+    return _write(outp, scene, overrides, None, metrics, plots, not_run, seconds, "",
+                  [cmd], quiet)
+
+
+def _write(outp, scene, overrides, src, metrics, plots, not_run, seconds, note, sections,
+           quiet) -> dict:
     rec = {"scene": scene.name, "overrides": list(overrides), "sources": src,
            "pass": all(m["pass"] for m in metrics), "metrics": metrics,
            "failed": [m["name"] for m in metrics if not m["pass"]],
            "not_run": [{"name": n, "why": w} for n, w in not_run],
            "plots": [p.name for p in plots], "wall_time_s": seconds, "note": note}
     atomic_write_json(outp / "crosscheck.json", rec)
-    atomic_write_text(outp / "crosscheck.md",
-                      _markdown(scene.name, metrics, plots, not_run, seconds, src, note))
+    atomic_write_text(outp / "crosscheck.md", _markdown(scene.name, metrics, plots, not_run,
+                                                        seconds, src, note, sections))
     if not quiet:
         for m in metrics:
             v = "n/a" if m["value"] is None else f"{m['value']:.3e}"
