@@ -89,6 +89,8 @@ def _parser() -> argparse.ArgumentParser:
     x.add_argument("--quiet", action="store_true", help="no per-metric lines")
     x.add_argument("--dem-stats", type=float, default=0.0, metavar="SECONDS", help="also "
                    "native vs LAMMPS statistics on a frozen wind, SECONDS simulated each")
+    from .crosscheck_coupled import add_arguments as coupled_arguments
+    coupled_arguments(x)
 
     t = sub.add_parser("tradeoff", help="speed against accuracy: knob ladders, Pareto chart, "
                        "recommendation (docs/tradeoff.md)")
@@ -204,7 +206,8 @@ def _sweep(args) -> int:
 def _crosscheck(args) -> int:
     from .crosscheck import crosscheck
     rec = crosscheck(args.scene, args.out, args.overrides, sources=args.sources,
-                     quiet=args.quiet, dem_stats_s=args.dem_stats)
+                     quiet=args.quiet, dem_stats_s=args.dem_stats, coupled=args.coupled,
+                     scatter=args.scatter, seeds=args.seeds, coupled_only=args.coupled_only)
     if rec["failed"]:
         print(f"sandflow: crosscheck failed: {'; '.join(rec['failed'])} "
               f"(see {args.out}/crosscheck.md)", file=sys.stderr)
