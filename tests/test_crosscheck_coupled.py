@@ -209,3 +209,43 @@ def test_band_test_counts_failures_against_the_binomial_allowance():
     assert band_test(a, b, 0 * sd, 30.0, 2.0)["failed"] == []      # the floor
     mask = np.arange(n) >= allowed + 1
     assert band_test(a, b, sd, 0.0, 2.0, mask)["checked"] == n - allowed - 1
+
+
+def test_pairs_and_seed_pours_are_run_into_the_output(tmp_path, monkeypatch):
+    """A backend pair and --seeds N go through harness.run.run_scene (faked here: it
+    writes a synthetic run) with the scene's --set, the pair's backends and new seeds."""
+    import harness.run
+    calls, rng = [], np.random.default_rng(11)
+
+    def fake_run_scene(scene_ref, out, *, overrides=(), fluid="native", dem="native", **kw):
+        calls.append((scene_ref, list(overrides), fluid, dem, out.name))
+        seeds = [int(o.split("=")[1]) for o in overrides if o.startswith("bed.seed=")]
+        write_run(out, seed=seeds[-1] if seeds else 1, fluid=fluid, dem=dem,
+                  z=rng.standard_normal(), noise=rng, overrides=["coupling.relaxation=0.4"])
+
+    monkeypatch.setattr(harness.run, "run_scene", fake_run_scene)
+    a = write_run(tmp_path / "a", overrides=["coupling.relaxation=0.4"])
+    rc, rec, out = crosscheck(tmp_path, a, "openfoam/lammps",
+                              extra=["--seeds", "4", "--set", "coupling.relaxation=0.4"])
+    assert rc in (0, 3) and rec is not None
+    assert calls[0] == ("quick", ["coupling.relaxation=0.4"], "openfoam", "lammps",
+                        "openfoam_lammps")
+    assert [c[1][-1] for c in calls[1:]] == [f"bed.seed={s}" for s in range(2, 6)]
+    assert all(c[2:4] == ("native", "native") for c in calls[1:])
+    assert (out / "coupled" / "seeds" / "bed.seed=5" / "summary.json").is_file()
+    assert by_name(rec)["coupled: |dq| flux (kg/(m s))"]["n_seeds"] == 4
+
+
+def test_a_failing_pair_is_a_failed_metric(tmp_path, scatter, monkeypatch):
+    import harness.run
+    from harness.errors import SolverError
+
+    def broken(*args, **kw):
+        raise SolverError("simpleFoam diverged")
+
+    monkeypatch.setattr(harness.run, "run_scene", broken)
+    a = write_run(tmp_path / "a")
+    rc, rec, _ = crosscheck(tmp_path, a, "openfoam/native", scatter)
+    assert rc == 3
+    assert rec["failed"] == ["coupled openfoam/native: run"]
+    assert "simpleFoam diverged" in rec["metrics"][0]["reason"]
