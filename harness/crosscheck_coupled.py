@@ -452,19 +452,30 @@ def plot_coupled(path: Path, a: RunData, b: RunData, sc: Scatter | None) -> Path
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     k = _k_sd(sc)
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4.8))
-    for ax, (name, part, col, unit) in zip(axes, PROFILES):
+    fig, axes = plt.subplots(1, 4, figsize=(17, 4.8))
+    panels = list(PROFILES) + [("U - seeds mean", "wind", "U", "m/s")]
+    for ax, (name, part, col, unit) in zip(axes, panels):
+        relative = name.endswith("seeds mean")
+        if relative and k is None:
+            ax.set_axis_off()
+            continue
         y = getattr(a, part)["y_m"]
         mask = (np.ones(len(y), bool) & (y > 0)) if part == "wind" else \
             _profile_mask(name, a, b, sc)
+        lines = [getattr(r, part)[col] for r in (a, b)]
         if k is not None:
             mean, sd = sc.mean_sd(f"{part}:{col}")
-            ax.fill_betweenx(y[mask], (mean - k * sd)[mask], (mean + k * sd)[mask],
-                             color="0.8", label=f"seeds mean +- {k:.2f} sd (n {sc.n})")
+            lo, hi = mean - k * sd, mean + k * sd
+            if relative:
+                lines, lo, hi, mean = [v - mean for v in lines], lo - mean, hi - mean, 0 * mean
+            if col == "f_B":   # log axis: the band's lower edge kept positive
+                lo = np.maximum(lo, 0.5 * np.nanmin(np.where(mask, np.minimum(*lines), np.inf)))
+            ax.fill_betweenx(y[mask], lo[mask], hi[mask], color="0.8",
+                             label=f"seeds mean +- {k:.2f} sd (n {sc.n})")
             ax.plot(mean[mask], y[mask], ":", color="0.4", label="seeds mean")
-        for r, style in ((a, "-"), (b, "--")):
-            ax.plot(getattr(r, part)[col][mask], y[mask], style, label=f"{r.label}")
-        ax.set_xlabel(f"{name.split('(')[0]} ({unit})")
+        for r, v, style in ((a, lines[0], "-"), (b, lines[1], "--")):
+            ax.plot(v[mask], y[mask], style, label=f"{r.label}")
+        ax.set_xlabel(f"{name.split('(')[0].strip()} ({unit})")
         ax.set_ylabel("y (m)")
         if part == "wind":
             ax.set_yscale("log")
