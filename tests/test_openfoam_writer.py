@@ -269,3 +269,15 @@ def test_extrapolation_only_for_a_steady_geometric_decay():
     assert _extrapolation_factor([1e-3, 9e-4, 5e-4]) is None                # rate changed
     assert _extrapolation_factor([1e-3, 1e-3, 1e-3]) is None                # not contracting
     assert _extrapolation_factor([1e-3, 1e-4, 1e-5]) is None                # fast already
+
+
+def test_a_constant_small_segment_change_is_a_stall():
+    """A period-2 cycle below U_CHANGE_TOLERANCE that fails another acceptance test (the
+    momentum balance) must halve the relaxation, not run out the budget."""
+    from harness.wind.openfoam import U_CHANGE_TOLERANCE, _stalled
+    small = 0.88 * U_CHANGE_TOLERANCE
+    assert _stalled([small, small])
+    assert _stalled([1e-3, 9.9e-4])
+    assert not _stalled([1e-3, 5e-4])          # contracting
+    assert not _stalled([1e-14, 1e-14])        # round-off: a fixed point
+    assert not _stalled([small])

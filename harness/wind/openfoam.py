@@ -41,6 +41,7 @@ MAX_ATTEMPTS = 5
 K_RUNAWAY_FACTOR = 100.0
 #: rho above which the changes are not taken as contracting
 CONTRACTION_LIMIT = 0.95
+STALL_FLOOR = 1.0e-10
 # Extrapolation of a slowly contracting continuation (serial only): when three successive
 # segments shrank U's change by a steady ratio rho (within EXTRAPOLATION_SPREAD, rho in
 # EXTRAPOLATION_RATIOS), the fields jump to x + rho/(1-rho) (x - x_prev), the fixed point
@@ -179,9 +180,14 @@ def _write_extrapolation(case: Path, scene: Scene, now, before, factor: float):
 
 
 def _stalled(changes: list) -> bool:
-    """The last continuation segment changed U as much as the one before (and more than
-    U_CHANGE_TOLERANCE): the iteration cycles instead of converging."""
-    return (len(changes) >= 2 and changes[-1] > U_CHANGE_TOLERANCE
+    """The last continuation segment changed U as much as the one before: the iteration
+    cycles instead of converging. (Asked only of a segment that was not accepted, so also
+    when U moved by less than U_CHANGE_TOLERANCE: in iteration 16 of `run quick --fluid
+    openfoam --dem lammps` k cycled with period 2 in the bounded bed-top cells, U moved a
+    constant 8.8e-7 of U_max per odd segment and the momentum balance stayed at 2.9e-4,
+    for 100 000 iterations at alpha_k 0.25 until the budget ran out. Changes at round-off,
+    below STALL_FLOOR, are a fixed point, not a cycle.)"""
+    return (len(changes) >= 2 and changes[-1] > STALL_FLOOR
             and changes[-1] >= CONTRACTION_LIMIT * changes[-2])
 
 
