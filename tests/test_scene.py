@@ -16,7 +16,10 @@ def test_paper_defaults_are_the_papers_run():
     s = load("paper")
     assert s.domain.height == 0.80
     assert s.sand.diameter == 3.0e-4
-    assert s.bed.grains == 1000 and s.bed.depth == 0.04
+    assert s.bed.depth == 0.04
+    # the one departure in the bed: 4000 grains (29 d wide) instead of the paper's ~1000,
+    # whose 7.4 d slab loses its transport (paper.toml)
+    assert s.bed.grains == 4000 and 27 < s.bed.width / s.sand.diameter < 31
     assert s.wind.u_star == 0.60
     assert math.isclose(s.wind.roughness_length, s.sand.diameter / 30)
     f = s.fluid
@@ -26,8 +29,9 @@ def test_paper_defaults_are_the_papers_run():
     u = s.wind.u_star / s.wind.von_karman * math.log((0.8 + s.wind.roughness_length)
                                                      / s.wind.roughness_length)
     assert abs(u - 16.53) < 0.05
-    # about 7 grains wide, as model.md says
-    assert 6.5 < s.bed.width / s.sand.diameter < 8.5
+    # with the paper's grain count, about 7 grains wide, as model.md says
+    narrow = load("paper", ["bed.grains=1000"])
+    assert 6.5 < narrow.bed.width / narrow.sand.diameter < 8.5
 
 
 def test_resolved_scene_round_trips():
