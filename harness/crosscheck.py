@@ -348,7 +348,8 @@ def _markdown(scene_name, metrics, plots, not_run, seconds, src, note="",
     for m in metrics:
         v = "n/a" if m["value"] is None else f"{m['value']:.3e}"
         note = m.get("reason", m.get("field", ""))
-        lines.append(f"| {m['name']} | {v} | {m['tolerance']:.1e} | "
+        name = m["name"].replace("|", r"\|")   # a | inside a cell would split the row
+        lines.append(f"| {name} | {v} | {m['tolerance']:.1e} | "
                      f"{'yes' if m['pass'] else 'NO'} | {note} |")
     lines += ["", "## Not run", ""]
     lines += [f"- {name}: not run; {why}" for name, why in not_run]

@@ -52,12 +52,10 @@ PROFILES = (("U(y)", "wind", "U", "m/s"), ("u_p(y)", "grains", "u_p", "m/s"),
 
 
 def allowed_failures(n_checked: int) -> int:
-    """Failing cells chance alone allows among n_checked at the frozen-wind comparison's
-    level (harness.grains.lammps.statcompare.LEVEL): the 95 % quantile of
-    Binomial(n_checked, 1 - LEVEL)."""
-    from scipy import stats
-    from .grains.lammps.statcompare import LEVEL
-    return int(stats.binom.ppf(0.95, n_checked, 1 - LEVEL)) if n_checked else 0
+    """Failing cells chance alone allows among n_checked, the frozen-wind comparison's rule
+    (harness.grains.lammps.statcompare.allowed_failures, at its LEVEL)."""
+    from .grains.lammps.statcompare import allowed_failures as binomial_allowance
+    return binomial_allowance(n_checked)
 
 
 def t_factor(n: int) -> float:

@@ -55,7 +55,7 @@ def test_reduced_crosscheck_writes_consistent_metrics(tmp_path, capsys):
     for png in ("wind_clear_air.png", "wind_sources.png"):
         assert (out / png).stat().st_size > 1000 and f"]({png})" in md
     assert md.count("not run") == len(cc.NOT_RUN)
-    assert all(n in md for n in names)
+    assert all(n.replace("|", r"\|") in md for n in names)   # | escaped in the table
     assert (out / "cases" / "clear_air" / "log.simpleFoam").is_file()
 
 

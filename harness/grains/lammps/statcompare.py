@@ -33,6 +33,13 @@ from . import batchmeans as bm
 MIN_BIN_SAMPLES = 10        # grain samples per batch in a bin, in both runs, to check it
 REL_TOL = 0.10
 LEVEL = 0.95
+
+
+def allowed_failures(n_checked: int, level: float = LEVEL) -> int:
+    """Failing bins chance alone allows among n_checked independent checks each at
+    ``level``: the 95 % quantile of Binomial(n_checked, 1 - level)."""
+    from scipy import stats
+    return int(stats.binom.ppf(0.95, n_checked, 1 - level)) if n_checked else 0
 STANDALONE_CALL_S = 0.25    # simulated time per lmp process in the standalone mode
 DEAD_FRACTION = 0.01        # transport "dead": block flux below 1 % of the run's peak ...
 DEAD_MIN_S = 0.5            # ... from some time on, for at least this long to the end
@@ -202,12 +209,9 @@ class StatComparison:
 
     @property
     def profiles_ok(self) -> dict:
-        from scipy import stats
         out = {}
         for which in ("u_p", "f_B"):
-            n = len(getattr(self, which))
-            allowed = int(stats.binom.ppf(0.95, n, 1 - LEVEL)) if n else 0
-            out[which] = len(self.failed(which)) <= allowed
+            out[which] = len(self.failed(which)) <= allowed_failures(len(getattr(self, which)))
         return out
 
     @property
@@ -217,7 +221,6 @@ class StatComparison:
         return self.stationary and self.flux.ok and all(self.profiles_ok.values())
 
     def summary(self) -> dict:
-        from scipy import stats
         d = {"a": self.a, "b": self.b, "batch_s": self.batch_s, "tau_int_s": self.tau_int_s,
              "batches": self.batches, "flux": self.flux.as_dict(), "flux_lag1": self.flux_lag1,
              "pass": self.ok, "stationary": self.stationary, "died_at_s": self.died_at_s,
@@ -225,8 +228,7 @@ class StatComparison:
         for which in ("u_p", "f_B"):
             rows = getattr(self, which)
             d[which] = {"checked": len(rows), "failed": len(self.failed(which)),
-                        "allowed": int(stats.binom.ppf(0.95, len(rows), 1 - LEVEL)) if rows
-                        else 0, "pass": self.profiles_ok[which],
+                        "allowed": allowed_failures(len(rows)), "pass": self.profiles_ok[which],
                         "failed_bins_y_m": [r["y_m"] for r in self.failed(which)]}
         return d
 
@@ -277,8 +279,7 @@ def compare(a: FrozenWindRun, b: FrozenWindRun, *, batch_s: float | None = None,
         fb = cb[:, j] / (cb.sum(axis=1) * b.bin_height_m)
         rows_f.append({"y_m": y, "diff": bm.difference(bm.batch_mean(fa, bs),
                                                       bm.batch_mean(fb, bs), rel_tol, level)})
-    from scipy import stats
-    allowed = int(stats.binom.ppf(0.95, len(rows_u), 1 - level)) if rows_u else 0
+    allowed = allowed_failures(len(rows_u), level)
     return StatComparison(a.label, b.label, bs, tau, nb, flux, lag1, rows_u, rows_f, allowed,
                           notes, died)
 
