@@ -271,8 +271,11 @@ class OpenFOAMWind(WindSolver):
             # u*^2/sqrt(Cmu) down into the bed) only at the small k relaxation the bed's
             # explicit sink allows: from quick's log law > 138 000 iterations at alpha_k
             # 0.014 without converging; from this column's clear-air solution, 18 000 at
-            # 0.23. So start from that (about 2 000 iterations at alpha_k 0.9).
-            initial = self._solve_case(case / "clear_air", None, initial, None)
+            # 0.23. So start from that (about 5 000 iterations at alpha_k 0.9). Only the
+            # start changes: the buoyancy is still linearised about the caller's profile.
+            start = self._solve_case(case / "clear_air", None, initial, None)
+        else:
+            start = initial
         previous = initial
         stratified = sources is not None and np.any(
             profile_tools.buoyancy_gradient(sources.concentration, self.column,
@@ -280,8 +283,8 @@ class OpenFOAMWind(WindSolver):
         if previous is None and stratified:
             # the buoyancy terms are linearised about a previous profile (foam_case):
             # without one, take it from a predictor solve without buoyancy
-            previous = self._solve_case(case / "predictor", sources, initial, None)
-        return self._solve_case(case, sources, initial, previous)
+            previous = self._solve_case(case / "predictor", sources, start, None)
+        return self._solve_case(case, sources, start, previous)
 
     def _solve_case(self, case: Path, sources, initial, previous) -> WindProfile:
         """Write and solve one case. A run that blows up (a signal such as SIGFPE, or k
