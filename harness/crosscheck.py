@@ -326,11 +326,10 @@ def _plot(path: Path, title: str, foam: WindProfile, native: WindProfile) -> Pat
     a.legend()
     fig.suptitle(f"wind, {title}: native vs OpenFOAM")
     fig.tight_layout()
+    from .output.figures import save_png
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=90)
+    save_png(fig, path, dpi=90)
     plt.close(fig)
-    tmp.replace(path)
     return path
 
 

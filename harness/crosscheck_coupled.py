@@ -482,11 +482,10 @@ def plot_coupled(path: Path, a: RunData, b: RunData, sc: Scatter | None) -> Path
         ax.legend(fontsize=7)
     fig.suptitle(f"coupled at convergence: {a.label} vs {b.label}")
     fig.tight_layout()
+    from .output.figures import save_png
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=90)
+    save_png(fig, path, dpi=90)
     plt.close(fig)
-    tmp.replace(path)
     return path
 
 

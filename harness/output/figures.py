@@ -18,12 +18,17 @@ def _plt():
     return plt
 
 
-def _save(fig, rd: RunDir, name: str) -> None:
+def save_png(fig, path, dpi: int = 110) -> None:
+    """Write the figure as a PNG at path, atomically (a reader never sees half a file)."""
     import io
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
     from .rundir import atomic_write_bytes
-    atomic_write_bytes(rd.file(f"figures/{name}.png"), buf.getvalue())
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _save(fig, rd: RunDir, name: str) -> None:
+    save_png(fig, rd.file(f"figures/{name}.png"))
     fig.clf()
 
 
