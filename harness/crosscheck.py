@@ -327,7 +327,6 @@ def _plot(path: Path, title: str, foam: WindProfile, native: WindProfile) -> Pat
     fig.suptitle(f"wind, {title}: native vs OpenFOAM")
     fig.tight_layout()
     from .output.figures import save_png
-    path.parent.mkdir(parents=True, exist_ok=True)
     save_png(fig, path, dpi=90)
     plt.close(fig)
     return path

@@ -483,7 +483,6 @@ def plot_coupled(path: Path, a: RunData, b: RunData, sc: Scatter | None) -> Path
     fig.suptitle(f"coupled at convergence: {a.label} vs {b.label}")
     fig.tight_layout()
     from .output.figures import save_png
-    path.parent.mkdir(parents=True, exist_ok=True)
     save_png(fig, path, dpi=90)
     plt.close(fig)
     return path
