@@ -341,13 +341,11 @@ class OpenFOAMWind(WindSolver):
             # segment or two: that is not a stall
             plan, ceiling = self._replan(plan, ceiling, rows, profile,
                                          changes if jumps == 0 or len(changes) >= 3 else [])
-            if self._progress is not None:
-                change = f"U change {changes[-1]:.2g} of U_max over the last segment, " \
-                    if changes else ""
-                self._progress.say(f"    openfoam {case.name}: {profile.iterations} SIMPLE "
-                                   f"iterations, {change}next {plan.segment_iterations} at "
-                                   f"alpha_k {plan.relax_k:.3g} (budget "
-                                   f"{plan.max_iterations})")
+            change = (f"U change {changes[-1]:.2g} of U_max over the last segment, "
+                      if changes else "")
+            self._say(case, f"{profile.iterations} SIMPLE iterations, {change}next "
+                      f"{plan.segment_iterations} at alpha_k {plan.relax_k:.3g} (budget "
+                      f"{plan.max_iterations})")
             if not self._continue_without_residual_control(case, profile.iterations, plan):
                 raise SolverError(problem, solver=self.name, where=logs[-1].name,
                                   directory=case, log_tail=launch.log_tail(logs[-1]))
@@ -358,11 +356,15 @@ class OpenFOAMWind(WindSolver):
                 previous_U = _write_extrapolation(case, self.scene, profile, before, factor)
                 jumps += 1
                 changes.clear()   # acceptance needs fresh segments from the new start
-                if self._progress is not None:
-                    self._progress.say(f"    openfoam {case.name}: extrapolated the "
-                                       f"geometric decay (rho/(1-rho) = {factor:.3g})")
+                self._say(case, f"extrapolated the geometric decay (rho/(1-rho) = "
+                          f"{factor:.3g})")
             before = profile
             logs.append(self.run_case(case, len(logs) + 1))
+
+    def _say(self, case: Path, text: str) -> None:
+        """A progress line about this case, if the caller asked for progress."""
+        if self._progress is not None:
+            self._progress.say(f"    openfoam {case.name}: {text}")
 
     def _replan(self, plan, ceiling, rows, profile, changes):
         """The relaxation of the next continuation segment: the stability limit of the
