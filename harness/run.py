@@ -73,6 +73,12 @@ def summarise(scene, result, wall_s: float, fluid: str, dem: str, vers: dict) ->
                                                          / st.C[mask])) if mask.any() else None,
             **{k: v for k, v in st.extra.items() if np.isscalar(v)},
         }
+        if result.sources is not None:
+            w = result.wind
+            drag = result.sources.beta_per_s * (result.sources.u_p_m_per_s - w.U_m_per_s)
+            tau_g = pf.grain_borne_stress(w.column.faces_m, drag, st.bed_surface_m)
+            out["kawamura_budget"] = {"at_height_m": st.bed_surface_m,
+                                      **pf.kawamura_budget(q, u_star, ut, air.density, tau_g)}
     return out
 
 
@@ -230,4 +236,9 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     progress.say(f"flux {summary['flux_kg_per_m_s']:.4g} kg/(m s), Kawamura at u* = "
                  f"{summary['u_star_m_per_s']:.4g} m/s: {summary['kawamura_flux_kg_per_m_s']:.4g}"
                  f" kg/(m s); wall time {summary['wall_time_s']:.1f} s; see {rd.path}")
+    b = summary.get("kawamura_budget")
+    if b is not None:
+        progress.say(f"against Kawamura: the grains carry {b['stress_share']:.2f} of its stress "
+                     f"(surface u* {b['surface_fluid_u_star_m_per_s']:.3g} m/s), and move "
+                     f"{b['transport_efficiency']:.2f} of its flux per unit of that stress")
     return summary

@@ -219,6 +219,24 @@ def test_grains_below_the_initial_surface_creep(run):
     assert u_creep < 0.05 * u_salt
 
 
+def test_grains_take_the_wind_down_to_the_threshold_at_the_surface(run, summary):
+    """Owen's (1964) picture, which Kawamura's formula rests on: in steady saltation the
+    grains take the wind's momentum until the fluid stress at the bed surface is no more
+    than the threshold. The grain-borne stress is recomputed from wind_profile.csv, and the
+    budget's two factors multiply to the counted flux over Kawamura's."""
+    from harness.physics.flux import grain_borne_stress
+    b = summary["kawamura_budget"]
+    w = read_table(run / "wind_profile.csv")
+    faces = np.concatenate([[w["y_m"][0] - 0.5 * w["cell_height_m"][0]],
+                            w["y_m"][0] - 0.5 * w["cell_height_m"][0]
+                            + np.cumsum(w["cell_height_m"])])
+    tau = grain_borne_stress(faces, w["drag_source"], b["at_height_m"])
+    assert tau == pytest.approx(b["grain_borne_stress_m2_per_s2"], rel=1e-9)
+    assert b["surface_fluid_u_star_m_per_s"] < summary["threshold_u_star_m_per_s"]
+    assert b["stress_share"] * b["transport_efficiency"] == pytest.approx(
+        summary["flux_over_kawamura"], rel=1e-9)
+
+
 def test_collision_frequency_peaks_near_the_initial_surface(run):
     g = read_table(run / "grain_profile.csv")
     peak = g["y_over_d"][np.argmax(g["collision_rate"])]
