@@ -49,6 +49,9 @@ def summarise(scene, result, wall_s: float, fluid: str, dem: str, vers: dict) ->
         "kawamura_flux_kg_per_m_s": qk,
         "flux_over_kawamura": q / qk if qk > 0 else math.nan,
         "threshold_u_star_m_per_s": ut,
+        "classic_fluxes_kg_per_m_s": pf.classic_fluxes(u_star, sand.diameter, sand.density,
+                                                       air.density, air.kinematic_viscosity)
+        if math.isfinite(u_star) else None,
         "wall_time_s": wall_s,
         "backends": {"fluid": fluid, "dem": dem},
         "versions": vers,
@@ -83,6 +86,8 @@ def summarise(scene, result, wall_s: float, fluid: str, dem: str, vers: dict) ->
 
 
 BACKENDS_FILE = "stages/backends.json"
+CLASSIC_NAMES = {"kawamura_1951": "Kawamura", "owen_1964": "Owen", "bagnold_1941": "Bagnold",
+                 "lettau_1978": "Lettau"}
 
 
 def _resume_check(out, scene, fluid: str, dem: str, force: bool) -> dict | None:
@@ -236,6 +241,10 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     progress.say(f"flux {summary['flux_kg_per_m_s']:.4g} kg/(m s), Kawamura at u* = "
                  f"{summary['u_star_m_per_s']:.4g} m/s: {summary['kawamura_flux_kg_per_m_s']:.4g}"
                  f" kg/(m s); wall time {summary['wall_time_s']:.1f} s; see {rd.path}")
+    cf = summary.get("classic_fluxes_kg_per_m_s")
+    if cf:
+        progress.say("classic formulas at that u*: " + ", ".join(
+            f"{name} {cf[key]:.3g}" for key, name in CLASSIC_NAMES.items()) + " kg/(m s)")
     b = summary.get("kawamura_budget")
     if b is not None:
         progress.say(f"against Kawamura: the grains carry {b['stress_share']:.2f} of its stress "

@@ -35,7 +35,8 @@ def summary(run):
 def test_summary_has_the_promised_fields(summary):
     for key in ("converged", "reason", "coupling_iterations", "flux_kg_per_m_s",
                 "u_star_m_per_s", "kawamura_flux_kg_per_m_s", "threshold_u_star_m_per_s",
-                "wall_time_s", "backends", "versions"):
+                "wall_time_s", "backends", "versions", "classic_fluxes_kg_per_m_s",
+                "kawamura_budget"):
         assert key in summary, key
     assert isinstance(summary["converged"], bool)
     assert summary["backends"] == {"fluid": "native", "dem": "native"}

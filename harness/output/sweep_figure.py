@@ -11,8 +11,8 @@ from .rundir import atomic_write_bytes
 
 
 def flux_vs_u_star(path: Path, scene, summaries: list[dict]) -> Path:
-    """Counted flux (kg/(m s)) at each point's recovered u* (m/s), with the Kawamura, Lettau
-    and Bagnold laws for the scene's sand and air, and the Bagnold threshold u*t."""
+    """Counted flux (kg/(m s)) at each point's recovered u* (m/s), with the Kawamura, Lettau,
+    Bagnold and Owen laws for the scene's sand and air, and the Bagnold threshold u*t."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -28,6 +28,10 @@ def flux_vs_u_star(path: Path, scene, summaries: list[dict]) -> Path:
     ax.plot(grid, [pf.lettau_flux(v, ut, rho, d) for v in grid], "g--",
             label="Lettau & Lettau (1978)")
     ax.plot(grid, [pf.bagnold_flux(v, rho, d) for v in grid], "b:", label="Bagnold (1941)")
+    from ..physics.drag import terminal_velocity_m_per_s
+    ws = terminal_velocity_m_per_s(d, sigma, rho, scene.air.kinematic_viscosity)
+    ax.plot(grid, [pf.owen_flux(v, ut, rho, ws) for v in grid], "m-.",
+            label=f"Owen (1964), w_s = {ws:.2f} m/s")
     order = np.argsort(u)
     ax.plot(u[order], q[order], "ko-", ms=6, label="sandflow (counted from the grains)")
     ax.axvline(ut, color="0.5", lw=0.8, ls="-.", label=f"threshold u*t = {ut:.3g} m/s")

@@ -37,6 +37,29 @@ def bagnold_flux(u_star, rho_kg_m3, diameter_m, c: float = 1.8,
     return c * math.sqrt(diameter_m / d_ref_m) * rho_kg_m3 / g_m_per_s2 * u_star ** 3
 
 
+def owen_flux(u_star, u_star_t, rho_kg_m3, settling_m_per_s,
+              g_m_per_s2: float = GRAVITY_M_PER_S2) -> float:
+    """Owen (1964): q = (0.25 + w_s / (3 u*)) rho/g u*^3 (1 - u*t^2/u*^2), kg/(m s), with
+    w_s the grains' terminal (settling) velocity; 0 below threshold."""
+    if u_star <= u_star_t:
+        return 0.0
+    return ((0.25 + settling_m_per_s / (3.0 * u_star)) * rho_kg_m3 / g_m_per_s2
+            * u_star ** 3 * (1.0 - (u_star_t / u_star) ** 2))
+
+
+def classic_fluxes(u_star, diameter_m, sigma_kg_m3, rho_kg_m3, nu_m2_per_s) -> dict:
+    """The four classic transport-rate formulas at u*, kg/(m s) (Owen's with the settling
+    velocity of the model's own drag law, eq. 14)."""
+    from .drag import terminal_velocity_m_per_s
+    ut = bagnold_threshold_u_star(diameter_m, sigma_kg_m3, rho_kg_m3)
+    ws = terminal_velocity_m_per_s(diameter_m, sigma_kg_m3, rho_kg_m3, nu_m2_per_s)
+    return {"kawamura_1951": kawamura_flux(u_star, ut, rho_kg_m3),
+            "owen_1964": owen_flux(u_star, ut, rho_kg_m3, ws),
+            "bagnold_1941": bagnold_flux(u_star, rho_kg_m3, diameter_m),
+            "lettau_1978": lettau_flux(u_star, ut, rho_kg_m3, diameter_m),
+            "settling_velocity_m_per_s": ws}
+
+
 def grain_borne_stress(faces_m, drag_source_m_per_s2, y_m: float) -> float:
     """Kinematic stress the grains take from the air above height y, m^2/s^2:
     -integral_y^top F dy, with F = beta (u_p - U) the cell-averaged drag source of the wind
