@@ -82,7 +82,7 @@ def fig1_wind(rd, scene, result, plt):
 def _zones(scene, y_m):
     """Windows (bottom, top) in m for the zones A-D of the paper's Fig. 2."""
     d, w = scene.sand.diameter, scene.bed.width
-    hwin = float(np.clip(2.0 * w, 8.0 * d, 0.5 * scene.bed.depth))
+    hwin = max(8.0 * d, min(2.0 * w, 0.5 * scene.bed.depth))
     floor = -scene.bed.depth
     above = np.sort(y_m[y_m > 5 * d])
     c_mid = above[len(above) // 2] if len(above) else 20 * d
@@ -95,8 +95,12 @@ def _zones(scene, y_m):
             "D (higher)": (d_mid - 0.5 * hwin, d_mid + 0.5 * hwin)}
 
 
+SPEED_FLOOR_M_PER_S = 1e-5    # slower grains get the lowest colour of fig. 2
+
+
 def fig2_snapshot(rd, scene, result, plt):
     from matplotlib.collections import PatchCollection
+    from matplotlib.colors import LogNorm
     from matplotlib.patches import Circle
     stage = result.stage
     if not stage.snapshots:
@@ -111,35 +115,48 @@ def fig2_snapshot(rd, scene, result, plt):
     zones = _zones(scene, y)
     fig, axes = plt.subplots(1, 5, figsize=(15, 5.5), constrained_layout=True,
                              gridspec_kw=dict(width_ratios=[1.3, 1, 1, 1, 1]))
-    vmax = max(float(np.percentile(speed, 99)), 1e-3)
-    norm = plt.Normalize(0, vmax)
+    # log colours: the packed bed rattles at ~1e-3 m/s, saltating grains fly at ~1 m/s
+    vmax = max(float(np.max(speed)), 1e-3)
+    vmin = min(max(float(np.percentile(speed, 5)), SPEED_FLOOR_M_PER_S), 0.1 * vmax)
+    norm = LogNorm(vmin, vmax, clip=True)
     cmap = plt.get_cmap("viridis")
     a0 = axes[0]
     a0.scatter(s.x_m / d, y / d, s=2, c=speed, cmap=cmap, norm=norm)
+    ylim = (-scene.bed.depth / d, max(np.max(y) / d * 1.05, 50))
+    gap, last = 0.05 * (ylim[1] - ylim[0]), -np.inf    # letters at least 5 % apart
     for name, (lo, hi) in zones.items():
         a0.axhspan(lo / d, hi / d, color="r", alpha=0.12)
-        a0.text(scene.bed.width / d * 1.02, 0.5 * (lo + hi) / d, name[0], color="r",
-                va="center", fontsize=9)
+        last = max(0.5 * (lo + hi) / d, last + gap)
+        a0.text(scene.bed.width / d * 1.02, last, name[0], color="r", va="center", fontsize=9)
     a0.set_xlim(0, scene.bed.width / d)
-    a0.set_ylim(-scene.bed.depth / d, max(np.max(y) / d * 1.05, 50))
+    a0.set_ylim(*ylim)
     a0.set_xlabel("x/d")
     a0.set_ylabel("y/d (from the initial bed surface)")
     a0.set_title("whole depth (vertically compressed)", fontsize=10)
+    w = scene.bed.width
     for a, (name, (lo, hi)) in zip(axes[1:], zones.items()):
-        sel = (y + s.diameter_m / 2 > lo) & (y - s.diameter_m / 2 < hi)
+        # undistorted: a slab much wider than the window is shown over 2 window heights,
+        # centred on the grain nearest the window's middle (periodic in x)
+        half = min(0.5 * w, hi - lo)
+        inside = (y > lo) & (y < hi)
+        xc = (float(s.x_m[inside][np.argmin(np.abs(y[inside] - 0.5 * (lo + hi)))])
+              if half < 0.5 * w and inside.any() else 0.5 * w)
+        x = xc + (s.x_m - xc + 0.5 * w) % w - 0.5 * w
+        sel = ((y + s.diameter_m / 2 > lo) & (y - s.diameter_m / 2 < hi)
+               & (x + s.diameter_m / 2 > xc - half) & (x - s.diameter_m / 2 < xc + half))
         circles = [Circle((xi / d, yi / d), di / d / 2) for xi, yi, di in
-                   zip(s.x_m[sel], y[sel], s.diameter_m[sel])]
+                   zip(x[sel], y[sel], s.diameter_m[sel])]
         pc = PatchCollection(circles, cmap=cmap, norm=norm, edgecolor="k", linewidth=0.3)
         pc.set_array(speed[sel])
         a.add_collection(pc)
-        a.set_xlim(0, scene.bed.width / d)
+        a.set_xlim((xc - half) / d, (xc + half) / d)
         a.set_ylim(lo / d, hi / d)
         a.set_aspect("equal", adjustable="box")
         a.set_xlabel("x/d")
         a.set_ylabel("y/d")
         a.set_title(f"zone {name}, undistorted", fontsize=10)
     sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
-    fig.colorbar(sm, ax=axes, shrink=0.8, label="grain speed (m/s)")
+    fig.colorbar(sm, ax=axes, shrink=0.8, label="grain speed (m/s, log scale)")
     fig.suptitle(f"Grains at t = {s.time_s:.3f} s (final DEM stage)")
     _save(fig, rd, "fig2_snapshot")
 
