@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from .rundir import RunDir
+from ..physics import flux as pf
 from ..wind.loglaw import log_law_U
 
 
@@ -200,7 +201,19 @@ def fig_convergence(rd, scene, result, plt):
     us = np.array([r["u_star_recovered_m_per_s"] for r in h])
     ut = np.array([r["U_top_m_per_s"] for r in h])
     fig, ax = plt.subplots(1, 3, figsize=(12, 4))
-    ax[0].plot(it[1:], q[1:], "ko-")
+    ax[0].plot(it[1:], q[1:], "ko-", label="counted from the grains")
+    u_fin = result.wind.u_star_recovered_m_per_s
+    if len(it) > 1 and np.isfinite(u_fin):
+        sand, air = scene.sand, scene.air
+        ref = pf.classic_fluxes(u_fin, sand.diameter, sand.density, air.density,
+                                air.kinematic_viscosity)
+        ax[0].axhline(ref["kawamura_1951"], color="r", ls="--", lw=1,
+                      label="Kawamura (1951) at the final u*")
+        ax[0].axhline(ref["owen_1964"], color="m", ls="-.", lw=1,
+                      label="Owen (1964) at the final u*")
+        top = max(float(np.nanmax(q[1:])), ref["kawamura_1951"], ref["owen_1964"])
+        ax[0].set_ylim(0.0, 1.45 * top)        # headroom: the legend sits above the data
+        ax[0].legend(loc="upper left", fontsize=7)
     ax[0].set_xlabel("coupling iteration")
     ax[0].set_ylabel("flux q (kg/(m s))")
     ax[0].set_title("grain flux per DEM stage")
