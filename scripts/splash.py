@@ -3,9 +3,11 @@
 Measures what a saltating grain keeps when it hits the bed: the rebound speed ratio
 e = |v_out| / |v_in|, the vertical ratio e_z = v_out,y / |v_in,y|, the rebound angle, the
 fraction of impacts with no rebound, and the number of bed grains ejected (risen more than
-one diameter above their starting height). Impacts are spread over the slab width and
-averaged. These are the numbers that set how much flux a given grain-borne stress carries
-(a grain that keeps its speed travels further per unit of momentum taken from the air).
+one diameter above their starting height), and the horizontal ratio e_x = v_out,x / v_in,x
+(the air must give back 1 - e_x of the impact's x velocity on the next hop). Impacts are
+spread over the slab width and averaged. These numbers set how much flux a given grain-borne
+stress carries (a grain that keeps its speed travels further per unit of momentum it takes
+from the air).
 
 The grain-bed impact experiments of Beladjine et al. (2007, Phys. Rev. E 75, 061305;
 3-D packings of beads) are commonly fitted as e = 0.87 - 0.72 sin(theta) and
@@ -95,8 +97,19 @@ def one_impact(scene, cp, bed: GrainState, x_m: float, speed: float, angle_deg: 
         # speed when clear of the bed, corrected back to the bed top for gravity
         vy_top = math.sqrt(out[1] ** 2 + 2 * GRAVITY_M_PER_S2 * REBOUND_CLEARANCE_D * d_m)
         res.update(e=math.hypot(out[0], vy_top) / speed, e_z=vy_top / (speed * math.sin(th)),
+                   e_x=out[0] / vx,
                    angle_deg=math.degrees(math.atan2(vy_top, out[0])))
     return res
+
+
+def beladjine(angle_deg: float) -> dict:
+    """The fits of Beladjine et al. (2007) at an impact angle: e, e_z, and the horizontal
+    ratio e_x = v_out,x / v_in,x that follows from them."""
+    th = math.radians(angle_deg)
+    e, ez = 0.87 - 0.72 * math.sin(th), 0.30 / math.sin(th) - 0.15
+    vz = ez * math.sin(th)                      # out, in units of |v_in|
+    ex = math.sqrt(max(e * e - vz * vz, 0.0)) / math.cos(th)
+    return {"beladjine_e": e, "beladjine_e_z": ez, "beladjine_e_x": ex}
 
 
 def main() -> None:
@@ -117,24 +130,24 @@ def main() -> None:
     print(f"# {a.scene}: {bed.n} grains settled in {time.perf_counter() - t0:.1f} s; "
           f"k_n {dem.cp.kn_n_per_m:g} N/m, restitution {scene.contact.restitution:g}, "
           f"friction {scene.contact.friction:g}; {a.impacts} impacts per setting")
-    print("speed_m_per_s angle_deg rebound_fraction e e_sd e_z e_z_sd rebound_angle_deg "
-          "ejected_per_impact beladjine_e beladjine_e_z")
+    print("speed_m_per_s angle_deg rebound_fraction e e_sd e_z e_z_sd e_x rebound_angle_deg "
+          "ejected_per_impact beladjine_e beladjine_e_z beladjine_e_x")
     rows = []
     for v in [float(s) for s in a.speeds.split(",")]:
         for ang in [float(s) for s in a.angles.split(",")]:
             res = [one_impact(scene, dem.cp, bed, x, v, ang, d) for x in xs]
             reb = [r for r in res if r["rebound"]]
-            s = math.sin(math.radians(ang))
             row = {"speed_m_per_s": v, "angle_deg": ang,
                    "rebound_fraction": len(reb) / len(res),
                    "e": float(np.mean([r["e"] for r in reb])) if reb else math.nan,
                    "e_sd": float(np.std([r["e"] for r in reb])) if reb else math.nan,
                    "e_z": float(np.mean([r["e_z"] for r in reb])) if reb else math.nan,
                    "e_z_sd": float(np.std([r["e_z"] for r in reb])) if reb else math.nan,
+                   "e_x": float(np.mean([r["e_x"] for r in reb])) if reb else math.nan,
                    "rebound_angle_deg": float(np.median([r["angle_deg"] for r in reb]))
                    if reb else math.nan,
                    "ejected_per_impact": float(np.mean([r["ejected"] for r in res])),
-                   "beladjine_e": 0.87 - 0.72 * s, "beladjine_e_z": 0.30 / s - 0.15}
+                   **beladjine(ang)}
             rows.append(row)
             print(" ".join(f"{row[k]:.3g}" for k in row), flush=True)
     print(json.dumps({"scene": a.scene, "set": a.set, "rows": rows}))
