@@ -1,0 +1,180 @@
+"""Grain hops in a finished run's steady state: where the flux and the grain-borne stress
+come from, hop by hop.
+
+Continues the native DEM from the run's last state under its final wind (wind_profile.csv,
+frozen) for --time seconds and follows every grain through a level --clearance diameters
+above the settled bed surface. A crossing upward is a launch, the next crossing downward an
+impact; the pair is a hop. A launch within --rebound-window of the same grain's impact is a
+rebound (its e_x = u_launch / u_impact), any other launch an ejection (from the bed).
+
+Per unit width (the slab is one diameter thick, as the flux convention):
+- flux of the hops above the level, kg/(m s) = sum m L / (W d T);
+- stress they take from the air, m^2/s^2 = sum m (u_impact - u_launch) / (rho W d T);
+- their flux per unit of that stress, s = sum m L / (T rho x stress): the transport
+  efficiency's numerator (Kawamura's value is K (u* + u*t) / g).
+Both totals are printed beside what the run's profiles give above the same level, as a
+check that the hops account for the budget.
+
+    python scripts/hops.py RUN_DIR [--time 1.0] [--clearance 1.0] [--rebound-window 0.003]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from harness.grains.native.engine import Engine
+from harness.grains.native.state_io import load_state
+from harness.output.rundir import read_table
+from harness.physics import flux as pf
+from harness.scene import contact_parameters, load
+
+
+def last_state(run: Path):
+    states = sorted(run.glob("stages/iter_*/dem/dem_state.npz"))
+    if not states:
+        raise SystemExit(f"{run}: no stages/iter_*/dem/dem_state.npz (a native DEM run?)")
+    return load_state(states[-1])[0], states[-1]
+
+
+def follow(e: Engine, level_m: float, duration_s: float, every: int, window_s: float,
+           say=print) -> dict:
+    """Step the engine and record every hop through height level_m (DEM frame)."""
+    n, W, dt = e.n, e.width_m, e.cp.time_step_s * every
+    above = e.y > level_m
+    x_un = e.x.copy()                      # x unwrapped across the periodic boundary
+    x_prev = e.x.copy()
+    t = 0.0
+    launch_t = np.full(n, np.nan)
+    launch_x = np.zeros(n)
+    launch_u = np.zeros(n)
+    launch_rebound = np.zeros(n, dtype=bool)
+    last_impact_t = np.full(n, -np.inf)
+    last_impact_u = np.zeros(n)
+    hops = {k: [] for k in ("grain", "u_launch", "u_impact", "length", "duration",
+                            "rebound", "e_x")}
+    rebounds_ex = []
+    steps = int(duration_s / dt)
+    t0 = time.perf_counter()
+    for k in range(steps):
+        e.step(every)
+        t += dt
+        dx = e.x - x_prev
+        dx -= W * np.round(dx / W)
+        x_un += dx
+        x_prev = e.x.copy()
+        now = e.y > level_m
+        up = now & ~above
+        down = above & ~now
+        for i in np.nonzero(up)[0]:
+            launch_t[i], launch_x[i], launch_u[i] = t, x_un[i], e.vx[i]
+            reb = t - last_impact_t[i] <= window_s and last_impact_u[i] > 0
+            launch_rebound[i] = reb
+            if reb:
+                rebounds_ex.append(e.vx[i] / last_impact_u[i])
+        for i in np.nonzero(down)[0]:
+            if not math.isnan(launch_t[i]):
+                hops["grain"].append(i)
+                hops["u_launch"].append(launch_u[i])
+                hops["u_impact"].append(e.vx[i])
+                hops["length"].append(x_un[i] - launch_x[i])
+                hops["duration"].append(t - launch_t[i])
+                hops["rebound"].append(launch_rebound[i])
+            launch_t[i] = np.nan
+            last_impact_t[i], last_impact_u[i] = t, e.vx[i]
+        above = now
+        if say is not None and (k + 1) % max(1, steps // 10) == 0:
+            say(f"  {t:.2f}/{duration_s:.2f} s simulated, {len(hops['grain'])} hops "
+                f"({time.perf_counter() - t0:.0f} s)")
+    out = {k: np.asarray(v) for k, v in hops.items() if k != "e_x"}
+    out["rebound_e_x"] = np.asarray(rebounds_ex)
+    out["time_s"] = t
+    return out
+
+
+def summarise(h: dict, mass: np.ndarray, W: float, d: float, rho: float) -> dict:
+    T = h["time_s"]
+    m = mass[h["grain"]] if len(h["grain"]) else np.zeros(0)
+    du = h["u_impact"] - h["u_launch"]
+
+    def part(sel):
+        mm = m[sel]
+        flux = float(np.sum(mm * h["length"][sel]) / (W * d * T))
+        tau = float(np.sum(mm * du[sel]) / (rho * W * d * T))
+        return {"hops": int(sel.sum()), "flux_kg_per_m_s": flux,
+                "stress_m2_per_s2": tau,
+                "flux_per_stress_s": flux / (rho * tau) if tau > 0 else math.nan,
+                "mean_u_launch_m_per_s": float(np.mean(h["u_launch"][sel])) if sel.any()
+                else math.nan,
+                "mean_u_impact_m_per_s": float(np.mean(h["u_impact"][sel])) if sel.any()
+                else math.nan,
+                "mean_length_d": float(np.mean(h["length"][sel]) / d) if sel.any() else math.nan,
+                "mean_duration_s": float(np.mean(h["duration"][sel])) if sel.any() else math.nan}
+
+    allh = np.ones(len(m), dtype=bool)
+    reb = h["rebound"].astype(bool) if len(m) else allh
+    ex = h["rebound_e_x"]
+    return {"all": part(allh), "rebounds": part(reb), "ejections": part(~reb),
+            "rebound_e_x_mean": float(np.mean(ex)) if ex.size else math.nan,
+            "rebound_e_x_median": float(np.median(ex)) if ex.size else math.nan}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("run", type=Path)
+    ap.add_argument("--time", type=float, default=1.0, help="simulated time, s")
+    ap.add_argument("--clearance", type=float, default=1.0,
+                    help="level of the hop count above the settled surface, diameters")
+    ap.add_argument("--rebound-window", type=float, default=0.003,
+                    help="a launch this soon after an impact is a rebound, s")
+    ap.add_argument("--every", type=int, default=5, help="DEM steps between checks")
+    a = ap.parse_args()
+    run = a.run
+    scene = load(str(run / "scene.toml"))
+    summary = json.loads((run / "summary.json").read_text())
+    state, path = last_state(run)
+    w = read_table(run / "wind_profile.csv")
+    wind = SimpleNamespace(column=SimpleNamespace(centers_m=w["y_m"]), U_m_per_s=w["U"])
+    e = Engine(scene, contact_parameters(scene), state)
+    e.set_wind(wind)
+    d, rho = scene.sand.diameter, scene.air.density
+    y_s = summary["grains"]["bed_surface_m"]
+    level = y_s + a.clearance * d
+    print(f"# {run}: from {path.relative_to(run)}, final wind frozen, {a.time} s, level "
+          f"{level / d:.2f} d above the initial surface ({a.clearance} d above the settled one)")
+    h = follow(e, scene.bed.depth + level, a.time, a.every, a.rebound_window)
+    s = summarise(h, e.grain_mass, e.width_m, d, rho)
+    # the run's own profiles above the same level, for comparison
+    hgt = w["cell_height_m"]
+    faces = w["y_m"][0] - 0.5 * hgt[0] + np.concatenate([[0.0], np.cumsum(hgt)])
+    tau_run = pf.grain_borne_stress(faces, w["drag_source"], level)
+    g = read_table(run / "grain_profile.csv")
+    q_prof = np.nan_to_num(scene.sand.density * g["C"] * g["u_p"])
+    q_run = float(np.sum(q_prof[g["y_m"] > level]) * np.diff(g["y_m"])[0])
+    ut = summary["threshold_u_star_m_per_s"]
+    kaw_s = 2.78 * (summary["u_star_m_per_s"] + ut) / 9.81
+    print("class hops flux_kg_per_m_s stress_m2_per_s2 flux_per_stress_s u_launch u_impact "
+          "length_d duration_s")
+    for k in ("all", "rebounds", "ejections"):
+        p = s[k]
+        print(f"{k} {p['hops']} {p['flux_kg_per_m_s']:.4g} {p['stress_m2_per_s2']:.4g} "
+              f"{p['flux_per_stress_s']:.3g} {p['mean_u_launch_m_per_s']:.3g} "
+              f"{p['mean_u_impact_m_per_s']:.3g} {p['mean_length_d']:.3g} "
+              f"{p['mean_duration_s']:.3g}")
+    print(f"# in-situ rebound e_x: mean {s['rebound_e_x_mean']:.3f}, median "
+          f"{s['rebound_e_x_median']:.3f}")
+    print(f"# the run's profiles above the level: flux {q_run:.4g} kg/(m s), grain-borne "
+          f"stress {tau_run:.4g} m^2/s^2; Kawamura's flux per stress {kaw_s:.3g} s")
+    print(json.dumps({"run": str(run), "level_m": level, "time_s": h["time_s"], **s,
+                      "profile_flux_above_kg_per_m_s": q_run,
+                      "profile_stress_above_m2_per_s2": tau_run,
+                      "kawamura_flux_per_stress_s": kaw_s}))
+
+
+if __name__ == "__main__":
+    main()
