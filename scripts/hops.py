@@ -120,8 +120,10 @@ def summarise(h: dict, mass: np.ndarray, W: float, d: float, rho: float) -> dict
     reb = h["rebound"].astype(bool) if len(m) else allh
     ex = h["rebound_e_x"]
     return {"all": part(allh), "rebounds": part(reb), "ejections": part(~reb),
-            "rebound_e_x_mean": float(np.mean(ex)) if ex.size else math.nan,
-            "rebound_e_x_median": float(np.median(ex)) if ex.size else math.nan}
+            # the median and quartiles: a rebound after an impact at almost no x speed
+            # gives an e_x of any size, which would dominate a mean
+            "rebound_e_x_quartiles": [float(v) for v in np.percentile(ex, [25, 50, 75])]
+            if ex.size else [math.nan] * 3}
 
 
 def main() -> None:
@@ -166,8 +168,8 @@ def main() -> None:
               f"{p['flux_per_stress_s']:.3g} {p['mean_u_launch_m_per_s']:.3g} "
               f"{p['mean_u_impact_m_per_s']:.3g} {p['mean_length_d']:.3g} "
               f"{p['mean_duration_s']:.3g}")
-    print(f"# in-situ rebound e_x: mean {s['rebound_e_x_mean']:.3f}, median "
-          f"{s['rebound_e_x_median']:.3f}")
+    q1, med, q3 = s["rebound_e_x_quartiles"]
+    print(f"# in-situ rebound e_x: median {med:.3f} (quartiles {q1:.3f}, {q3:.3f})")
     print(f"# the run's profiles above the level: flux {q_run:.4g} kg/(m s), grain-borne "
           f"stress {tau_run:.4g} m^2/s^2; Kawamura's flux per stress {kaw_s:.3g} s")
     print(json.dumps({"run": str(run), "level_m": level, "time_s": h["time_s"], **s,
