@@ -4,7 +4,7 @@ ensembles hold the same seeds, by a paired t on the flux; plus the first couplin
 flux per shared seed (same pour, same log-law wind: the like-for-like DEM comparison).
 
     .venv/bin/python scripts/compare_seed_ensembles.py SCENE --a DIR [DIR ...] --b DIR [DIR ...]
-                                                     [--set key=value ...]
+                                                     [--set key=value ...] [--set-b key=value ...]
 
 Each DIR is a run directory or a sweep directory (its converged points of SCENE, any
 bed.seed; harness.crosscheck_coupled.load_scatter). Prints one JSON line.
@@ -36,12 +36,15 @@ def main(argv=None) -> int:
     ap.add_argument("scene")
     ap.add_argument("--a", nargs="+", required=True)
     ap.add_argument("--b", nargs="+", required=True)
-    ap.add_argument("--set", action="append", default=[])
+    ap.add_argument("--set", action="append", default=[], help="overrides of both ensembles")
+    ap.add_argument("--set-b", action="append", default=[],
+                    help="further overrides of B alone (e.g. contact.friction=0.1: the "
+                         "effect of one setting)")
     args = ap.parse_args(argv)
-    scene = load(args.scene, args.set)
+    scenes = {"a": load(args.scene, args.set), "b": load(args.scene, args.set + args.set_b)}
     ens = {}
     for tag, dirs in (("a", args.a), ("b", args.b)):
-        runs, _ = load_scatter(dirs, scene, [])
+        runs, _ = load_scatter(dirs, scenes[tag], [])
         ens[tag] = {r.seed: r for r in runs}
     out = {}
     for tag, runs in ens.items():
