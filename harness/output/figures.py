@@ -75,7 +75,7 @@ def fig1_wind(rd, scene, result, plt):
     a.set_xlabel("Reynolds stress nu_t dU/dy (m^2/s^2)")
     a.set_ylabel("y/d")
     a.set_title("Reynolds stress")
-    a.legend(loc="upper right", fontsize=8)
+    a.legend(loc="center left", fontsize=8)   # the stress curve runs up the right half
     fig.tight_layout()
     _save(fig, rd, "fig1_wind")
 
