@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import SandflowError, SceneError
+from .grains.lammps.statcompare import allowed_failures   # the frozen-wind comparison's rule
 from .output.rundir import read_table
 
 PAIR_RE = re.compile(r"^(native|openfoam)/(native|lammps)$")
@@ -49,13 +50,6 @@ U_STAR_FLOOR = 0.005         # |du*| / u* always accepted below this
 PROFILE_FLOOR = 1.0e-3       # per-cell floor, of the profile's largest |seed mean|
 PROFILES = (("U(y)", "wind", "U", "m/s"), ("u_p(y)", "grains", "u_p", "m/s"),
             ("f_B(y)", "grains", "f_B", "1/m"))
-
-
-def allowed_failures(n_checked: int) -> int:
-    """Failing cells chance alone allows among n_checked, the frozen-wind comparison's rule
-    (harness.grains.lammps.statcompare.allowed_failures, at its LEVEL)."""
-    from .grains.lammps.statcompare import allowed_failures as binomial_allowance
-    return binomial_allowance(n_checked)
 
 
 def t_factor(n: int) -> float:
@@ -458,8 +452,7 @@ def plot_coupled(path: Path, a: RunData, b: RunData, sc: Scatter | None) -> Path
             ax.set_axis_off()
             continue
         y = getattr(a, part)["y_m"]
-        mask = (np.ones(len(y), bool) & (y > 0)) if part == "wind" else \
-            _profile_mask(name, a, b, sc)
+        mask = (y > 0) if part == "wind" else _profile_mask(name, a, b, sc)
         lines = [getattr(r, part)[col] for r in (a, b)]
         if k is not None:
             mean, sd = sc.mean_sd(f"{part}:{col}")

@@ -33,6 +33,9 @@ from . import batchmeans as bm
 MIN_BIN_SAMPLES = 10        # grain samples per batch in a bin, in both runs, to check it
 REL_TOL = 0.10
 LEVEL = 0.95
+STANDALONE_CALL_S = 0.25    # simulated time per lmp process in the standalone mode
+DEAD_FRACTION = 0.01        # transport "dead": block flux below 1 % of the run's peak ...
+DEAD_MIN_S = 0.5            # ... from some time on, for at least this long to the end
 
 
 def allowed_failures(n_checked: int, level: float = LEVEL) -> int:
@@ -40,9 +43,6 @@ def allowed_failures(n_checked: int, level: float = LEVEL) -> int:
     ``level``: the 95 % quantile of Binomial(n_checked, 1 - level)."""
     from scipy import stats
     return int(stats.binom.ppf(0.95, n_checked, 1 - level)) if n_checked else 0
-STANDALONE_CALL_S = 0.25    # simulated time per lmp process in the standalone mode
-DEAD_FRACTION = 0.01        # transport "dead": block flux below 1 % of the run's peak ...
-DEAD_MIN_S = 0.5            # ... from some time on, for at least this long to the end
 
 
 def transport_died_at_s(run: "FrozenWindRun") -> float | None:
