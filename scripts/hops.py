@@ -31,6 +31,7 @@ import numpy as np
 from harness.grains.native.engine import Engine
 from harness.grains.native.state_io import load_state
 from harness.output.rundir import read_table
+from harness.output.tables import wind_faces_m
 from harness.physics import flux as pf
 from harness.scene import contact_parameters, load
 
@@ -57,7 +58,7 @@ def follow(e: Engine, level_m: float, duration_s: float, every: int, window_s: f
     last_impact_t = np.full(n, -np.inf)
     last_impact_u = np.zeros(n)
     hops = {k: [] for k in ("grain", "u_launch", "u_impact", "length", "duration",
-                            "rebound", "e_x")}
+                            "rebound")}
     rebounds_ex = []
     steps = int(duration_s / dt)
     t0 = time.perf_counter()
@@ -91,7 +92,7 @@ def follow(e: Engine, level_m: float, duration_s: float, every: int, window_s: f
         if say is not None and (k + 1) % max(1, steps // 10) == 0:
             say(f"  {t:.2f}/{duration_s:.2f} s simulated, {len(hops['grain'])} hops "
                 f"({time.perf_counter() - t0:.0f} s)")
-    out = {k: np.asarray(v) for k, v in hops.items() if k != "e_x"}
+    out = {k: np.asarray(v) for k, v in hops.items()}
     out["rebound_e_x"] = np.asarray(rebounds_ex)
     out["time_s"] = t
     return out
@@ -152,9 +153,7 @@ def main() -> None:
     h = follow(e, scene.bed.depth + level, a.time, a.every, a.rebound_window)
     s = summarise(h, e.grain_mass, e.width_m, d, rho)
     # the run's own profiles above the same level, for comparison
-    hgt = w["cell_height_m"]
-    faces = w["y_m"][0] - 0.5 * hgt[0] + np.concatenate([[0.0], np.cumsum(hgt)])
-    tau_run = pf.grain_borne_stress(faces, w["drag_source"], level)
+    tau_run = pf.grain_borne_stress(wind_faces_m(w), w["drag_source"], level)
     g = read_table(run / "grain_profile.csv")
     q_prof = np.nan_to_num(scene.sand.density * g["C"] * g["u_p"])
     q_run = float(np.sum(q_prof[g["y_m"] > level]) * np.diff(g["y_m"])[0])

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.output.rundir import read_table
+from harness.output.tables import wind_faces_m
 from harness.physics import flux as pf
 
 
@@ -31,10 +32,8 @@ def budget(run: Path) -> dict | None:
     if "grains" not in s or not s.get("flux_kg_per_m_s"):
         return None
     w = read_table(run / "wind_profile.csv")
-    h = w["cell_height_m"]
-    faces = w["y_m"][0] - 0.5 * h[0] + np.concatenate([[0.0], np.cumsum(h)])
-    y_s = s["grains"]["bed_surface_m"]
-    tau = pf.grain_borne_stress(faces, w["drag_source"], y_s)
+    tau = pf.grain_borne_stress(wind_faces_m(w), w["drag_source"],
+                                s["grains"]["bed_surface_m"])
     rho = tomllib.loads((run / "scene.toml").read_text())["air"]["density"]
     b = pf.kawamura_budget(s["flux_kg_per_m_s"], s["u_star_m_per_s"],
                            s["threshold_u_star_m_per_s"], rho, tau)

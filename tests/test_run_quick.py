@@ -225,13 +225,11 @@ def test_grains_take_the_wind_down_to_the_threshold_at_the_surface(run, summary)
     grains take the wind's momentum until the fluid stress at the bed surface is no more
     than the threshold. The grain-borne stress is recomputed from wind_profile.csv, and the
     budget's two factors multiply to the counted flux over Kawamura's."""
+    from harness.output.tables import wind_faces_m
     from harness.physics.flux import grain_borne_stress
     b = summary["kawamura_budget"]
     w = read_table(run / "wind_profile.csv")
-    faces = np.concatenate([[w["y_m"][0] - 0.5 * w["cell_height_m"][0]],
-                            w["y_m"][0] - 0.5 * w["cell_height_m"][0]
-                            + np.cumsum(w["cell_height_m"])])
-    tau = grain_borne_stress(faces, w["drag_source"], b["at_height_m"])
+    tau = grain_borne_stress(wind_faces_m(w), w["drag_source"], b["at_height_m"])
     assert tau == pytest.approx(b["grain_borne_stress_m2_per_s2"], rel=1e-9)
     assert b["surface_fluid_u_star_m_per_s"] < summary["threshold_u_star_m_per_s"]
     assert b["stress_share"] * b["transport_efficiency"] == pytest.approx(

@@ -57,6 +57,13 @@ def write_wind_profile(rd: RunDir, scene, wind: WindProfile, clear: WindProfile,
     rd.write_table(name, cols, WIND_UNITS)
 
 
+def wind_faces_m(wind_table: dict) -> np.ndarray:
+    """The column's face heights (m, from the initial bed surface) from a read
+    wind_profile.csv: its cell centres and heights."""
+    h = np.asarray(wind_table["cell_height_m"], dtype=float)
+    return wind_table["y_m"][0] - 0.5 * h[0] + np.concatenate([[0.0], np.cumsum(h)])
+
+
 def eq10_concentration(stats, sigma_kg_m3: float) -> np.ndarray:
     """C(y) = q_B f_B(y) / integral f_B u_p dy (eq. 10), q_B the volume transport rate."""
     u = np.nan_to_num(stats.u_p_m_per_s)
