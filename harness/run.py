@@ -359,6 +359,8 @@ def _finish(rd, scene, coupler, progress, start_record, t_start, cpu_start, flui
     summary = summarise(scene, result, time.monotonic() - t_start, fluid, dem, vers)
     summary["parallel"] = parallel
     summary["cpu_time_s"] = time.process_time() - cpu_start   # this process (this segment)
+    if grains is not None and grains.work():           # grain-steps integrated / asleep
+        summary["dem_work"] = grains.work()
     if coupler.launched:   # the grains the seeded start launched (a resume keeps the record)
         start_record = dict(start_record, launched=coupler.launched)
         rd.write_json(START_RECORD, start_record)

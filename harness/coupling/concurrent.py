@@ -54,7 +54,7 @@ import numpy as np
 
 from ..analysis import timeseries as ts
 from ..errors import SceneError, SolverError
-from ..grains.base import GrainSolver, GrainStageResult, GrainState
+from ..grains.base import GrainSolver, GrainStageResult, GrainState, asleep_text
 from ..grains.stats import Accumulator, Geometry
 from ..scene.model import Scene
 from ..wind.base import GrainSources, WindProfile, WindSolver
@@ -192,11 +192,14 @@ class ConcurrentCoupler:
             block = Accumulator(geom)
             in_window = st.t >= cp.spin_up * (1 - 1e-12)
             newton = 0
+            work = [0, 0]      # grain-steps of the block, of which integrated (awake)
             for _ in range(n_ex):
                 ex = Accumulator(geom)
                 accs = [block, ex] + ([st.window] if in_window else [])
                 info = self.grains.run_interval(wind, cp.exchange_interval, accs)
                 st.top_hits += int(info.get("top_wall_hits", 0))
+                work[0] += int(info.get("grain_steps", 0))
+                work[1] += int(info.get("integrated_grain_steps", 0))
                 st.steps += int(info.get("steps", 0))
                 src = ex.sources()
                 wind = self.wind.advance(src, wind, info["time_s"], inertia_scale=scale)
@@ -235,7 +238,7 @@ class ConcurrentCoupler:
                          f"+- {verdict['std_error']:.2g} kg/(m s)" if verdict else
                          " (spin-up)")
                 self._line(f"    t = {st.t:.4g} s: block flux {q:.4g} kg/(m s), U_top "
-                           f"{wind.U_m_per_s[-1]:.4g} m/s{extra}")
+                           f"{wind.U_m_per_s[-1]:.4g} m/s{extra}{asleep_text(*work)}")
             if converged or (verdict is not None and verdict["status"] == "died"):
                 break
         self.on_wind(st.block, wind, None)

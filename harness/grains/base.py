@@ -104,5 +104,17 @@ class GrainSolver(abc.ABC):
         harness.grains.stats.Accumulator; {"time_s", "steps", "top_wall_hits"}."""
         raise NotImplementedError(f"{self.name}: {self.concurrent_refusal}")
 
+    def work(self) -> dict:
+        """What the grain solver integrated since it was made (this process): e.g.
+        {"grain_steps", "integrated_grain_steps", "asleep_share"}; {} if it does not say."""
+        return {}
+
     def versions(self) -> dict:
         return {}
+
+
+def asleep_text(grain_steps: int, integrated: int) -> str:
+    """', N % of grain-steps asleep' for a progress line ('' when nothing slept)."""
+    if grain_steps <= 0 or integrated >= grain_steps:
+        return ""
+    return f", {100.0 * (1.0 - integrated / grain_steps):.0f} % of grain-steps asleep"

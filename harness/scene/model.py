@@ -146,6 +146,24 @@ class Dem:
                              source="chosen")
     sample_every: int = spec(20, "1", "steps between statistics samples", rule="int_positive",
                              source="chosen")
+    sleep: bool = spec(True, "-", "native DEM only: put grains at rest to sleep (not "
+                       "integrated, their contacts with other sleepers kept but not "
+                       "evaluated) until an awake grain disturbs them (docs/dem.md)",
+                       rule="bool", source="departure: the paper integrates every grain")
+    sleep_speed: float = spec(0.01, "m/s", "a grain is at rest while its speed and its rim "
+                              "speed stay below this", source="measured (docs/dem.md)")
+    sleep_distance: float = spec(0.01, "d", "... and it moves less than this between "
+                                 "checks (a quarter of sleep_time apart)",
+                                 source="measured (docs/dem.md)")
+    sleep_time: float = spec(0.01, "s", "a grain at rest for this long, whose touching "
+                             "grains are all at rest too, falls asleep",
+                             source="measured (docs/dem.md)")
+    wake_speed: float = spec(0.01, "m/s", "a sleeper wakes when an awake grain touching it "
+                             "moves faster than this (or makes a new contact with it)",
+                             source="measured (docs/dem.md)")
+    wake_drag: float = spec(0.1, "1", "a sleeper wakes when the wind changes its drag by "
+                            "more than this fraction of its buoyant weight",
+                            source="measured (docs/dem.md)")
 
 
 @dataclass(frozen=True)
@@ -261,6 +279,11 @@ BOUNDS: dict[str, tuple] = {
     "dem.max_time": (None, 1e4, "a stage"),
     "dem.bin_height": (0.1, 1000.0, "bins of 0.1-1000 grain diameters"),
     "dem.sample_every": (None, 1_000_000, "a sampling interval"),
+    "dem.sleep_speed": (None, 10.0, "a speed of rest, far below saltation speeds"),
+    "dem.sleep_distance": (None, 1.0, "a creep distance below one grain diameter"),
+    "dem.sleep_time": (None, 100.0, "a time at rest"),
+    "dem.wake_speed": (None, 10.0, "a speed that disturbs a resting bed"),
+    "dem.wake_drag": (None, 1e3, "a drag change in buoyant weights"),
     "fluid.cells": (None, 100_000, "a 1-D column"),
     "fluid.first_cell_height": (1e-7, None, "a cell the wall function can use"),
     "fluid.bed_cells": (None, 100_000, "a 1-D column"),

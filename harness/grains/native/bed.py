@@ -69,6 +69,7 @@ def settle(engine, scene: Scene, progress=None, chunk_steps: int = 2000) -> None
     total = int(math.ceil(scene.dem.settle_time / dt))
     half = total // 2
     done = 0
+    engine.allow_sleep(False)      # the bed is prepared with every grain awake
     while done < total:
         k = min(chunk_steps, total - done)
         if done < half:
@@ -80,3 +81,4 @@ def settle(engine, scene: Scene, progress=None, chunk_steps: int = 2000) -> None
             engine.quench()
         if progress is not None:
             progress(done * dt, total * dt, "settling the bed")
+    engine.allow_sleep(True)

@@ -53,7 +53,7 @@ class Engine:
         self.cell_start = np.zeros(min(n, rows) * nx + 1, dtype=np.int64)
         self.cellof = np.zeros(n, dtype=np.int64)
         self.order = np.zeros(n, dtype=np.int64)
-        self.cand = np.zeros(n + 64, dtype=np.int64)   # candidates of one grain
+        self.cand = np.zeros(2 * n + 64, dtype=np.int64)   # candidates of one grain
         self.slot_j = np.zeros((n, self.nslot), dtype=np.int64)
         self.slot_stamp = np.zeros((n, self.nslot), dtype=np.int64)
         self.slot_sx = np.zeros((n, self.nslot))
@@ -75,7 +75,13 @@ class Engine:
         self.par[K.P_BINH] = scene.dem.bin_height * s.diameter
         self.par[K.P_VCAP2] = speed_cap_m_per_s ** 2
         self.cnt = np.zeros(K.NCNT, dtype=np.int64)
+        self.steps_run = 0          # steps advanced since the engine was made
         self.cnt[K.C_NX], self.cnt[K.C_ROWCAP], self.cnt[K.C_NSLOT] = nx, rows, self.nslot
+        self.s_cell_start = np.zeros(rows * nx + 1, dtype=np.int64)
+        self.s_order = np.zeros(n, dtype=np.int64)
+        self.wlist = np.zeros(n, dtype=np.int64)
+        self.wflag = np.zeros(n, dtype=np.uint8)
+        self._configure_sleep(scene, cp)
         self.err = np.zeros(2, dtype=np.int64)
         self.coll = np.zeros(1)
         self.set_wind(None)
@@ -89,7 +95,7 @@ class Engine:
     # resort() keeps close to the cell traversal order, for memory locality on large beds.
     PER_GRAIN = ("x", "y", "vx", "vy", "om", "fx", "fy", "tq", "rad", "mass", "grain_mass",
                  "dtfm", "dtirot", "weight", "drag_a", "drag_b", "drag_c", "wtouch", "wsx",
-                 "wsy", "perm")
+                 "wsy", "perm", "awake", "rest", "xref", "yref", "fdrag0")
 
     def set_state(self, st: GrainState) -> None:
         if st.n != self.n:
@@ -124,7 +130,22 @@ class Engine:
         pj = np.asarray(h.get("pair_j", []), dtype=np.int64)
         load_pairs(inv[pi], inv[pj], h.get("shear_x", []), h.get("shear_y", []),
                    int(self.cnt[K.C_EV]), self.slot_j, self.slot_stamp, self.slot_sx,
-                   self.slot_sy)
+                   self.slot_sy, h.get("pair_frozen"))
+        self.awake = take(h.get("awake", np.ones(n)), np.uint8)
+        self.rest = take(h.get("sleep_rest_checks", np.zeros(n)), np.int64)
+        self.xref = take(h.get("sleep_ref_x", st.x_m)) % self.width_m
+        self.yref = take(h.get("sleep_ref_y", st.y_m))
+        self.fdrag0 = take(h.get("sleep_drag_n", np.zeros(n)))
+        self.alist = np.zeros(n, dtype=np.int64)
+        order = np.flatnonzero(self.awake)      # the awake list is kept ascending
+        self.alist[:order.size] = order
+        self.cnt[K.C_NAWAKE] = order.size
+        pend = inv[np.asarray(h.get("wake_pending", []), dtype=np.int64)]
+        self.wlist[:pend.size] = pend
+        self.cnt[K.C_NPEND] = pend.size
+        self.wflag[:] = 0
+        self.wflag[pend] = 1
+        self._bin_sleepers()
         self.wtouch = take(h.get("wall_touch", np.zeros(n)), np.uint8)
         self.wsx = take(h.get("wall_shear_x", np.zeros(n)))
         self.wsy = np.zeros(n)
@@ -146,8 +167,8 @@ class Engine:
             r[p] = v
             return r
 
-        lo, hi, sx, sy = touching_pairs(int(self.cnt[K.C_EV]), self.slot_j, self.slot_stamp,
-                                        self.slot_sx, self.slot_sy)
+        lo, hi, sx, sy, fr = touching_pairs(int(self.cnt[K.C_EV]), self.slot_j,
+                                            self.slot_stamp, self.slot_sx, self.slot_sy)
         gi, gj = p[lo], p[hi]
         flip = gi > gj                     # report i < j; history of (j, i) is minus (i, j)
         gi, gj = np.where(flip, gj, gi), np.where(flip, gi, gj)
@@ -156,6 +177,12 @@ class Engine:
         hist = {"pair_i": gi[key], "pair_j": gj[key], "shear_x": sx[key], "shear_y": sy[key],
                 "wall_touch": out(self.wtouch).astype(bool), "wall_shear_x": out(self.wsx),
                 "internal_order": p.copy()}
+        if self.sleeping_grains or self.cnt[K.C_NPEND] or np.any(self.rest):
+            npend = int(self.cnt[K.C_NPEND])
+            hist.update({"pair_frozen": fr[key], "awake": out(self.awake).astype(bool),
+                         "sleep_rest_checks": out(self.rest), "sleep_ref_x": out(self.xref),
+                         "sleep_ref_y": out(self.yref), "sleep_drag_n": out(self.fdrag0),
+                         "wake_pending": p[self.wlist[:npend]]})
         if self.forces_valid:
             hist.update({"fx": out(self.fx), "fy": out(self.fy), "torque": out(self.tq)})
         return GrainState(x_m=out(self.x), y_m=out(self.y), vx_m_per_s=out(self.vx),
@@ -171,12 +198,92 @@ class Engine:
             return
         inv = np.empty(self.n, dtype=np.int64)
         inv[o] = np.arange(self.n)
-        lo, hi, sx, sy = touching_pairs(int(self.cnt[K.C_EV]), self.slot_j, self.slot_stamp,
-                                        self.slot_sx, self.slot_sy)
+        lo, hi, sx, sy, fr = touching_pairs(int(self.cnt[K.C_EV]), self.slot_j,
+                                            self.slot_stamp, self.slot_sx, self.slot_sy)
         for name in self.PER_GRAIN:
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[o]))
         load_pairs(inv[lo], inv[hi], sx, sy, int(self.cnt[K.C_EV]), self.slot_j,
-                   self.slot_stamp, self.slot_sx, self.slot_sy)
+                   self.slot_stamp, self.slot_sx, self.slot_sy, fr)
+        na, npend = int(self.cnt[K.C_NAWAKE]), int(self.cnt[K.C_NPEND])
+        self.alist[:na] = np.sort(inv[self.alist[:na]])
+        self.wlist[:npend] = inv[self.wlist[:npend]]
+        self._bin_sleepers()
+
+    # ------------------------------------------------------------------ sleeping
+    SLEEP_CHECKS = 4     # consecutive checks at rest, dem.sleep_time apart / SLEEP_CHECKS
+
+    def _configure_sleep(self, scene: Scene, cp: ContactParameters) -> None:
+        dem = scene.dem
+        self.awake = np.ones(self.n, dtype=np.uint8)
+        self.sleep_allowed = bool(dem.sleep)
+        self.par[K.P_SLEEP_V2] = dem.sleep_speed ** 2
+        self.par[K.P_WAKE_V2] = dem.wake_speed ** 2
+        self.par[K.P_SLEEP_D2] = (dem.sleep_distance * scene.sand.diameter) ** 2
+        self.wake_drag = float(dem.wake_drag)
+        every = max(1, int(round(dem.sleep_time / self.SLEEP_CHECKS / cp.time_step_s)))
+        self.cnt[K.C_SLEEP_EVERY], self.cnt[K.C_SLEEP_NEED] = every, self.SLEEP_CHECKS
+        self.cnt[K.C_SLEEP] = int(self.sleep_allowed)
+
+    def allow_sleep(self, on: bool) -> None:
+        """Switch the putting to sleep on (if the scene allows it) or off; off wakes every
+        sleeper at the next evaluation (bed preparation runs with every grain awake)."""
+        self.cnt[K.C_SLEEP] = int(bool(on) and self.sleep_allowed)
+        if not self.cnt[K.C_SLEEP]:
+            self.wake_all()
+
+    def wake_all(self) -> None:
+        """Every sleeper wakes at the next evaluation."""
+        self._ask_wake(np.flatnonzero(self.awake == 0))
+
+    def _ask_wake(self, grains: np.ndarray) -> None:
+        new = grains[self.wflag[grains] == 0]
+        if new.size == 0:
+            return
+        k = int(self.cnt[K.C_NPEND])
+        self.wlist[k:k + new.size] = new
+        self.wflag[new] = 1
+        self.cnt[K.C_NPEND] = k + new.size
+        self.forces_valid = False
+
+    def _sl(self) -> tuple:
+        return (self.awake, self.alist, self.rest, self.xref, self.yref, self.fdrag0,
+                self.s_cell_start, self.s_order, self.wlist, self.wflag)
+
+    def _bin_sleepers(self) -> None:
+        self.cnt[K.C_SROWS] = K.bin_sleepers(self.x, self.y, self.awake, self.par[K.P_CELLX],
+                                             self.par[K.P_CELLY], int(self.cnt[K.C_NX]),
+                                             int(self.cnt[K.C_ROWCAP]), self.s_cell_start,
+                                             self.s_order)
+
+    def _sleepers_drag(self) -> None:
+        """A new wind: the drag coefficient of every sleeper (at rest) for the drag sources,
+        and a wake for each one whose drag changed by more than dem.wake_drag of its
+        buoyant weight since it fell asleep."""
+        s = np.flatnonzero(self.awake == 0)
+        if s.size == 0:
+            return
+        if self.has_wind:
+            u = np.interp(self.y[s] - self.depth_m, self.wind_y, self.wind_u)
+            c = self.drag_a[s] * np.abs(u) + self.drag_b[s]
+            f = c * u
+        else:
+            c = f = np.zeros(s.size)
+        self.drag_c[s] = c
+        self._ask_wake(s[np.abs(f - self.fdrag0[s]) > self.wake_drag * self.weight[s]])
+
+    @property
+    def sleeping_grains(self) -> int:
+        return self.n - int(self.cnt[K.C_NAWAKE])
+
+    @property
+    def awake_grain_steps(self) -> int:
+        """Grain-steps integrated since the engine was made (all grains: n per step)."""
+        return int(self.cnt[K.C_AWAKE_STEPS])
+
+    @property
+    def sleep_events(self) -> tuple[int, int]:
+        """(grains put to sleep, grains woken) since the engine was made."""
+        return int(self.cnt[K.C_SLEEPS]), int(self.cnt[K.C_WAKES])
 
     # ------------------------------------------------------------------ wind
     def set_wind(self, wind: WindProfile | None) -> None:
@@ -198,6 +305,7 @@ class Engine:
         self.wind_lut = np.clip(np.searchsorted(y, grid, side="right") - 1, 0,
                                 len(y) - 2).astype(np.int64)
         self.drag_c[:] = 0.0
+        self._sleepers_drag()
         self.forces_valid = False   # the drag part of the stored forces changed
 
     def set_collision_bins(self, nbins: int) -> None:
@@ -214,7 +322,7 @@ class Engine:
                               self.has_wind, self.slot_j, self.slot_stamp, self.slot_sx,
                               self.slot_sy, self.wtouch, self.wsx, self.wsy, self.coll,
                               self.row_map, self.cell_start, self.cellof, self.order,
-                              self.cand, self.par, self.cnt, self.err)
+                              self.cand, self.par, self.cnt, self.err, self._sl())
         self._check(st, 0)
         self.forces_valid = True
 
@@ -235,6 +343,7 @@ class Engine:
                 self.resort()
 
     def _run(self, nsteps: int, count: bool) -> None:
+        self.cnt[K.C_ABS_STEP] = self.step_count
         st, done = K.run_steps(nsteps, count, self.x, self.y, self.vx, self.vy, self.om,
                                self.fx, self.fy, self.tq, self.rad, self.mass, self.dtfm,
                                self.dtirot, self.weight, self.drag_a, self.drag_b, self.drag_c,
@@ -242,8 +351,9 @@ class Engine:
                                self.slot_j, self.slot_stamp, self.slot_sx, self.slot_sy,
                                self.wtouch, self.wsx, self.wsy, self.coll, self.row_map,
                                self.cell_start, self.cellof, self.order, self.cand, self.par,
-                               self.cnt, self.err)
+                               self.cnt, self.err, self._sl())
         self.step_count += int(done)
+        self.steps_run += int(done)
         self.time_s += int(done) * self.cp.time_step_s
         self._check(st, done)
 

@@ -6,8 +6,20 @@ yplane 0.0 NULL``, ``fix wall/reflect yhi EDGE``, a buoyant weight and the wind 
 ``fix external`` callback (all evaluated at the new positions and half-step velocities).
 See docs/dem.md for the conventions. 2-D: z components are zero, spin is about z.
 
+Sleeping grains (``dem.sleep``, docs/dem.md "Sleeping grains"): a grain that has stayed
+put for a while, with every grain it touches at rest too, is taken out of the
+integration: it is a fixed obstacle with zero velocity whose contacts with other
+sleepers are neither evaluated nor forgotten (their slots carry the stamp FROZEN). The
+awake grains are binned every step and see the sleepers through a second, static grid.
+A sleeper wakes at the end of the evaluation in which an awake grain makes a new contact
+with it or touches it while moving faster than the wake speed; its full force of that
+evaluation is then computed from all its contacts, so the second half-kick it gets is
+the one it would have got awake. With sleeping off every grain stays awake and the
+results are bit for bit those of the kernel without sleeping.
+
 Parameters are packed in a float array ``par`` (indices P_*) so the signature stays
-short; counters live in an int array ``cnt`` (indices C_*).
+short; counters live in an int array ``cnt`` (indices C_*); the sleeping arrays travel
+in one tuple ``sl`` (indices S_*).
 """
 from __future__ import annotations
 
@@ -19,28 +31,36 @@ from numba import njit
 
 # float parameters
 P_KN, P_KT, P_GN, P_GT, P_MU, P_DT, P_WIDTH, P_YTOP, P_CELLX, P_CELLY, P_DAMP, \
-    P_DEPTH, P_BINH, P_VCAP2, P_LUTH = range(15)
-NPAR = 15
+    P_DEPTH, P_BINH, P_VCAP2, P_LUTH, P_SLEEP_V2, P_WAKE_V2, P_SLEEP_D2 = range(18)
+NPAR = 18
 # integer counters / settings
 C_EV, C_FLOOR_ONSETS, C_TOP_HITS, C_NX, C_ROWCAP, C_NSLOT, C_STEP, C_PAIR_ONSETS, \
-    C_CONTACTS = range(9)
-NCNT = 9
+    C_CONTACTS, C_SLEEP, C_NAWAKE, C_SROWS, C_SLEEP_EVERY, C_SLEEP_NEED, C_ABS_STEP, \
+    C_AWAKE_STEPS, C_WAKES, C_SLEEPS, C_NPEND, C_ROWS = range(20)
+NCNT = 20
+# the sleeping arrays, in the tuple sl
+S_AWAKE, S_ALIST, S_REST, S_XREF, S_YREF, S_FDRAG0, S_CSTART, S_ORDER, S_WLIST, \
+    S_WFLAG = range(10)
+
+FROZEN = 1 << 62     # slot stamp of a contact between two sleepers (kept, not evaluated)
 
 # status codes
 OK, BAD_OVERLAP, BAD_FLOOR_OVERLAP, BAD_SPEED, BAD_POSITION, BAD_SLOTS = range(6)
 
 
 @njit(cache=True)
-def bin_grains(x, y, cell_x, cell_y, nx, rows_cap, row_map, cell_start, cellof, order):
-    """Counting sort of grains into cells, row-compressed: only rows holding grains get
-    cells, so a grain flying high costs one row, not a column of empty cells.
+def bin_grains(x, y, alist, na, cell_x, cell_y, nx, rows_cap, row_map, cell_start, cellof,
+               order):
+    """Counting sort of the awake grains alist[:na] into cells, row-compressed: only rows
+    holding grains get cells, so a grain flying high costs one row, not a column of empty
+    cells.
 
     Fills row_map (rows + 1 entries: compact index of each row, -1 if empty; the extra
     entry is an empty sentinel), cell_start (cells + 1), cellof and order (grains by
-    cell, ascending within a cell). Returns the number of rows spanned."""
-    n = x.shape[0]
+    cell, in alist order within a cell). Returns the number of rows spanned."""
     ymax = 0.0
-    for i in range(n):
+    for a in range(na):
+        i = alist[a]
         if y[i] > ymax:
             ymax = y[i]
     rows = int(ymax / cell_y) + 1
@@ -48,7 +68,8 @@ def bin_grains(x, y, cell_x, cell_y, nx, rows_cap, row_map, cell_start, cellof, 
         rows = rows_cap - 1
     for r in range(rows + 1):
         row_map[r] = 0
-    for i in range(n):
+    for a in range(na):
+        i = alist[a]
         r = int(y[i] / cell_y)
         if r < 0:
             r = 0
@@ -67,7 +88,8 @@ def bin_grains(x, y, cell_x, cell_y, nx, rows_cap, row_map, cell_start, cellof, 
     ncell = nact * nx
     for c in range(ncell + 1):
         cell_start[c] = 0
-    for i in range(n):
+    for a in range(na):
+        i = alist[a]
         col = int(x[i] / cell_x)
         if col < 0:
             col = 0
@@ -79,7 +101,8 @@ def bin_grains(x, y, cell_x, cell_y, nx, rows_cap, row_map, cell_start, cellof, 
     for c in range(ncell):
         cell_start[c + 1] += cell_start[c]
     # scatter using cell_start[c] as a cursor, then shift back
-    for i in range(n):
+    for a in range(na):
+        i = alist[a]
         c = cellof[i]
         order[cell_start[c]] = i
         cell_start[c] += 1
@@ -90,36 +113,336 @@ def bin_grains(x, y, cell_x, cell_y, nx, rows_cap, row_map, cell_start, cellof, 
 
 
 @njit(cache=True)
+def bin_sleepers(x, y, awake, cell_x, cell_y, nx, rows_cap, s_cell_start, s_order):
+    """The static grid of the sleepers: every row from 0 to the highest sleeper's, cell
+    (row, col) at row * nx + col, grains ascending within a cell. Returns its rows."""
+    n = x.shape[0]
+    srows = 0
+    for i in range(n):
+        if awake[i] == 0:
+            r = int(y[i] / cell_y) + 1
+            if r > srows:
+                srows = r
+    if srows > rows_cap - 1:
+        srows = rows_cap - 1
+    ncell = srows * nx
+    for c in range(ncell + 1):
+        s_cell_start[c] = 0
+    for i in range(n):
+        if awake[i] == 0:
+            s_cell_start[_sleeper_cell(x[i], y[i], cell_x, cell_y, nx, srows) + 1] += 1
+    for c in range(ncell):
+        s_cell_start[c + 1] += s_cell_start[c]
+    for i in range(n):
+        if awake[i] == 0:
+            c = _sleeper_cell(x[i], y[i], cell_x, cell_y, nx, srows)
+            s_order[s_cell_start[c]] = i
+            s_cell_start[c] += 1
+    for c in range(ncell, 0, -1):
+        s_cell_start[c] = s_cell_start[c - 1]
+    s_cell_start[0] = 0
+    return srows
+
+
+@njit(inline="always")
+def _sleeper_cell(xi, yi, cell_x, cell_y, nx, srows):
+    r = int(yi / cell_y)
+    if r < 0:
+        r = 0
+    elif r >= srows:
+        r = srows - 1
+    col = int(xi / cell_x)
+    if col < 0:
+        col = 0
+    elif col >= nx:
+        col = nx - 1
+    return r * nx + col
+
+
+@njit(inline="always")
+def _wind_at(h, wind_y, wind_u, wind_lut, lut_h):
+    """U(h) = np.interp(h, wind_y, wind_u) (clamped at both ends), m/s."""
+    nw = wind_y.shape[0]
+    if h <= wind_y[0]:
+        return wind_u[0]
+    if h >= wind_y[nw - 1]:
+        return wind_u[nw - 1]
+    # largest lo with wind_y[lo] <= h: start from the lookup table
+    k = int((h - wind_y[0]) / lut_h)
+    if k >= wind_lut.shape[0]:
+        k = wind_lut.shape[0] - 1
+    lo = wind_lut[k]
+    while lo > 0 and wind_y[lo] > h:
+        lo -= 1
+    while wind_y[lo + 1] <= h:
+        lo += 1
+    hi = lo + 1
+    return ((wind_u[hi] - wind_u[lo]) / (wind_y[hi] - wind_y[lo]) * (h - wind_y[lo])
+            + wind_u[lo])
+
+
+@njit(inline="always")
+def _pair(delx, dely, r, rsq, radi, radj, vr1, vr2, om_lo, om_hi, mi, mj, sx, sy, update,
+          kn, kt, gn, gt, mu, dt):
+    """pair gran/hooke/history for one touching pair (LAMMPS sign conventions, del = lo -
+    hi, history (sx, sy) of the pair). Returns the force on lo (fxp, fyp), the torque
+    factor tor3 (tq[lo] -= radi tor3, tq[hi] -= radj tor3) and the new history."""
+    rinv = 1.0 / r
+    rsqinv = 1.0 / rsq
+    radsum = radi + radj
+    vnnr = vr1 * delx + vr2 * dely
+    vn1 = delx * vnnr * rsqinv
+    vn2 = dely * vnnr * rsqinv
+    vt1 = vr1 - vn1
+    vt2 = vr2 - vn2
+    wr3 = (radi * om_lo + radj * om_hi) * rinv
+    meff = mi * mj / (mi + mj)
+    damp = meff * gn * vnnr * rsqinv
+    ccel = kn * (radsum - r) * rinv - damp
+    vtr1 = vt1 + dely * wr3
+    vtr2 = vt2 - delx * wr3
+    if update:
+        sx += vtr1 * dt
+        sy += vtr2 * dt
+    shrmag = math.sqrt(sx * sx + sy * sy)
+    if update:
+        rsht = (sx * delx + sy * dely) * rsqinv
+        sx -= rsht * delx
+        sy -= rsht * dely
+    fs1 = -(kt * sx + meff * gt * vtr1)
+    fs2 = -(kt * sy + meff * gt * vtr2)
+    fs = math.sqrt(fs1 * fs1 + fs2 * fs2)
+    fn = mu * abs(ccel * r)
+    if fs > fn:
+        if shrmag != 0.0:
+            sx = (fn / fs) * (sx + meff * gt * vtr1 / kt) - meff * gt * vtr1 / kt
+            sy = (fn / fs) * (sy + meff * gt * vtr2 / kt) - meff * gt * vtr2 / kt
+            fs1 *= fn / fs
+            fs2 *= fn / fs
+        else:
+            fs1 = 0.0
+            fs2 = 0.0
+    fxp = delx * ccel + fs1
+    fyp = dely * ccel + fs2
+    tor3 = rinv * (delx * fs2 - dely * fs1)
+    return fxp, fyp, tor3, sx, sy
+
+
+@njit(inline="always")
+def _floor(dy, radi, vxi, vyi, omi, meff, hx, update, kn, kt, gn, gt, mu, dt):
+    """fix wall/gran hooke/history yplane 0.0 NULL (GranularModel, classic tangential) on
+    a grain with centre height dy < radi. Returns (fx, fy, torque, new history x)."""
+    r = abs(dy)
+    ny = dy / r
+    vnnr = vyi * ny
+    vtr1 = vxi + radi * omi * ny
+    fne = kn * (radi - r)
+    fntot = fne - gn * meff * vnnr
+    if update:
+        hx += dt * vtr1
+    shrmag = abs(hx)
+    # projection onto the tangent plane: the history has no y part in 2-D
+    fdamp1 = -(gt * meff) * vtr1
+    fs1 = -kt * hx + fdamp1
+    magfs = abs(fs1)
+    fscrit = abs(fntot) * mu
+    if magfs > fscrit:
+        if shrmag != 0.0:
+            fs1 *= fscrit / magfs
+            hx = -(fs1 - fdamp1) / kt
+        else:
+            fs1 = 0.0
+    return fs1, fntot * ny, radi * ny * fs1, hx
+
+
+@njit(inline="always")
+def _slot_of(lo, hi, ev, slot_j, slot_stamp, nslot):
+    """The slot of lo holding its contact with hi stamped ev (-1 if none)."""
+    for k in range(nslot):
+        if slot_stamp[lo, k] == ev and slot_j[lo, k] == hi:
+            return k
+    return -1
+
+
+@njit(cache=True)
+def unfreeze(g, ev, x, y, par, cnt, slot_j, slot_stamp, sl):
+    """Grain g wakes: its frozen contacts (in its own slots and in those of lower-index
+    sleepers in the 3 x 3 sleeper cells around it) become continuing contacts of
+    evaluation ev, histories intact; g joins the awake list."""
+    awake, alist, rest, xref, yref = sl[S_AWAKE], sl[S_ALIST], sl[S_REST], sl[S_XREF], \
+        sl[S_YREF]
+    s_cell_start, s_order = sl[S_CSTART], sl[S_ORDER]
+    nslot = cnt[C_NSLOT]
+    for k in range(nslot):
+        if slot_stamp[g, k] == FROZEN:
+            slot_stamp[g, k] = ev
+    nx, srows = cnt[C_NX], cnt[C_SROWS]
+    if srows > 0:
+        c0 = _sleeper_cell(x[g], y[g], par[P_CELLX], par[P_CELLY], nx, srows)
+        r0, col0 = c0 // nx, c0 % nx
+        for rr in range(max(0, r0 - 1), min(srows, r0 + 2)):
+            for dc in range(-1, 2):
+                c = rr * nx + (col0 + dc + nx) % nx
+                for q in range(s_cell_start[c], s_cell_start[c + 1]):
+                    k2 = s_order[q]
+                    if k2 < g:
+                        for k in range(nslot):
+                            if slot_stamp[k2, k] == FROZEN and slot_j[k2, k] == g:
+                                slot_stamp[k2, k] = ev
+    awake[g] = 1
+    # the awake list stays ascending (a saved state needs no record of its order)
+    a = cnt[C_NAWAKE]
+    while a > 0 and alist[a - 1] > g:
+        alist[a] = alist[a - 1]
+        a -= 1
+    alist[a] = g
+    cnt[C_NAWAKE] += 1
+    rest[g] = 0
+    xref[g] = x[g]
+    yref[g] = y[g]
+    cnt[C_WAKES] += 1
+
+
+@njit(cache=True)
+def woken_force(g, rows, x, y, vx, vy, om, fx, fy, tq, rad, mass, weight, drag_a, drag_b,
+                drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j, slot_stamp, slot_sx,
+                slot_sy, wtouch, wsx, row_map, cell_start, order, par, cnt, sl):
+    """The full force and torque on grain g (just woken, zero velocity) at the current
+    state, from every contact (histories as they stand after evaluation C_EV, not
+    advanced), the floor, its weight and the drag: what the evaluation would have given
+    it awake."""
+    awake, wflag = sl[S_AWAKE], sl[S_WFLAG]
+    s_cell_start, s_order = sl[S_CSTART], sl[S_ORDER]
+    kn, kt, gn, gt, mu, dt = par[P_KN], par[P_KT], par[P_GN], par[P_GT], par[P_MU], par[P_DT]
+    w = par[P_WIDTH]
+    hw = 0.5 * w
+    cx, cy = par[P_CELLX], par[P_CELLY]
+    nx, srows, nslot, ev = cnt[C_NX], cnt[C_SROWS], cnt[C_NSLOT], cnt[C_EV]
+    fxg, fyg, tqg = 0.0, 0.0, 0.0
+    rg = int(y[g] / cy)
+    colg = int(x[g] / cx)
+    if colg >= nx:
+        colg = nx - 1
+    for grid in range(2):
+        for rr in range(rg - 1, rg + 2):
+            if rr < 0:
+                continue
+            if grid == 0:                       # awake grains binned this evaluation
+                if rr >= rows or row_map[rr] < 0:
+                    continue
+                base = row_map[rr] * nx
+            else:                               # the sleeper grid
+                if rr >= srows:
+                    continue
+                base = rr * nx
+            for dc in range(-1, 2):
+                c = base + (colg + dc + nx) % nx
+                if grid == 0:
+                    q0, q1 = cell_start[c], cell_start[c + 1]
+                else:
+                    q0, q1 = s_cell_start[c], s_cell_start[c + 1]
+                for q in range(q0, q1):
+                    j = order[q] if grid == 0 else s_order[q]
+                    if j == g:
+                        continue
+                    # a grain in the sleeper grid is taken from there unless it was
+                    # awake (and so binned) at this evaluation
+                    if grid == 1 and awake[j] == 1 and wflag[j] == 0:
+                        continue
+                    if g < j:
+                        lo, hi = g, j
+                    else:
+                        lo, hi = j, g
+                    delx = x[lo] - x[hi]
+                    if delx > hw:
+                        delx -= w
+                    elif delx < -hw:
+                        delx += w
+                    dely = y[lo] - y[hi]
+                    rsq = delx * delx + dely * dely
+                    radsum = rad[lo] + rad[hi]
+                    if rsq >= radsum * radsum:
+                        continue
+                    s = _slot_of(lo, hi, ev, slot_j, slot_stamp, nslot)
+                    sx = slot_sx[lo, s] if s >= 0 else 0.0
+                    sy = slot_sy[lo, s] if s >= 0 else 0.0
+                    r = math.sqrt(rsq)
+                    fxp, fyp, tor3, sx, sy = _pair(
+                        delx, dely, r, rsq, rad[lo], rad[hi], vx[lo] - vx[hi],
+                        vy[lo] - vy[hi], om[lo], om[hi], mass[lo], mass[hi], sx, sy, False,
+                        kn, kt, gn, gt, mu, dt)
+                    if lo == g:
+                        fxg += fxp
+                        fyg += fyp
+                        tqg -= rad[lo] * tor3
+                    else:
+                        fxg -= fxp
+                        fyg -= fyp
+                        tqg -= rad[hi] * tor3
+    if y[g] * y[g] < rad[g] * rad[g] and wtouch[g] != 0:
+        f1, f2, t3, hx = _floor(y[g], rad[g], vx[g], vy[g], om[g], mass[g], wsx[g], False,
+                                kn, kt, gn, gt, mu, dt)
+        fxg += f1
+        fyg += f2
+        tqg += t3
+    fyg -= weight[g]
+    if has_wind:
+        ur = _wind_at(y[g] - par[P_DEPTH], wind_y, wind_u, wind_lut, par[P_LUTH]) - vx[g]
+        vr = -vy[g]
+        c = drag_a[g] * math.sqrt(ur * ur + vr * vr) + drag_b[g]
+        drag_c[g] = c
+        fxg += c * ur
+        fyg += c * vr
+    fx[g], fy[g], tq[g] = fxg, fyg, tqg
+
+
+@njit(cache=True)
 def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot,
                    weight, drag_a,
                    drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j, slot_stamp,
                    slot_sx, slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order,
-                   cand, par, cnt, err):
+                   cand, par, cnt, err, sl):
     """All forces and torques at the current positions and velocities (one evaluation).
     update: advance the tangential histories (False for a LAMMPS-style setup call);
     count: record contact onsets. Returns a status code."""
-    n = x.shape[0]
+    awake, alist, wlist, wflag = sl[S_AWAKE], sl[S_ALIST], sl[S_WLIST], sl[S_WFLAG]
+    s_cell_start, s_order = sl[S_CSTART], sl[S_ORDER]
     cnt[C_EV] += 1
     ev = cnt[C_EV]
+    prev = ev - 1
+    # wakes asked for between evaluations (a changed drag): awake from this evaluation on
+    npend = cnt[C_NPEND]
+    for q in range(npend):
+        g = wlist[q]
+        wflag[g] = 0
+        if awake[g] == 0:
+            unfreeze(g, prev, x, y, par, cnt, slot_j, slot_stamp, sl)
+    cnt[C_NPEND] = 0
+    na = cnt[C_NAWAKE]
+    sleepers = na < x.shape[0]
+    nwake = 0
     ncontact = 0
-    for i in range(n):
+    for a in range(na):
+        i = alist[a]
         fx[i] = 0.0
         fy[i] = 0.0
         tq[i] = 0.0
     nx = cnt[C_NX]
-    rows = bin_grains(x, y, par[P_CELLX], par[P_CELLY], nx, cnt[C_ROWCAP], row_map,
-                      cell_start, cellof, order)
+    srows = cnt[C_SROWS] if sleepers else 0
+    rows = bin_grains(x, y, alist, na, par[P_CELLX], par[P_CELLY], nx, cnt[C_ROWCAP],
+                      row_map, cell_start, cellof, order)
+    cnt[C_ROWS] = rows
     kn, kt, gn, gt, mu = par[P_KN], par[P_KT], par[P_GN], par[P_GT], par[P_MU]
     dt = par[P_DT]
     w = par[P_WIDTH]
     hw = 0.5 * w
     binh = par[P_BINH]
+    wake_v2 = par[P_WAKE_V2]
     ncoll = coll.shape[0]
     nslot = cnt[C_NSLOT]
-    prev = ev - 1
     # pair gran/hooke/history over a half stencil of cells: for each grain the
-    # candidates are collected first, then one inlined loop computes the contacts
-    # (numba passes arrays to non-inlined calls expensively)
+    # candidates are collected first (awake ones, then the sleepers of the 3 x 3 cells
+    # around it), then one loop computes the contacts
     for row in range(rows):
         cr = row_map[row]
         if cr < 0:
@@ -154,6 +477,18 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
                     for q in range(cell_start[e0], cell_start[e1]):
                         cand[nc] = order[q]
                         nc += 1
+                nawake_cand = nc
+                if row - 1 < srows:
+                    for rr in range(max(0, row - 1), min(srows, row + 2)):
+                        for dc in range(-1, 2):
+                            cs = rr * nx + (col + dc + nx) % nx
+                            for q in range(s_cell_start[cs], s_cell_start[cs + 1]):
+                                j = s_order[q]
+                                if awake[j] == 0:
+                                    cand[nc] = j
+                                    nc += 1
+                fast = (vx[i] * vx[i] + vy[i] * vy[i] > wake_v2
+                        or om[i] * om[i] * rad[i] * rad[i] > wake_v2)
                 for q in range(nc):
                     j = cand[q]
                     if i < j:
@@ -172,28 +507,10 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
                     radsum = radi + radj
                     if rsq >= radsum * radsum:
                         continue
-                    # ---- pair gran/hooke/history (LAMMPS sign conventions, del = lo - hi)
                     r = math.sqrt(rsq)
                     if radsum - r > min(radi, radj):
                         err[0], err[1] = lo, hi
                         return BAD_OVERLAP
-                    rinv = 1.0 / r
-                    rsqinv = 1.0 / rsq
-                    vr1 = vx[lo] - vx[hi]
-                    vr2 = vy[lo] - vy[hi]
-                    vnnr = vr1 * delx + vr2 * dely
-                    vn1 = delx * vnnr * rsqinv
-                    vn2 = dely * vnnr * rsqinv
-                    vt1 = vr1 - vn1
-                    vt2 = vr2 - vn2
-                    wr3 = (radi * om[lo] + radj * om[hi]) * rinv
-                    mi = mass[lo]
-                    mj = mass[hi]
-                    meff = mi * mj / (mi + mj)
-                    damp = meff * gn * vnnr * rsqinv
-                    ccel = kn * (radsum - r) * rinv - damp
-                    vtr1 = vt1 + dely * wr3
-                    vtr2 = vt2 - delx * wr3
                     # history slot of the pair: continuing (stamped by the previous
                     # evaluation) or a free one for a new contact
                     s = -1
@@ -206,9 +523,14 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
                                 break
                         elif stk < prev and free < 0:
                             free = k
+                    asleep_j = q >= nawake_cand
                     if s >= 0:
                         sx = slot_sx[lo, s]
                         sy = slot_sy[lo, s]
+                        if asleep_j and fast and wflag[j] == 0:
+                            wflag[j] = 1
+                            wlist[nwake] = j
+                            nwake += 1
                     else:
                         if free < 0:
                             err[0], err[1] = lo, hi
@@ -219,94 +541,55 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
                         sy = 0.0
                         if count:
                             cnt[C_PAIR_ONSETS] += 1
-                            yc = y[hi] + dely * rinv * (radj - 0.5 * (radsum - r))
+                            yc = y[hi] + dely * (1.0 / r) * (radj - 0.5 * (radsum - r))
                             bb = int(yc / binh)
                             if bb < 0:
                                 bb = 0
                             elif bb >= ncoll:
                                 bb = ncoll - 1
                             coll[bb] += 1.0
+                        if asleep_j and wflag[j] == 0:
+                            wflag[j] = 1
+                            wlist[nwake] = j
+                            nwake += 1
                     slot_stamp[lo, s] = ev
                     ncontact += 1
-                    if update:
-                        sx += vtr1 * dt
-                        sy += vtr2 * dt
-                    shrmag = math.sqrt(sx * sx + sy * sy)
-                    if update:
-                        rsht = (sx * delx + sy * dely) * rsqinv
-                        sx -= rsht * delx
-                        sy -= rsht * dely
-                    fs1 = -(kt * sx + meff * gt * vtr1)
-                    fs2 = -(kt * sy + meff * gt * vtr2)
-                    fs = math.sqrt(fs1 * fs1 + fs2 * fs2)
-                    fn = mu * abs(ccel * r)
-                    if fs > fn:
-                        if shrmag != 0.0:
-                            sx = (fn / fs) * (sx + meff * gt * vtr1 / kt) - meff * gt * vtr1 / kt
-                            sy = (fn / fs) * (sy + meff * gt * vtr2 / kt) - meff * gt * vtr2 / kt
-                            fs1 *= fn / fs
-                            fs2 *= fn / fs
-                        else:
-                            fs1 = 0.0
-                            fs2 = 0.0
+                    fxp, fyp, tor3, sx, sy = _pair(
+                        delx, dely, r, rsq, radi, radj, vx[lo] - vx[hi], vy[lo] - vy[hi],
+                        om[lo], om[hi], mass[lo], mass[hi], sx, sy, update,
+                        kn, kt, gn, gt, mu, dt)
                     slot_sx[lo, s] = sx
                     slot_sy[lo, s] = sy
-                    fxp = delx * ccel + fs1
-                    fyp = dely * ccel + fs2
-                    fx[lo] += fxp
-                    fy[lo] += fyp
-                    fx[hi] -= fxp
-                    fy[hi] -= fyp
-                    tor3 = rinv * (delx * fs2 - dely * fs1)
-                    tq[lo] -= radi * tor3
-                    tq[hi] -= radj * tor3
+                    if not asleep_j or lo == i:
+                        fx[lo] += fxp
+                        fy[lo] += fyp
+                        tq[lo] -= radi * tor3
+                    if not asleep_j or hi == i:
+                        fx[hi] -= fxp
+                        fy[hi] -= fyp
+                        tq[hi] -= radj * tor3
     cnt[C_CONTACTS] = ncontact
     damp_extra = par[P_DAMP]
-    depth = par[P_DEPTH]
-    nw = wind_y.shape[0]
-    nlut = wind_lut.shape[0]
-    lut_h = par[P_LUTH]
-    for i in range(n):
-        # fix wall/gran hooke/history yplane 0.0 NULL (GranularModel, classic tangential)
+    for a in range(na):
+        i = alist[a]
         dy = y[i]
         radi = rad[i]
         if dy * dy < radi * radi:
-            r = abs(dy)
-            if radi - r > radi:
+            if radi - abs(dy) > radi:
                 err[0], err[1] = i, -1
                 return BAD_FLOOR_OVERLAP
-            ny = dy / r
-            meff = mass[i]
-            vnnr = vy[i] * ny
-            vt1 = vx[i]
-            vtr1 = vt1 + radi * om[i] * ny
-            fne = kn * (radi - r)
-            fntot = fne - gn * meff * vnnr
             if wtouch[i] == 0:
                 wtouch[i] = 1
                 wsx[i] = 0.0
                 wsy[i] = 0.0
                 if count:
                     cnt[C_FLOOR_ONSETS] += 1
-            hx = wsx[i]
-            if update:
-                hx += dt * vtr1
-            shrmag = abs(hx)
-            # projection onto the tangent plane: the history has no y part in 2-D
-            fdamp1 = -(gt * meff) * vtr1
-            fs1 = -kt * hx + fdamp1
-            magfs = abs(fs1)
-            fscrit = abs(fntot) * mu
-            if magfs > fscrit:
-                if shrmag != 0.0:
-                    fs1 *= fscrit / magfs
-                    hx = -(fs1 - fdamp1) / kt
-                else:
-                    fs1 = 0.0
+            f1, f2, t3, hx = _floor(dy, radi, vx[i], vy[i], om[i], mass[i], wsx[i], update,
+                                    kn, kt, gn, gt, mu, dt)
             wsx[i] = hx
-            fx[i] += fs1
-            fy[i] += fntot * ny
-            tq[i] += radi * ny * fs1
+            fx[i] += f1
+            fy[i] += f2
+            tq[i] += t3
         elif wtouch[i] != 0:
             wtouch[i] = 0
             wsx[i] = 0.0
@@ -315,26 +598,7 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
         fy[i] -= weight[i]
         # wind drag F = c (U(y) - u, -v)
         if has_wind:
-            # U(y) = np.interp(y - depth, wind_y, wind_u) (clamped at both ends)
-            h = y[i] - depth
-            if h <= wind_y[0]:
-                u_air = wind_u[0]
-            elif h >= wind_y[nw - 1]:
-                u_air = wind_u[nw - 1]
-            else:
-                # largest lo with wind_y[lo] <= h: start from the lookup table
-                k = int((h - wind_y[0]) / lut_h)
-                if k >= nlut:
-                    k = nlut - 1
-                lo = wind_lut[k]
-                while lo > 0 and wind_y[lo] > h:
-                    lo -= 1
-                while wind_y[lo + 1] <= h:
-                    lo += 1
-                hi = lo + 1
-                u_air = ((wind_u[hi] - wind_u[lo]) / (wind_y[hi] - wind_y[lo])
-                         * (h - wind_y[lo]) + wind_u[lo])
-            ur = u_air - vx[i]
+            ur = _wind_at(y[i] - par[P_DEPTH], wind_y, wind_u, wind_lut, par[P_LUTH]) - vx[i]
             vr = -vy[i]
             c = drag_a[i] * math.sqrt(ur * ur + vr * vr) + drag_b[i]
             drag_c[i] = c
@@ -344,23 +608,152 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
             fx[i] -= damp_extra * mass[i] * vx[i]
             fy[i] -= damp_extra * mass[i] * vy[i]
             tq[i] -= damp_extra * om[i] * mass[i] * (dtfm[i] / dtirot[i])  # I = m dtfm/dtirot
+    # sleepers an awake grain disturbed wake now, with the force this evaluation gives them
+    for q in range(nwake):
+        unfreeze(wlist[q], ev, x, y, par, cnt, slot_j, slot_stamp, sl)
+    for q in range(nwake):
+        woken_force(wlist[q], rows, x, y, vx, vy, om, fx, fy, tq, rad, mass, weight, drag_a,
+                    drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j, slot_stamp,
+                    slot_sx, slot_sy, wtouch, wsx, row_map, cell_start, order, par, cnt, sl)
+    for q in range(nwake):
+        wflag[wlist[q]] = 0
     return OK
+
+
+@njit(cache=True)
+def sleep_check(x, y, vx, vy, om, rad, drag_a, drag_b, drag_c, wind_y, wind_u, wind_lut,
+                has_wind, slot_j, slot_stamp, row_map, cell_start, order, par, cnt, sl):
+    """Every C_SLEEP_EVERY steps: an awake grain still within the sleep distance of where
+    its rest period began and slower than the sleep speed (centre and rim) counts one
+    more check at rest (else a new rest period begins where it is); one at rest for
+    C_SLEEP_NEED checks whose touching grains are all at rest too (or asleep) falls
+    asleep: zero velocity, its contacts with sleepers frozen. Uses the cells of the last
+    evaluation (positions have not moved since)."""
+    awake, alist, rest, xref, yref, fdrag0, wflag = sl[S_AWAKE], sl[S_ALIST], sl[S_REST], \
+        sl[S_XREF], sl[S_YREF], sl[S_FDRAG0], sl[S_WFLAG]
+    n = x.shape[0]
+    na = cnt[C_NAWAKE]
+    w = par[P_WIDTH]
+    hw = 0.5 * w
+    v2, d2 = par[P_SLEEP_V2], par[P_SLEEP_D2]
+    need = cnt[C_SLEEP_NEED]
+    ncand = 0
+    for a in range(na):
+        g = alist[a]
+        dx = x[g] - xref[g]
+        if dx > hw:
+            dx -= w
+        elif dx < -hw:
+            dx += w
+        dy = y[g] - yref[g]
+        if (dx * dx + dy * dy <= d2 and vx[g] * vx[g] + vy[g] * vy[g] <= v2
+                and om[g] * om[g] * rad[g] * rad[g] <= v2):
+            rest[g] += 1
+        else:                       # a new rest period starts here
+            rest[g] = 0
+            xref[g] = x[g]
+            yref[g] = y[g]
+        if rest[g] >= need:
+            wflag[g] = 2
+            ncand += 1
+    if ncand == 0:
+        return 0
+    # the cell grid of the last evaluation (grains woken at its end are not in it)
+    nx, cx, cy = cnt[C_NX], par[P_CELLX], par[P_CELLY]
+    rows = cnt[C_ROWS]
+    for a in range(na):
+        g = alist[a]
+        if wflag[g] != 2:
+            continue
+        rg = int(y[g] / cy)
+        if rg >= rows:
+            rg = rows - 1
+        colg = int(x[g] / cx)
+        if colg >= nx:
+            colg = nx - 1
+        ok = True
+        for rr in range(max(0, rg - 1), min(rows, rg + 2)):
+            if row_map[rr] < 0:
+                continue
+            for dc in range(-1, 2):
+                c = row_map[rr] * nx + (colg + dc + nx) % nx
+                for q in range(cell_start[c], cell_start[c + 1]):
+                    j = order[q]
+                    if j == g or wflag[j] >= 2:
+                        continue
+                    delx = x[g] - x[j]
+                    if delx > hw:
+                        delx -= w
+                    elif delx < -hw:
+                        delx += w
+                    dely = y[g] - y[j]
+                    rs = rad[g] + rad[j]
+                    if delx * delx + dely * dely < rs * rs:
+                        ok = False
+                        break
+                if not ok:
+                    break
+            if not ok:
+                break
+        if ok:
+            wflag[g] = 3
+    slept = 0
+    for a in range(na):
+        g = alist[a]
+        if wflag[g] == 3:
+            awake[g] = 0
+            vx[g] = 0.0
+            vy[g] = 0.0
+            om[g] = 0.0
+            rest[g] = 0
+            drag_c[g] = 0.0
+            fdrag0[g] = 0.0
+            if has_wind:
+                u = _wind_at(y[g] - par[P_DEPTH], wind_y, wind_u, wind_lut, par[P_LUTH])
+                drag_c[g] = drag_a[g] * abs(u) + drag_b[g]
+                fdrag0[g] = drag_c[g] * u
+            slept += 1
+        wflag[g] = 0
+    if slept == 0:
+        return 0
+    # contacts between two sleepers are kept as they are
+    ev = cnt[C_EV]
+    nslot = cnt[C_NSLOT]
+    for i in range(n):
+        if awake[i] == 0:
+            for k in range(nslot):
+                if slot_stamp[i, k] == ev and awake[slot_j[i, k]] == 0:
+                    slot_stamp[i, k] = FROZEN
+    k = 0
+    for i in range(n):
+        if awake[i] != 0:
+            alist[k] = i
+            k += 1
+    cnt[C_NAWAKE] = k
+    cnt[C_SLEEPS] += slept
+    cnt[C_SROWS] = bin_sleepers(x, y, awake, cx, cy, nx, cnt[C_ROWCAP], sl[S_CSTART],
+                                sl[S_ORDER])
+    return slept
 
 
 @njit(cache=True)
 def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot, weight,
               drag_a, drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j, slot_stamp,
               slot_sx, slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order, cand,
-              par, cnt, err):
-    """nsteps velocity-Verlet steps (fix nve/sphere). Forces fx, fy, tq must hold the
-    forces of the current state on entry. Returns (status, steps done)."""
-    n = x.shape[0]
+              par, cnt, err, sl):
+    """nsteps velocity-Verlet steps (fix nve/sphere) of the awake grains. Forces fx, fy,
+    tq must hold the forces of the current state on entry. Returns (status, steps
+    done)."""
+    alist = sl[S_ALIST]
     dt = par[P_DT]
     width = par[P_WIDTH]
     ytop = par[P_YTOP]
     vcap2 = par[P_VCAP2]
+    every = cnt[C_SLEEP_EVERY]
     for step in range(nsteps):
-        for i in range(n):
+        na = cnt[C_NAWAKE]
+        for a in range(na):
+            i = alist[a]
             vx[i] += dtfm[i] * fx[i]
             vy[i] += dtfm[i] * fy[i]
             x[i] += dt * vx[i]
@@ -381,10 +774,12 @@ def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtir
                             dtirot, weight,
                             drag_a, drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j,
                             slot_stamp, slot_sx, slot_sy, wtouch, wsx, wsy, coll,
-                            row_map, cell_start, cellof, order, cand, par, cnt, err)
+                            row_map, cell_start, cellof, order, cand, par, cnt, err, sl)
         if st != OK:
             return st, step
-        for i in range(n):
+        na = cnt[C_NAWAKE]
+        for a in range(na):
+            i = alist[a]
             vx[i] += dtfm[i] * fx[i]
             vy[i] += dtfm[i] * fy[i]
             om[i] += dtirot[i] * tq[i]
@@ -392,4 +787,10 @@ def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtir
                 err[0], err[1] = i, -1
                 return BAD_SPEED, step
         cnt[C_STEP] += 1
+        cnt[C_ABS_STEP] += 1
+        cnt[C_AWAKE_STEPS] += na
+        if cnt[C_SLEEP] != 0 and cnt[C_ABS_STEP] % every == 0:
+            sleep_check(x, y, vx, vy, om, rad, drag_a, drag_b, drag_c, wind_y, wind_u,
+                        wind_lut, has_wind, slot_j, slot_stamp, row_map, cell_start, order,
+                        par, cnt, sl)
     return OK, nsteps

@@ -13,13 +13,16 @@ of K slots of that grain (partner ``slot_j``, history ``slot_sx/sy`` and the num
 the force evaluation that last saw it, ``slot_stamp``). A slot stamped by the previous
 evaluation is a continuing contact; anything older is free. So the history survives
 any re-binning exactly, and a pair that was not touching starts from zero history (as
-LAMMPS does).
+LAMMPS does). A contact between two sleeping grains carries the stamp FROZEN instead:
+neither continuing nor free, it waits with its history until one of them wakes.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+
+from .kernel import FROZEN
 
 
 def slots_per_grain(d_min_m: float, d_max_m: float) -> int:
@@ -41,33 +44,37 @@ def cell_grid(width_m: float, top_m: float, d_max_m: float) -> tuple[int, float,
 
 def touching_pairs(ev: int, slot_j: np.ndarray, slot_stamp: np.ndarray, slot_sx: np.ndarray,
                    slot_sy: np.ndarray):
-    """The contacts of evaluation ``ev``: (lo, hi, shear_x, shear_y), sorted, lo < hi."""
-    lo, s = np.nonzero(slot_stamp == ev)
+    """The contacts of evaluation ``ev`` and the frozen ones (between two sleepers):
+    (lo, hi, shear_x, shear_y, frozen), sorted, lo < hi."""
+    lo, s = np.nonzero((slot_stamp == ev) | (slot_stamp == FROZEN))
     hi = slot_j[lo, s]
     key = np.lexsort((hi, lo))
     lo, s, hi = lo[key], s[key], hi[key]
     return (lo.astype(np.int64), hi.astype(np.int64), slot_sx[lo, s].copy(),
-            slot_sy[lo, s].copy())
+            slot_sy[lo, s].copy(), slot_stamp[lo, s] == FROZEN)
 
 
 def load_pairs(pair_i, pair_j, shear_x, shear_y, ev: int, slot_j, slot_stamp, slot_sx,
-               slot_sy) -> None:
+               slot_sy, frozen=None) -> None:
     """Fill an emptied table with contacts (i, j, history for del = x_i - x_j), stamped as
-    seen by evaluation ev; each goes to its lower index (history negated if i > j)."""
+    seen by evaluation ev (or FROZEN where ``frozen``); each goes to its lower index
+    (history negated if i > j)."""
     slot_stamp[:] = np.iinfo(np.int64).min // 2
     pi = np.asarray(pair_i, dtype=np.int64)
     pj = np.asarray(pair_j, dtype=np.int64)
     if pi.size == 0:
         return
+    fr = (np.zeros(pi.size, dtype=bool) if frozen is None
+          else np.asarray(frozen, dtype=bool).reshape(pi.size))
     sgn = np.where(pi < pj, 1.0, -1.0)
     lo, hi = np.minimum(pi, pj), np.maximum(pi, pj)
     key = np.lexsort((hi, lo))
-    lo, hi = lo[key], hi[key]
+    lo, hi, fr = lo[key], hi[key], fr[key]
     sx = (sgn * np.asarray(shear_x, dtype=float))[key]
     sy = (sgn * np.asarray(shear_y, dtype=float))[key]
     k = np.arange(lo.size) - np.searchsorted(lo, lo, side="left")
     if k.max() >= slot_j.shape[1]:
         g = int(lo[np.argmax(k)])
         raise ValueError(f"grain {g} has more than {slot_j.shape[1]} contacts")
-    slot_j[lo, k], slot_stamp[lo, k] = hi, ev
+    slot_j[lo, k], slot_stamp[lo, k] = hi, np.where(fr, FROZEN, ev)
     slot_sx[lo, k], slot_sy[lo, k] = sx, sy

@@ -17,7 +17,7 @@ from ...scene.derived import ContactParameters, contact_parameters
 from ...scene.model import Scene
 from ...wind.base import WindProfile
 from ...wind.grid import Column
-from ..base import GrainSolver, GrainStageResult, GrainState, Progress
+from ..base import GrainSolver, GrainStageResult, GrainState, Progress, asleep_text
 from ..convergence import StageLog
 from ..stats import Accumulator, Geometry
 from . import bed
@@ -37,6 +37,7 @@ class NativeDEM(GrainSolver):
         self.cp = contact if contact is not None else contact_parameters(scene)
         self._engine: Engine | None = None
         self.geom = Geometry.for_scene(scene, column)
+        self._steps = [0, 0]       # grain-steps, of which integrated (awake), since made
 
     # ------------------------------------------------------------------ helpers
     def _meta(self) -> dict:
@@ -62,6 +63,33 @@ class NativeDEM(GrainSolver):
         e.set_collision_bins(self.geom.nbins)
         return e
 
+    def _adopt(self, e: Engine) -> Engine:
+        """Make e the solver's engine (the old one's work counted first)."""
+        if self._engine is not None:
+            self._count(self._engine)
+        self._engine, self._counted = e, (0, 0)
+        return e
+
+    def _count(self, e: Engine) -> tuple[int, int]:
+        """Add the engine's grain-steps since the last count; returns (grain-steps,
+        integrated ones) of that span."""
+        total, awake = e.n * e.steps_run, e.awake_grain_steps
+        span = (total - self._counted[0], awake - self._counted[1])
+        self._counted = (total, awake)
+        self._steps[0] += span[0]
+        self._steps[1] += span[1]
+        return span
+
+    def work(self) -> dict:
+        if self._engine is not None:
+            self._count(self._engine)
+        total, awake = self._steps
+        d = self.scene.dem
+        return {"grain_steps": total, "integrated_grain_steps": awake,
+                "asleep_share": 1.0 - awake / total if total else 0.0,
+                "sleeping_now": self._engine.sleeping_grains if self._engine else 0,
+                "sleep": d.sleep}
+
     # ------------------------------------------------------------------ interface
     def prepare(self, workdir: Path | None = None, progress: Progress | None = None
                 ) -> GrainState:
@@ -69,9 +97,9 @@ class NativeDEM(GrainSolver):
         if path is not None and path.exists():
             state, meta = load_state(path)
             if self._meta_matches(meta):
-                self._engine = self._new_engine(state)
+                self._adopt(self._new_engine(state))
                 return self.state
-        self._engine = self._new_engine(bed.pour(self.scene))
+        self._adopt(self._new_engine(bed.pour(self.scene)))
         bed.settle(self._engine, self.scene, progress)
         if path is not None:
             save_state(path, self._engine.get_state(), self._meta())
@@ -85,7 +113,7 @@ class NativeDEM(GrainSolver):
 
     def load(self, state: GrainState) -> None:
         """Continue from a given state (e.g. one saved by a previous run)."""
-        self._engine = self._new_engine(state)
+        self._adopt(self._new_engine(state))
 
     def advance(self, state: GrainState, wind: WindProfile | None, steps: int) -> GrainState:
         e = self._new_engine(state)
@@ -108,6 +136,8 @@ class NativeDEM(GrainSolver):
         snap_dt = self.scene.output.snapshot_interval
         depth = self.scene.bed.depth
         t0, top0, steps0 = e.time_s, e.top_hits, e.step_count
+        self._count(e)
+        run0, awake0 = e.n * e.steps_run, e.awake_grain_steps
         log = StageLog(dem.tolerance, dem.min_intervals, dem.max_time)
         snapshots: list[GrainState] = []
         for k in range(max_intervals):
@@ -127,11 +157,15 @@ class NativeDEM(GrainSolver):
             snapshots = snaps
             converged, _, _ = log.add(acc, e.time_s - t0, interval_s)
             if progress is not None:
-                progress(e.time_s - t0, max_intervals * interval_s, log.message())
+                progress(e.time_s - t0, max_intervals * interval_s,
+                         log.message() + asleep_text(e.n * e.steps_run - run0,
+                                                     e.awake_grain_steps - awake0))
             if converged:
                 break
         final = log.final()
+        total, awake = self._count(e)
         extra = {"top_wall_hits": e.top_hits - top0, "steps": e.step_count - steps0,
+                 "asleep_share": 1.0 - awake / total if total else 0.0,
                  "time_step_s": dt, "grains": e.n, "averaged_intervals": log.averaged_intervals,
                  "kinetic_energy_j": e.kinetic_energy_j()}
         stats = final.statistics(extra)
@@ -167,7 +201,9 @@ class NativeDEM(GrainSolver):
         for acc in accumulators:
             acc.add_onset_counts(e.coll, floor=e.floor_onsets - floor0)
             acc.add_time(span)
-        return {"time_s": span, "steps": chunks * every, "top_wall_hits": e.top_hits - top0}
+        total, awake = self._count(e)
+        return {"time_s": span, "steps": chunks * every, "top_wall_hits": e.top_hits - top0,
+                "grain_steps": total, "integrated_grain_steps": awake}
 
     def settled_surface_m(self) -> float:
         """Bed surface (C at half its bulk value) of the current state, from y = 0, m."""
@@ -179,3 +215,4 @@ class NativeDEM(GrainSolver):
     def versions(self) -> dict:
         import numba
         return {"numba": numba.__version__, "numpy": np.__version__}
+
