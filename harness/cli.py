@@ -163,6 +163,7 @@ def _print_check(scene, rep: dict) -> None:
                                                      "s"),
     }
     labels["expected_grains_in_flight"] = ("grains in flight expected (Kok 2012 flux)", "")
+    labels["sleeping"] = ("sleeping grains", "")
     labels["width_for_10_grains_in_flight_m"] = ("width holding 10 grains in flight", "m")
     for key, value in rep.items():
         if key == "warnings":

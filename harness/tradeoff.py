@@ -73,6 +73,12 @@ KNOBS: dict[str, Knob] = {
                      "concurrent mode: simulated time between exchanges of wind and drag "
                      "(--set coupling.mode=concurrent; no effect on an alternating run)",
                      reference="smallest"),
+    "sleep": Knob(("dem.sleep_speed", "dem.sleep_distance", "dem.wake_speed"),
+                  (0.01, 0.1, 1.0, 3.0),
+                  "native DEM: the speeds and distance under which grains count as at rest "
+                  "(fall asleep, are not woken), scaled together; smaller is closer to "
+                  "integrating every grain (x0.01: a wake speed of 1e-4 m/s saves almost "
+                  "nothing, docs/dem.md)", reference="smallest"),
 }
 #: the knobs a ladder runs by default (each applies to the alternating default mode)
 DEFAULT_KNOBS = tuple(k for k in KNOBS if k != "exchange")

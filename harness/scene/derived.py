@@ -99,6 +99,13 @@ def report(scene: Scene) -> dict:
         "worst_case_cpu_s_at_5M_grain_steps_per_s": sim_time * steps_per_s * b.grains / rate,
     })
     out.update(grains_in_flight(scene))
+    dem = scene.dem
+    out["sleeping"] = (
+        f"on (native DEM only): asleep after {dem.sleep_time:g} s within "
+        f"{dem.sleep_distance:g} d of rest and below {dem.sleep_speed:g} m/s; woken by a "
+        f"touch faster than {dem.wake_speed:g} m/s or a drag change of {dem.wake_drag:g} "
+        "weights (dem.sleep = false integrates every grain)" if dem.sleep else
+        "off: every grain integrated (dem.sleep = false)")
     cpl = scene.coupling
     if cpl.mode == "alternating" and 2 * cpl.window > cpl.max_iterations:
         out.setdefault("warnings", []).append(
