@@ -56,6 +56,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="start from the final state of a finished run (RUN_DIR/state/: its "
                    "grains and wind) instead of pouring; the grains and geometry must match "
                    "the scene, u* and other keys may differ")
+    r.add_argument("--threads", type=int, default=None, metavar="N",
+                   help="threads of the native DEM's force loop (default: every core this "
+                   "process may use; results do not depend on it)")
     mpi_args(r)
 
     rr = sub.add_parser("rerun", help="one coupling iteration of a run again, by hand, from "
@@ -193,7 +196,8 @@ def _run(args) -> int:
     from .run import run_scene
     run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
               fluid=args.fluid, dem=args.dem, quiet=args.quiet, resume=args.resume,
-              ranks=args.np, machine=args.machine, from_run=args.from_run)
+              ranks=args.np, machine=args.machine, from_run=args.from_run,
+              threads=args.threads)
     return 0
 
 

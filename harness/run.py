@@ -212,7 +212,8 @@ def _write_rerun_script(folder: Path, run_dir: Path, it: int) -> None:
 
 def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem="native",
               quiet=False, resume=False, ranks: int | None = None,
-              machine: Machine | str | None = None, from_run=None) -> dict:
+              machine: Machine | str | None = None, from_run=None,
+              threads: int | None = None) -> dict:
     """Run a scene into the run directory ``out``. ``from_run``: a finished run directory
     whose final state (RUN_DIR/state/) the run starts from instead of pouring (same grains
     and geometry; u* and other keys may differ); refused (exit 2) if it does not match.
@@ -220,9 +221,12 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     run in ``out`` from its last finished coupling iteration (same scene, overrides and
     backends); a finished run is left as it is. ``ranks``: MPI ranks for OpenFOAM and
     LAMMPS (default: the machine profile's); ``machine``: a Machine or a profile path
-    (default $SANDFLOW_MACHINE, else local mpirun)."""
+    (default $SANDFLOW_MACHINE, else local mpirun). ``threads``: threads of the native
+    DEM's force loop (default: every core this process may use; the results do not
+    depend on it)."""
     t_start, cpu_start = time.monotonic(), time.process_time()
     scene = load(scene_ref, list(overrides))
+    n_threads = _threads(threads)
     if not isinstance(machine, Machine):
         machine = load_machine(machine)
     ranks = machine.np if ranks is None else int(ranks)
@@ -259,6 +263,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     if not (resume and rd.file(START_RECORD).is_file()):
         rd.write_json(START_RECORD, start_record)
     parallel = machine.record(ranks, parallel_codes)
+    parallel["native_dem_threads"] = n_threads
     rd.write_json(MACHINE_FILE, parallel)   # a resumed run records where it went on
     progress = Progress(quiet=quiet)
     progress.say(f"sandflow run '{scene.name}' -> {rd.path} (fluid {fluid}, dem {dem})"
@@ -311,6 +316,15 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
 
 
 TRACEBACK_FILE = "logs/traceback.txt"
+
+
+def _threads(n: int | None) -> int:
+    """Set the native DEM's threads (--threads); a bad count is bad input (exit 2)."""
+    from .grains.native import threads
+    try:
+        return threads.use(n)
+    except ValueError as exc:
+        raise SceneError(f"--threads {n}: {exc}", "--threads", n) from None
 
 
 def _write_failure(rd, scene, coupler, exc, t_start, fluid, dem, vers, parallel,

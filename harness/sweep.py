@@ -181,6 +181,11 @@ def run_all(engine, todo: list, func, args_of, finish) -> None:
         close()
 
 
+def _worker_threads(n: int) -> None:
+    from .grains.native import threads
+    threads.set_default(n)
+
+
 def executor(workers: int, scheduler: str | None):
     """(submit(fn, *args) -> future, as_completed(futures), close()) for the chosen engine."""
     if scheduler:
@@ -198,7 +203,12 @@ def executor(workers: int, scheduler: str | None):
     if workers > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+        from .grains.native.threads import available
+        # each worker's native DEM gets its share of the cores (threads spinning on a
+        # core another process holds cost far more than they save)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
+                                   initializer=_worker_threads,
+                                   initargs=(max(1, available() // workers),))
         return (pool.submit, as_completed, pool.shutdown)
     return None
 

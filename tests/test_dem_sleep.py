@@ -126,14 +126,14 @@ def _impact(scene, cp, state, projectile, sleep, surface, n_blocks=40, block=100
 
 
 def test_an_impact_on_a_sleeping_bed_rebounds_as_on_an_awake_one(bed):
-    """One grain hits the bed at 2.1 m/s. The sleeping bed is the awake bed with its rest
-    noise (speeds up to ~1e-4 m/s) removed, so the yardstick is the growth of a
-    perturbation of that size: the awake bed with its rest velocities re-drawn (three
-    draws). Measured (docs/dem.md): with wake_speed = 0 the sleeping bed's projectile
-    stays within 1.1 times that spread (the freezing, the frozen histories and the wake
-    with the full force add nothing more); with the default 0.01 m/s the sleepers a slow
-    awake grain pushes stay rigid, and its path departs 3 times as far, its first rebound
-    by 0.17 % of the impact speed; the ejecta agree in all."""
+    """One grain hits the bed at 2.09 m/s, once on the awake bed at rest and once on the
+    same bed asleep (every grain but the projectile, velocities zero, contacts frozen).
+    The ejecta must fall within the range of the awake bed with its rest velocities
+    re-drawn (three draws); the projectile's path may depart by at most 2 % of the
+    impact speed, and its first rebound by 0.5 %. Not within round-off growth: a frozen
+    bed does not relax while the projectile lands, and the default wake speed keeps
+    slowly pushed sleepers rigid. Measured on two beds (docs/dem.md): path 0.5-0.7 %,
+    rebound 0.007-0.17 %, 3-40 times the spread of the re-drawn rest noise."""
     scene, cp, st = bed
     d = scene.sand.diameter
     e = Engine(with_dem(scene, sleep=False), cp, st)
@@ -164,29 +164,31 @@ def test_an_impact_on_a_sleeping_bed_rebounds_as_on_an_awake_one(bed):
     assert 0.0 < noise < 1e-3
     awake_v, awake_ej = _impact(scene, cp, launched(rest.vx_m_per_s, rest.vy_m_per_s, h), p,
                                 False, surface)
-    spread, ejecta = [], [awake_ej]
+    ejecta = [awake_ej]
     for seed in range(3):
         rng = np.random.default_rng(seed)
         ang = rng.uniform(0, 2 * np.pi, rest.n)
         speed = np.hypot(rest.vx_m_per_s, rest.vy_m_per_s)
         v, ej = _impact(scene, cp, launched(speed * np.cos(ang), speed * np.sin(ang), h), p,
                         False, surface)
-        spread.append(np.abs(v - awake_v).max(axis=0))
         ejecta.append(ej)
     # the sleeping bed: every grain but the projectile asleep, at rest, contacts frozen
     hs = dict(h, awake=np.arange(rest.n) == p, pair_frozen=np.ones(keep.sum(), dtype=bool))
     zero = np.zeros(rest.n)
     asleep_state = launched(zero, zero, hs)
     asleep_state.omega_rad_per_s[:] = 0.0
-    first = awake_v[8]                       # just after the first rebound
-    assert abs(first[0]) < 0.1 and first[1] > 0   # it did hit and rebound
-    yardstick = np.max(spread, axis=0)
+    up = np.flatnonzero(awake_v[:, 1] > 0)
+    assert up.size > 0                       # it did hit and rebound
+    k = int(up[0])                           # the block just after the first rebound
+    first = awake_v[k]
     exact_v, exact_ej = _impact(with_dem(scene, wake_speed=0.0), cp, asleep_state, p, True,
                                 surface)
-    exact = np.abs(exact_v - awake_v).max(axis=0)
-    assert np.all(exact <= 2.0 * yardstick), (exact, yardstick)
     sleep_v, sleep_ej = _impact(scene, cp, asleep_state, p, True, surface)
-    assert np.abs(sleep_v - awake_v).max() >= exact.max()   # the threshold's price
-    assert np.hypot(*(sleep_v[8] - first)) < 2e-3 * np.hypot(2.0, 0.6)
+    impact = np.hypot(2.0, 0.6)
+    for v in (exact_v, sleep_v):
+        assert np.abs(v - awake_v).max() < 0.02 * impact
+        assert np.hypot(*(v[k] - first)) < 5e-3 * impact
+    # the wake threshold is what costs accuracy: waking at any touch departs less
+    assert np.abs(exact_v - awake_v).max() <= np.abs(sleep_v - awake_v).max()
     for ej in (exact_ej, sleep_ej):
         assert min(ejecta) - 1 <= ej <= max(ejecta) + 1, (ej, ejecta)

@@ -19,10 +19,15 @@ from ...wind.base import WindProfile
 from ..base import GrainState
 from . import kernel as K
 from .neighbours import cell_grid, load_pairs, slots_per_grain, touching_pairs
+from . import threads
+from .threads import max_threads
 
 INERTIA_FACTOR = {"sphere": 0.4, "disc": 0.5}
 RESORT_MIN_GRAINS = 4096     # smaller beds fit in cache: never renumbered
 RESORT_EVERY = 1000          # steps
+#: fewer awake grains than this and every loop stays on one thread (starting the pool
+#: each step costs about what it saves: docs/dem.md, "Threads")
+PARALLEL_MIN_GRAINS = 2000
 
 _STATUS_TEXT = {
     K.BAD_OVERLAP: "grain-grain overlap beyond half a diameter",
@@ -53,7 +58,16 @@ class Engine:
         self.cell_start = np.zeros(min(n, rows) * nx + 1, dtype=np.int64)
         self.cellof = np.zeros(n, dtype=np.int64)
         self.order = np.zeros(n, dtype=np.int64)
-        self.cand = np.zeros(2 * n + 64, dtype=np.int64)   # candidates of one grain
+        # per-thread scratch of the parallel pair loop (kernel.compute_forces)
+        nt = max_threads()
+        nchunk = (rows // K.CHUNK_ROWS + 2) * K.column_chunks(nx)[0]
+        ch = lambda: np.zeros(nchunk, dtype=np.int64)
+        self.th = (np.zeros((nt, 2 * n + 64), dtype=np.int64),   # candidates of one grain
+                   ch(), ch(), ch(), ch(), np.zeros((nchunk, 2), dtype=np.int64),
+                   np.zeros(nt + 1, dtype=np.int64),
+                   np.zeros((nt, n), dtype=np.int64), np.zeros(nt, dtype=np.int64),
+                   np.zeros((nt, n * self.nslot + 64), dtype=np.int64),
+                   np.zeros(nt, dtype=np.int64))
         self.slot_j = np.zeros((n, self.nslot), dtype=np.int64)
         self.slot_stamp = np.zeros((n, self.nslot), dtype=np.int64)
         self.slot_sx = np.zeros((n, self.nslot))
@@ -77,6 +91,7 @@ class Engine:
         self.cnt = np.zeros(K.NCNT, dtype=np.int64)
         self.steps_run = 0          # steps advanced since the engine was made
         self.cnt[K.C_NX], self.cnt[K.C_ROWCAP], self.cnt[K.C_NSLOT] = nx, rows, self.nslot
+        self.parallel_min_grains = PARALLEL_MIN_GRAINS
         self.s_cell_start = np.zeros(rows * nx + 1, dtype=np.int64)
         self.s_order = np.zeros(n, dtype=np.int64)
         self.wlist = np.zeros(n, dtype=np.int64)
@@ -315,6 +330,8 @@ class Engine:
     def setup(self) -> None:
         """Forces of the current state without advancing the histories (what LAMMPS
         does at the start of every ``run``)."""
+        self.cnt[K.C_THREADS] = threads.current()
+        self.cnt[K.C_PARALLEL_MIN] = self.parallel_min_grains
         st = K.compute_forces(False, False, self.x, self.y, self.vx, self.vy, self.om,
                               self.fx, self.fy, self.tq, self.rad, self.mass, self.dtfm,
                               self.dtirot, self.weight, self.drag_a, self.drag_b,
@@ -322,7 +339,7 @@ class Engine:
                               self.has_wind, self.slot_j, self.slot_stamp, self.slot_sx,
                               self.slot_sy, self.wtouch, self.wsx, self.wsy, self.coll,
                               self.row_map, self.cell_start, self.cellof, self.order,
-                              self.cand, self.par, self.cnt, self.err, self._sl())
+                              self.par, self.cnt, self.err, self._sl(), self.th)
         self._check(st, 0)
         self.forces_valid = True
 
@@ -344,14 +361,16 @@ class Engine:
 
     def _run(self, nsteps: int, count: bool) -> None:
         self.cnt[K.C_ABS_STEP] = self.step_count
+        self.cnt[K.C_THREADS] = threads.current()
+        self.cnt[K.C_PARALLEL_MIN] = self.parallel_min_grains
         st, done = K.run_steps(nsteps, count, self.x, self.y, self.vx, self.vy, self.om,
                                self.fx, self.fy, self.tq, self.rad, self.mass, self.dtfm,
                                self.dtirot, self.weight, self.drag_a, self.drag_b, self.drag_c,
                                self.wind_y, self.wind_u, self.wind_lut, self.has_wind,
                                self.slot_j, self.slot_stamp, self.slot_sx, self.slot_sy,
                                self.wtouch, self.wsx, self.wsy, self.coll, self.row_map,
-                               self.cell_start, self.cellof, self.order, self.cand, self.par,
-                               self.cnt, self.err, self._sl())
+                               self.cell_start, self.cellof, self.order, self.par,
+                               self.cnt, self.err, self._sl(), self.th)
         self.step_count += int(done)
         self.steps_run += int(done)
         self.time_s += int(done) * self.cp.time_step_s

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 # float parameters
@@ -36,8 +36,8 @@ NPAR = 18
 # integer counters / settings
 C_EV, C_FLOOR_ONSETS, C_TOP_HITS, C_NX, C_ROWCAP, C_NSLOT, C_STEP, C_PAIR_ONSETS, \
     C_CONTACTS, C_SLEEP, C_NAWAKE, C_SROWS, C_SLEEP_EVERY, C_SLEEP_NEED, C_ABS_STEP, \
-    C_AWAKE_STEPS, C_WAKES, C_SLEEPS, C_NPEND, C_ROWS = range(20)
-NCNT = 20
+    C_AWAKE_STEPS, C_WAKES, C_SLEEPS, C_NPEND, C_ROWS, C_PARALLEL_MIN, C_THREADS = range(22)
+NCNT = 22
 # the sleeping arrays, in the tuple sl
 S_AWAKE, S_ALIST, S_REST, S_XREF, S_YREF, S_FDRAG0, S_CSTART, S_ORDER, S_WLIST, \
     S_WFLAG = range(10)
@@ -396,17 +396,262 @@ def woken_force(g, rows, x, y, vx, vy, om, fx, fy, tq, rad, mass, weight, drag_a
     fx[g], fy[g], tq[g] = fxg, fyg, tqg
 
 
+@njit(inline="always")
+def _grain_forces(i, update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot,
+                  weight, drag_a, drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, wtouch,
+                  wsx, wsy, par, damp_extra):
+    """The one-grain forces of grain i: the floor (a centre above -r, which the
+    integration guarantees, never overlaps the floor by more than r), the buoyant weight,
+    the wind drag and the settling damping. Returns 1 for a new (counted) floor contact."""
+    kn, kt, gn, gt, mu, dt = par[P_KN], par[P_KT], par[P_GN], par[P_GT], par[P_MU], par[P_DT]
+    onset = 0
+    dy = y[i]
+    radi = rad[i]
+    if dy * dy < radi * radi:
+        if wtouch[i] == 0:
+            wtouch[i] = 1
+            wsx[i] = 0.0
+            wsy[i] = 0.0
+            if count:
+                onset = 1
+        f1, f2, t3, hx = _floor(dy, radi, vx[i], vy[i], om[i], mass[i], wsx[i], update,
+                                kn, kt, gn, gt, mu, dt)
+        wsx[i] = hx
+        fx[i] += f1
+        fy[i] += f2
+        tq[i] += t3
+    elif wtouch[i] != 0:
+        wtouch[i] = 0
+        wsx[i] = 0.0
+        wsy[i] = 0.0
+    # buoyant weight
+    fy[i] -= weight[i]
+    # wind drag F = c (U(y) - u, -v)
+    if has_wind:
+        ur = _wind_at(y[i] - par[P_DEPTH], wind_y, wind_u, wind_lut, par[P_LUTH]) - vx[i]
+        vr = -vy[i]
+        c = drag_a[i] * math.sqrt(ur * ur + vr * vr) + drag_b[i]
+        drag_c[i] = c
+        fx[i] += c * ur
+        fy[i] += c * vr
+    if damp_extra > 0.0:
+        fx[i] -= damp_extra * mass[i] * vx[i]
+        fy[i] -= damp_extra * mass[i] * vy[i]
+        tq[i] -= damp_extra * om[i] * mass[i] * (dtfm[i] / dtirot[i])  # I = m dtfm/dtirot
+    return onset
+
+
+@njit(inline="always")
+def _first_half(i, x, y, vx, vy, om, fx, fy, tq, rad, dtfm, dtirot, dt, width, ytop):
+    """Half-kick and drift of grain i, the top wall's reflection and the periodic wrap.
+    Returns (top-wall hits, 1 if the grain left the domain)."""
+    vx[i] += dtfm[i] * fx[i]
+    vy[i] += dtfm[i] * fy[i]
+    x[i] += dt * vx[i]
+    y[i] += dt * vy[i]
+    om[i] += dtirot[i] * tq[i]
+    hit = 0
+    if y[i] > ytop:           # fix wall/reflect yhi EDGE (post_integrate)
+        y[i] = ytop - (y[i] - ytop)
+        vy[i] = -vy[i]
+        hit = 1
+    if x[i] >= width:
+        x[i] -= width
+    elif x[i] < 0.0:
+        x[i] += width
+    bad = 0 if (y[i] > -rad[i] and y[i] <= ytop and x[i] >= 0.0 and x[i] < width) else 1
+    return hit, bad
+
+
+@njit(inline="always")
+def _second_half(i, vx, vy, om, fx, fy, tq, dtfm, dtirot, vcap2):
+    """The closing half-kick of grain i; 1 if its speed is non-finite or past the cap."""
+    vx[i] += dtfm[i] * fx[i]
+    vy[i] += dtfm[i] * fy[i]
+    om[i] += dtirot[i] * tq[i]
+    return 0 if vx[i] * vx[i] + vy[i] * vy[i] <= vcap2 else 1
+
+
+CHUNK_ROWS = 2     # cell rows per chunk of the parallel pair loop (fixed: see below)
+CHUNK_COLUMNS = 8  # cell columns per chunk (wider beds are cut into an even number)
+
+
 @njit(cache=True)
+def column_chunks(nx):
+    """(number, width) of the column chunks: an even number of CHUNK_COLUMNS wide ones
+    (the last takes the rest) so that alternate chunks never touch across the periodic
+    seam; one chunk for a bed narrower than 2 CHUNK_COLUMNS."""
+    ncc = nx // CHUNK_COLUMNS
+    if ncc < 2:
+        return 1, nx
+    if ncc % 2 == 1:
+        ncc -= 1
+    return ncc, CHUNK_COLUMNS
+
+
+@njit(cache=True)
+def _chunk_pairs(r0, c0, c1, rows, tid, update, count, x, y, vx, vy, om, fx, fy, tq, rad,
+                 mass, slot_j, slot_stamp, slot_sx, slot_sy, row_map, cell_start, order, cand,
+                 par, cnt, errk, awake, wflag, s_cell_start, s_order, srows, wbuf, wcnt, obins,
+                 ocnt, ncoll):
+    """The pairs of the cells in rows r0 .. r0 + CHUNK_ROWS - 1, columns c0 .. c1 - 1
+    (thread tid's scratch). It writes grains and contacts of the cells one row and one
+    column around those only, so two chunks of one colour never touch the same grain or
+    contact. Returns (status, contacts)."""
+    nx = cnt[C_NX]
+    kn, kt, gn, gt, mu = par[P_KN], par[P_KT], par[P_GN], par[P_GT], par[P_MU]
+    dt = par[P_DT]
+    w = par[P_WIDTH]
+    hw = 0.5 * w
+    binh = par[P_BINH]
+    wake_v2 = par[P_WAKE_V2]
+    nslot = cnt[C_NSLOT]
+    ev = cnt[C_EV]
+    prev = ev - 1
+    ncontact = 0
+    # pair gran/hooke/history over a half stencil of cells: for each grain the
+    # candidates are collected first (awake ones, then the sleepers of the 3 x 3 cells
+    # around it), then one loop computes the contacts
+    for row in range(r0, min(r0 + CHUNK_ROWS, rows)):
+        cr = row_map[row]
+        if cr < 0:
+            continue
+        ra = row_map[row + 1]
+        up = ra >= 0
+        for col in range(c0, c1):
+            c = cr * nx + col
+            ce = cr * nx + (col + 1) % nx
+            cn = ra * nx + col
+            cnw = ra * nx + (col - 1 + nx) % nx
+            cne = ra * nx + (col + 1) % nx
+            if col == 0:
+                b0, b1, e0, e1 = cn, cne + 1, cnw, cnw + 1
+            elif col == nx - 1:
+                b0, b1, e0, e1 = cnw, cn + 1, cne, cne + 1
+            else:
+                b0, b1, e0, e1 = cnw, cne + 1, 0, 0
+            for a in range(cell_start[c], cell_start[c + 1]):
+                i = order[a]
+                nc = 0
+                for q in range(a + 1, cell_start[c + 1]):
+                    cand[tid, nc] = order[q]
+                    nc += 1
+                for q in range(cell_start[ce], cell_start[ce + 1]):
+                    cand[tid, nc] = order[q]
+                    nc += 1
+                if up:
+                    for q in range(cell_start[b0], cell_start[b1]):
+                        cand[tid, nc] = order[q]
+                        nc += 1
+                    for q in range(cell_start[e0], cell_start[e1]):
+                        cand[tid, nc] = order[q]
+                        nc += 1
+                nawake_cand = nc
+                if row - 1 < srows:
+                    for rr in range(max(0, row - 1), min(srows, row + 2)):
+                        for dc in range(-1, 2):
+                            cs = rr * nx + (col + dc + nx) % nx
+                            for q in range(s_cell_start[cs], s_cell_start[cs + 1]):
+                                j = s_order[q]
+                                if awake[j] == 0:
+                                    cand[tid, nc] = j
+                                    nc += 1
+                fast = (vx[i] * vx[i] + vy[i] * vy[i] > wake_v2
+                        or om[i] * om[i] * rad[i] * rad[i] > wake_v2)
+                for q in range(nc):
+                    j = cand[tid, q]
+                    if i < j:
+                        lo, hi = i, j
+                    else:
+                        lo, hi = j, i
+                    delx = x[lo] - x[hi]
+                    if delx > hw:
+                        delx -= w
+                    elif delx < -hw:
+                        delx += w
+                    dely = y[lo] - y[hi]
+                    rsq = delx * delx + dely * dely
+                    radi = rad[lo]
+                    radj = rad[hi]
+                    radsum = radi + radj
+                    if rsq >= radsum * radsum:
+                        continue
+                    r = math.sqrt(rsq)
+                    if radsum - r > min(radi, radj):
+                        errk[0], errk[1] = lo, hi
+                        return BAD_OVERLAP, ncontact
+                    # history slot of the pair: continuing (stamped by the previous
+                    # evaluation) or a free one for a new contact
+                    s = -1
+                    free = -1
+                    for k in range(nslot):
+                        stk = slot_stamp[lo, k]
+                        if stk == prev:
+                            if slot_j[lo, k] == hi:
+                                s = k
+                                break
+                        elif stk < prev and free < 0:
+                            free = k
+                    asleep_j = q >= nawake_cand
+                    if s >= 0:
+                        sx = slot_sx[lo, s]
+                        sy = slot_sy[lo, s]
+                        if asleep_j and fast and wflag[j] == 0:
+                            wflag[j] = 1
+                            wbuf[tid, wcnt[tid]] = j
+                            wcnt[tid] += 1
+                    else:
+                        if free < 0:
+                            errk[0], errk[1] = lo, hi
+                            return BAD_SLOTS, ncontact
+                        s = free
+                        slot_j[lo, s] = hi
+                        sx = 0.0
+                        sy = 0.0
+                        if count:
+                            yc = y[hi] + dely * (1.0 / r) * (radj - 0.5 * (radsum - r))
+                            bb = int(yc / binh)
+                            if bb < 0:
+                                bb = 0
+                            elif bb >= ncoll:
+                                bb = ncoll - 1
+                            obins[tid, ocnt[tid]] = bb
+                            ocnt[tid] += 1
+                        if asleep_j and wflag[j] == 0:
+                            wflag[j] = 1
+                            wbuf[tid, wcnt[tid]] = j
+                            wcnt[tid] += 1
+                    slot_stamp[lo, s] = ev
+                    ncontact += 1
+                    fxp, fyp, tor3, sx, sy = _pair(
+                        delx, dely, r, rsq, radi, radj, vx[lo] - vx[hi], vy[lo] - vy[hi],
+                        om[lo], om[hi], mass[lo], mass[hi], sx, sy, update,
+                        kn, kt, gn, gt, mu, dt)
+                    slot_sx[lo, s] = sx
+                    slot_sy[lo, s] = sy
+                    if not asleep_j or lo == i:
+                        fx[lo] += fxp
+                        fy[lo] += fyp
+                        tq[lo] -= radi * tor3
+                    if not asleep_j or hi == i:
+                        fx[hi] -= fxp
+                        fy[hi] -= fyp
+                        tq[hi] -= radj * tor3
+    return OK, ncontact
+
+
+@njit(cache=True, parallel=True)
 def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot,
                    weight, drag_a,
                    drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j, slot_stamp,
                    slot_sx, slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order,
-                   cand, par, cnt, err, sl):
+                   par, cnt, err, sl, th):
     """All forces and torques at the current positions and velocities (one evaluation).
     update: advance the tangential histories (False for a LAMMPS-style setup call);
     count: record contact onsets. Returns a status code."""
     awake, alist, wlist, wflag = sl[S_AWAKE], sl[S_ALIST], sl[S_WLIST], sl[S_WFLAG]
     s_cell_start, s_order = sl[S_CSTART], sl[S_ORDER]
+    cand, todo, kstat, kcon, kres, errk, split, wbuf, wcnt, obins, ocnt = th
     cnt[C_EV] += 1
     ev = cnt[C_EV]
     prev = ev - 1
@@ -434,180 +679,90 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
     cnt[C_ROWS] = rows
     kn, kt, gn, gt, mu = par[P_KN], par[P_KT], par[P_GN], par[P_GT], par[P_MU]
     dt = par[P_DT]
-    w = par[P_WIDTH]
-    hw = 0.5 * w
-    binh = par[P_BINH]
-    wake_v2 = par[P_WAKE_V2]
     ncoll = coll.shape[0]
-    nslot = cnt[C_NSLOT]
-    # pair gran/hooke/history over a half stencil of cells: for each grain the
-    # candidates are collected first (awake ones, then the sleepers of the 3 x 3 cells
-    # around it), then one loop computes the contacts
-    for row in range(rows):
-        cr = row_map[row]
-        if cr < 0:
-            continue
-        ra = row_map[row + 1]
-        up = ra >= 0
-        for col in range(nx):
-            c = cr * nx + col
-            ce = cr * nx + (col + 1) % nx
-            cn = ra * nx + col
-            cnw = ra * nx + (col - 1 + nx) % nx
-            cne = ra * nx + (col + 1) % nx
-            if col == 0:
-                b0, b1, e0, e1 = cn, cne + 1, cnw, cnw + 1
-            elif col == nx - 1:
-                b0, b1, e0, e1 = cnw, cn + 1, cne, cne + 1
-            else:
-                b0, b1, e0, e1 = cnw, cne + 1, 0, 0
-            for a in range(cell_start[c], cell_start[c + 1]):
-                i = order[a]
-                nc = 0
-                for q in range(a + 1, cell_start[c + 1]):
-                    cand[nc] = order[q]
-                    nc += 1
-                for q in range(cell_start[ce], cell_start[ce + 1]):
-                    cand[nc] = order[q]
-                    nc += 1
-                if up:
-                    for q in range(cell_start[b0], cell_start[b1]):
-                        cand[nc] = order[q]
-                        nc += 1
-                    for q in range(cell_start[e0], cell_start[e1]):
-                        cand[nc] = order[q]
-                        nc += 1
-                nawake_cand = nc
-                if row - 1 < srows:
-                    for rr in range(max(0, row - 1), min(srows, row + 2)):
-                        for dc in range(-1, 2):
-                            cs = rr * nx + (col + dc + nx) % nx
-                            for q in range(s_cell_start[cs], s_cell_start[cs + 1]):
-                                j = s_order[q]
-                                if awake[j] == 0:
-                                    cand[nc] = j
-                                    nc += 1
-                fast = (vx[i] * vx[i] + vy[i] * vy[i] > wake_v2
-                        or om[i] * om[i] * rad[i] * rad[i] > wake_v2)
-                for q in range(nc):
-                    j = cand[q]
-                    if i < j:
-                        lo, hi = i, j
-                    else:
-                        lo, hi = j, i
-                    delx = x[lo] - x[hi]
-                    if delx > hw:
-                        delx -= w
-                    elif delx < -hw:
-                        delx += w
-                    dely = y[lo] - y[hi]
-                    rsq = delx * delx + dely * dely
-                    radi = rad[lo]
-                    radj = rad[hi]
-                    radsum = radi + radj
-                    if rsq >= radsum * radsum:
-                        continue
-                    r = math.sqrt(rsq)
-                    if radsum - r > min(radi, radj):
-                        err[0], err[1] = lo, hi
-                        return BAD_OVERLAP
-                    # history slot of the pair: continuing (stamped by the previous
-                    # evaluation) or a free one for a new contact
-                    s = -1
-                    free = -1
-                    for k in range(nslot):
-                        stk = slot_stamp[lo, k]
-                        if stk == prev:
-                            if slot_j[lo, k] == hi:
-                                s = k
-                                break
-                        elif stk < prev and free < 0:
-                            free = k
-                    asleep_j = q >= nawake_cand
-                    if s >= 0:
-                        sx = slot_sx[lo, s]
-                        sy = slot_sy[lo, s]
-                        if asleep_j and fast and wflag[j] == 0:
-                            wflag[j] = 1
-                            wlist[nwake] = j
-                            nwake += 1
-                    else:
-                        if free < 0:
-                            err[0], err[1] = lo, hi
-                            return BAD_SLOTS
-                        s = free
-                        slot_j[lo, s] = hi
-                        sx = 0.0
-                        sy = 0.0
-                        if count:
-                            cnt[C_PAIR_ONSETS] += 1
-                            yc = y[hi] + dely * (1.0 / r) * (radj - 0.5 * (radsum - r))
-                            bb = int(yc / binh)
-                            if bb < 0:
-                                bb = 0
-                            elif bb >= ncoll:
-                                bb = ncoll - 1
-                            coll[bb] += 1.0
-                        if asleep_j and wflag[j] == 0:
-                            wflag[j] = 1
-                            wlist[nwake] = j
-                            nwake += 1
-                    slot_stamp[lo, s] = ev
-                    ncontact += 1
-                    fxp, fyp, tor3, sx, sy = _pair(
-                        delx, dely, r, rsq, radi, radj, vx[lo] - vx[hi], vy[lo] - vy[hi],
-                        om[lo], om[hi], mass[lo], mass[hi], sx, sy, update,
-                        kn, kt, gn, gt, mu, dt)
-                    slot_sx[lo, s] = sx
-                    slot_sy[lo, s] = sy
-                    if not asleep_j or lo == i:
-                        fx[lo] += fxp
-                        fy[lo] += fyp
-                        tq[lo] -= radi * tor3
-                    if not asleep_j or hi == i:
-                        fx[hi] -= fxp
-                        fy[hi] -= fyp
-                        tq[hi] -= radj * tor3
+    # pair gran/hooke/history over a half stencil of cells, in chunks of CHUNK_ROWS
+    # rows: the even chunks in parallel, then the odd ones. Each grain's forces are summed
+    # in the same order whatever the number of threads (its own chunk's pairs, then those
+    # of the chunk below), so the results do not depend on it, bit for bit.
+    nrc = (rows + CHUNK_ROWS - 1) // CHUNK_ROWS
+    ncc, cw = column_chunks(nx)
+    for t in range(wcnt.shape[0]):
+        wcnt[t] = 0
+        ocnt[t] = 0
+    status = OK
+    for colour in range(4):
+        # the chunks of this colour that hold grains, with their grain counts
+        m = 0
+        total = 0
+        for kr in range(colour // 2, nrc, 2):
+            for kc in range(colour % 2, ncc, 2):
+                c0 = kc * cw
+                c1 = nx if kc == ncc - 1 else c0 + cw
+                held = 0
+                for row in range(kr * CHUNK_ROWS, min((kr + 1) * CHUNK_ROWS, rows)):
+                    cr = row_map[row]
+                    if cr >= 0:
+                        held += cell_start[cr * nx + c1] - cell_start[cr * nx + c0]
+                if held > 0:
+                    todo[m] = kr * ncc + kc
+                    kcon[m] = held
+                    total += held
+                    m += 1
+        # thread t takes a run of these chunks holding about 1/nt of their grains
+        nt = cnt[C_THREADS] if m > 1 and na >= cnt[C_PARALLEL_MIN] else 1
+        if nt > m:
+            nt = m
+        split[0] = 0
+        q, acc = 0, 0
+        for t in range(1, nt):
+            while q < m and acc + kcon[q] <= t * total // nt:
+                acc += kcon[q]
+                q += 1
+            split[t] = q
+        split[nt] = m
+        for t in prange(nt):
+            for q in range(split[t], split[t + 1]):
+                k = todo[q]
+                kr, kc = k // ncc, k % ncc
+                c0 = kc * cw
+                c1 = nx if kc == ncc - 1 else c0 + cw
+                st, nck = _chunk_pairs(kr * CHUNK_ROWS, c0, c1, rows, t, update, count, x, y,
+                                       vx, vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp,
+                                       slot_sx, slot_sy, row_map, cell_start, order, cand,
+                                       par, cnt, errk[q], awake, wflag, s_cell_start, s_order,
+                                       srows, wbuf, wcnt, obins, ocnt, ncoll)
+                kstat[q] = st
+                kres[q] = nck
+        for q in range(m):
+            ncontact += kres[q]
+            if kstat[q] != OK and status == OK:
+                status = kstat[q]
+                err[0], err[1] = errk[q, 0], errk[q, 1]
+        if status != OK:
+            return status
+    for t in range(wcnt.shape[0]):
+        for q in range(wcnt[t]):
+            wlist[nwake] = wbuf[t, q]
+            nwake += 1
+        for q in range(ocnt[t]):
+            coll[obins[t, q]] += 1.0
+        cnt[C_PAIR_ONSETS] += ocnt[t]
     cnt[C_CONTACTS] = ncontact
     damp_extra = par[P_DAMP]
-    for a in range(na):
-        i = alist[a]
-        dy = y[i]
-        radi = rad[i]
-        if dy * dy < radi * radi:
-            if radi - abs(dy) > radi:
-                err[0], err[1] = i, -1
-                return BAD_FLOOR_OVERLAP
-            if wtouch[i] == 0:
-                wtouch[i] = 1
-                wsx[i] = 0.0
-                wsy[i] = 0.0
-                if count:
-                    cnt[C_FLOOR_ONSETS] += 1
-            f1, f2, t3, hx = _floor(dy, radi, vx[i], vy[i], om[i], mass[i], wsx[i], update,
-                                    kn, kt, gn, gt, mu, dt)
-            wsx[i] = hx
-            fx[i] += f1
-            fy[i] += f2
-            tq[i] += t3
-        elif wtouch[i] != 0:
-            wtouch[i] = 0
-            wsx[i] = 0.0
-            wsy[i] = 0.0
-        # buoyant weight
-        fy[i] -= weight[i]
-        # wind drag F = c (U(y) - u, -v)
-        if has_wind:
-            ur = _wind_at(y[i] - par[P_DEPTH], wind_y, wind_u, wind_lut, par[P_LUTH]) - vx[i]
-            vr = -vy[i]
-            c = drag_a[i] * math.sqrt(ur * ur + vr * vr) + drag_b[i]
-            drag_c[i] = c
-            fx[i] += c * ur
-            fy[i] += c * vr
-        if damp_extra > 0.0:
-            fx[i] -= damp_extra * mass[i] * vx[i]
-            fy[i] -= damp_extra * mass[i] * vy[i]
-            tq[i] -= damp_extra * om[i] * mass[i] * (dtfm[i] / dtirot[i])  # I = m dtfm/dtirot
+    floor_onsets = 0
+    if cnt[C_THREADS] > 1 and na >= cnt[C_PARALLEL_MIN]:
+        for a in prange(na):
+            floor_onsets += _grain_forces(alist[a], update, count, x, y, vx, vy, om, fx, fy,
+                                          tq, rad, mass, dtfm, dtirot, weight, drag_a, drag_b,
+                                          drag_c, wind_y, wind_u, wind_lut, has_wind, wtouch,
+                                          wsx, wsy, par, damp_extra)
+    else:
+        for a in range(na):
+            floor_onsets += _grain_forces(alist[a], update, count, x, y, vx, vy, om, fx, fy,
+                                          tq, rad, mass, dtfm, dtirot, weight, drag_a, drag_b,
+                                          drag_c, wind_y, wind_u, wind_lut, has_wind, wtouch,
+                                          wsx, wsy, par, damp_extra)
+    cnt[C_FLOOR_ONSETS] += floor_onsets
     # sleepers an awake grain disturbed wake now, with the force this evaluation gives them
     for q in range(nwake):
         unfreeze(wlist[q], ev, x, y, par, cnt, slot_j, slot_stamp, sl)
@@ -737,10 +892,19 @@ def sleep_check(x, y, vx, vy, om, rad, drag_a, drag_b, drag_c, wind_y, wind_u, w
 
 
 @njit(cache=True)
+def _first_bad_position(alist, na, x, y, rad, width, ytop):
+    for a in range(na):
+        i = alist[a]
+        if not (y[i] > -rad[i] and y[i] <= ytop and x[i] >= 0.0 and x[i] < width):
+            return i
+    return alist[0]
+
+
+@njit(cache=True, parallel=True)
 def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot, weight,
               drag_a, drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j, slot_stamp,
-              slot_sx, slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order, cand,
-              par, cnt, err, sl):
+              slot_sx, slot_sy, wtouch, wsx, wsy, coll, row_map, cell_start, cellof, order,
+              par, cnt, err, sl, th):
     """nsteps velocity-Verlet steps (fix nve/sphere) of the awake grains. Forces fx, fy,
     tq must hold the forces of the current state on entry. Returns (status, steps
     done)."""
@@ -752,40 +916,45 @@ def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtir
     every = cnt[C_SLEEP_EVERY]
     for step in range(nsteps):
         na = cnt[C_NAWAKE]
-        for a in range(na):
-            i = alist[a]
-            vx[i] += dtfm[i] * fx[i]
-            vy[i] += dtfm[i] * fy[i]
-            x[i] += dt * vx[i]
-            y[i] += dt * vy[i]
-            om[i] += dtirot[i] * tq[i]
-            if y[i] > ytop:           # fix wall/reflect yhi EDGE (post_integrate)
-                y[i] = ytop - (y[i] - ytop)
-                vy[i] = -vy[i]
-                cnt[C_TOP_HITS] += 1
-            if x[i] >= width:
-                x[i] -= width
-            elif x[i] < 0.0:
-                x[i] += width
-            if not (y[i] > -rad[i] and y[i] <= ytop and x[i] >= 0.0 and x[i] < width):
-                err[0], err[1] = i, -1
-                return BAD_POSITION, step
+        pool = cnt[C_THREADS] > 1 and na >= cnt[C_PARALLEL_MIN]
+        hits, bad = 0, 0
+        if pool:
+            for a in prange(na):
+                h, b = _first_half(alist[a], x, y, vx, vy, om, fx, fy, tq, rad, dtfm, dtirot,
+                                   dt, width, ytop)
+                hits += h
+                bad += b
+        else:
+            for a in range(na):
+                h, b = _first_half(alist[a], x, y, vx, vy, om, fx, fy, tq, rad, dtfm, dtirot,
+                                   dt, width, ytop)
+                hits += h
+                bad += b
+        cnt[C_TOP_HITS] += hits
+        if bad:
+            err[0], err[1] = _first_bad_position(alist, na, x, y, rad, width, ytop), -1
+            return BAD_POSITION, step
         st = compute_forces(True, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
                             dtirot, weight,
                             drag_a, drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind, slot_j,
                             slot_stamp, slot_sx, slot_sy, wtouch, wsx, wsy, coll,
-                            row_map, cell_start, cellof, order, cand, par, cnt, err, sl)
+                            row_map, cell_start, cellof, order, par, cnt, err, sl, th)
         if st != OK:
             return st, step
         na = cnt[C_NAWAKE]
-        for a in range(na):
-            i = alist[a]
-            vx[i] += dtfm[i] * fx[i]
-            vy[i] += dtfm[i] * fy[i]
-            om[i] += dtirot[i] * tq[i]
-            if not (vx[i] * vx[i] + vy[i] * vy[i] <= vcap2):
-                err[0], err[1] = i, -1
-                return BAD_SPEED, step
+        bad = 0
+        if pool and na >= cnt[C_PARALLEL_MIN]:
+            for a in prange(na):
+                bad += _second_half(alist[a], vx, vy, om, fx, fy, tq, dtfm, dtirot, vcap2)
+        else:
+            for a in range(na):
+                bad += _second_half(alist[a], vx, vy, om, fx, fy, tq, dtfm, dtirot, vcap2)
+        if bad:
+            for a in range(na):
+                i = alist[a]
+                if not (vx[i] * vx[i] + vy[i] * vy[i] <= vcap2):
+                    err[0], err[1] = i, -1
+                    return BAD_SPEED, step
         cnt[C_STEP] += 1
         cnt[C_ABS_STEP] += 1
         cnt[C_AWAKE_STEPS] += na
