@@ -1,5 +1,11 @@
 """Speed of the native DEM on a saltating bed; prints one JSON line.
 
+Every ratio is measured side by side in this one run (noisy machines drift):
+``single_thread.ratio`` native / LAMMPS on one thread, every grain integrated (dem.sleep
+off: the same work); ``threads.speedup`` wall time on 1 over 2 threads (the paper bed and
+its 10x tile, sleeping off); ``sleeping.speedup`` CPU time with sleeping off over on, on
+the saltating paper bed after its grains have had ``--sleep-warmup`` s to fall asleep.
+
 The paper scene's bed (about 1000 grains) is poured and settled (cached in --workdir),
 then driven by the clear-air log-law wind (U = u*/kappa ln((y - s + y0)/y0) above
 s = the highest grain centre minus d/2, so the top grains' centres feel the wind) until
@@ -23,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.grains.base import GrainState
-from harness.grains.native import NativeDEM
+from harness.grains.native import NativeDEM, threads
 from harness.grains.native.engine import Engine
 from harness.wind.loglaw import log_law_wind
 from harness.scene import contact_parameters, load
@@ -66,6 +72,19 @@ def rate(engine: Engine, steps: int, repeats: int = 2) -> float:
     return engine.n * steps / best
 
 
+def wall_rate(engine: Engine, steps: int, n_threads: int) -> float:
+    """Grain-steps per wall second on n_threads threads (best of two)."""
+    threads.use(n_threads)
+    engine.step(10)
+    best = float("inf")
+    for _ in range(2):
+        t = time.perf_counter()
+        engine.step(steps)
+        best = min(best, time.perf_counter() - t)
+    threads.use(1)
+    return engine.n * steps / best
+
+
 def advance_rate(solver, state, wind, steps: int) -> float:
     """Grain-steps per wall second of ``solver.advance`` (after a short warm-up)."""
     solver.advance(state, wind, 10)
@@ -82,9 +101,14 @@ def main() -> None:
     ap.add_argument("--wind", choices=("loglaw", "native"), default="loglaw")
     ap.add_argument("--grain-steps", type=float, default=2.0e7,
                     help="grain-steps per timed run")
+    ap.add_argument("--sleep-warmup", type=float, default=0.02,
+                    help="s the sleeping engine runs before it is timed")
+    ap.add_argument("--sleep-time", type=float, default=0.05,
+                    help="s timed with sleeping on and off")
     args = ap.parse_args()
     t_all = time.perf_counter()
-    scene = load(args.scene)
+    threads.use(1)
+    scene = load(args.scene, ["dem.sleep=false"])
     col = column(scene)
     dem = NativeDEM(scene, col)
     dem.prepare(Path(args.workdir))
@@ -105,7 +129,8 @@ def main() -> None:
     native = rate(e, steps1)
     # the same through run_stage (statistics every dem.sample_every steps)
     stage_scene = load(args.scene, [f"dem.check_interval={steps1 * cp.time_step_s / 2}",
-                                    f"dem.max_time={steps1 * cp.time_step_s}"])
+                                    f"dem.max_time={steps1 * cp.time_step_s}",
+                                    "dem.sleep=false"])
     sdem = NativeDEM(stage_scene, col)
     sdem.load(salt)
     cpu0 = time.process_time()
@@ -114,7 +139,7 @@ def main() -> None:
     scaling = {}
     per_step = {}
     for copies in (1, 10, 100):
-        big = load(args.scene, [f"bed.grains={scene.bed.grains * copies}"])
+        big = load(args.scene, [f"bed.grains={scene.bed.grains * copies}", "dem.sleep=false"])
         eb = Engine(big, contact_parameters(big), tile(salt, copies, scene.bed.width))
         eb.set_wind(wind)
         r = rate(eb, max(20, int(args.grain_steps / eb.n)))
@@ -129,17 +154,45 @@ def main() -> None:
     try:
         from harness.grains.lammps import LammpsDEM
         steps_l = int(args.grain_steps / e.n)
-        nat_adv = advance_rate(NativeDEM(scene, col), salt, wind, steps_l)
+        nat_adv = advance_rate(NativeDEM(scene, col), salt, wind, steps_l)   # sleeping off
         lam_adv = advance_rate(LammpsDEM(scene, col, mode="library"), salt, wind, steps_l)
         lammps = {"native_advance_grain_steps_per_s": nat_adv,
                   "lammps_grain_steps_per_s": lam_adv, "ratio": nat_adv / lam_adv,
                   "ratio_timing": "wall seconds of advance(), same state, same run"}
     except ImportError as exc:
         lammps = {"lammps": f"not available: {exc}"}
+    # threads: the same saltating state on 1 and 2 threads (wall time)
+    thread = {"available_cores": threads.available()}
+    if threads.max_threads() >= 2:
+        for copies in (1, 10):
+            big = load(args.scene, [f"bed.grains={scene.bed.grains * copies}",
+                                    "dem.sleep=false"])
+            eb = Engine(big, contact_parameters(big), tile(salt, copies, scene.bed.width))
+            eb.set_wind(wind)
+            k = max(20, int(args.grain_steps / eb.n))
+            r1, r2 = wall_rate(eb, k, 1), wall_rate(eb, k, 2)
+            thread[str(eb.n)] = {"one_thread_grain_steps_per_s": r1,
+                                 "two_threads_grain_steps_per_s": r2, "speedup": r2 / r1}
+    # sleeping: the saltating paper bed with sleeping on and off, one thread, CPU time
+    sleep_scene = load(args.scene)
+    on = Engine(sleep_scene, cp, salt)
+    on.set_wind(wind)
+    on.step(int(round(args.sleep_warmup / cp.time_step_s)))
+    off = Engine(scene, cp, on.get_state())
+    off.set_wind(wind)
+    k = int(round(args.sleep_time / cp.time_step_s))
+    a0 = on.awake_grain_steps
+    r_on, r_off = rate(on, k, repeats=1), rate(off, k, repeats=1)
+    sleeping = {"grain_steps_per_cpu_s_on": r_on, "grain_steps_per_cpu_s_off": r_off,
+                "speedup": r_on / r_off,
+                "asleep_share": 1.0 - (on.awake_grain_steps - a0) / (on.n * (k + 20)),
+                "sleeping_grains_at_end": on.sleeping_grains,
+                "timed_s": args.sleep_time, "warmup_s": args.sleep_warmup}
     out = {"timing": "CPU seconds of this process", "scene": args.scene, "grains": e.n,
            "wind": args.wind, "settled_surface_m": surface, "airborne_grains": airborne, "time_step_s": cp.time_step_s,
            "native_grain_steps_per_s": native, "stage_grain_steps_per_s": stage,
-           "scaling": scaling, **lammps, "wall_s": time.perf_counter() - t_all}
+           "scaling": scaling, "single_thread": lammps, "threads": thread,
+           "sleeping": sleeping, "wall_s": time.perf_counter() - t_all}
     print(json.dumps(out))
 
 

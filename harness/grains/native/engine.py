@@ -7,6 +7,7 @@ nothing about statistics or convergence (solver.py does).
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -92,6 +93,7 @@ class Engine:
         self.steps_run = 0          # steps advanced since the engine was made
         self.cnt[K.C_NX], self.cnt[K.C_ROWCAP], self.cnt[K.C_NSLOT] = nx, rows, self.nslot
         self.parallel_min_grains = PARALLEL_MIN_GRAINS
+        self.chooser = threads.Chooser()
         self.s_cell_start = np.zeros(rows * nx + 1, dtype=np.int64)
         self.s_order = np.zeros(n, dtype=np.int64)
         self.wlist = np.zeros(n, dtype=np.int64)
@@ -330,8 +332,7 @@ class Engine:
     def setup(self) -> None:
         """Forces of the current state without advancing the histories (what LAMMPS
         does at the start of every ``run``)."""
-        self.cnt[K.C_THREADS] = threads.current()
-        self.cnt[K.C_PARALLEL_MIN] = self.parallel_min_grains
+        self.cnt[K.C_THREADS] = 1
         st = K.compute_forces(False, False, self.x, self.y, self.vx, self.vy, self.om,
                               self.fx, self.fy, self.tq, self.rad, self.mass, self.dtfm,
                               self.dtirot, self.weight, self.drag_a, self.drag_b,
@@ -361,8 +362,11 @@ class Engine:
 
     def _run(self, nsteps: int, count: bool) -> None:
         self.cnt[K.C_ABS_STEP] = self.step_count
-        self.cnt[K.C_THREADS] = threads.current()
+        pool = threads.current() > 1 and self.cnt[K.C_NAWAKE] >= self.parallel_min_grains
+        nt = self.chooser.pick(threads.current()) if pool else 1
+        self.cnt[K.C_THREADS] = nt
         self.cnt[K.C_PARALLEL_MIN] = self.parallel_min_grains
+        t0 = time.perf_counter()
         st, done = K.run_steps(nsteps, count, self.x, self.y, self.vx, self.vy, self.om,
                                self.fx, self.fy, self.tq, self.rad, self.mass, self.dtfm,
                                self.dtirot, self.weight, self.drag_a, self.drag_b, self.drag_c,
@@ -371,6 +375,9 @@ class Engine:
                                self.wtouch, self.wsx, self.wsy, self.coll, self.row_map,
                                self.cell_start, self.cellof, self.order, self.par,
                                self.cnt, self.err, self._sl(), self.th)
+        if pool:
+            self.chooser.record(nt, (time.perf_counter() - t0)
+                                / max(1, int(done) * int(self.cnt[K.C_NAWAKE])))
         self.step_count += int(done)
         self.steps_run += int(done)
         self.time_s += int(done) * self.cp.time_step_s

@@ -640,6 +640,26 @@ def _chunk_pairs(r0, c0, c1, rows, tid, update, count, x, y, vx, vy, om, fx, fy,
     return OK, ncontact
 
 
+@njit(cache=True)
+def _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy, om, fx, fy,
+                   tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy, row_map, cell_start,
+                   order, cand, par, cnt, errk, awake, wflag, s_cell_start, s_order, srows,
+                   wbuf, wcnt, obins, ocnt, ncoll, kstat, kres):
+    """Thread t's run of chunks, split[t] .. split[t + 1] - 1 of todo."""
+    for q in range(split[t], split[t + 1]):
+        k = todo[q]
+        kr, kc = k // ncc, k % ncc
+        c0 = kc * cw
+        c1 = nx if kc == ncc - 1 else c0 + cw
+        st, nck = _chunk_pairs(kr * CHUNK_ROWS, c0, c1, rows, t, update, count, x, y, vx,
+                               vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx,
+                               slot_sy, row_map, cell_start, order, cand, par, cnt, errk[q],
+                               awake, wflag, s_cell_start, s_order, srows, wbuf, wcnt, obins,
+                               ocnt, ncoll)
+        kstat[q] = st
+        kres[q] = nck
+
+
 @njit(cache=True, parallel=True)
 def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot,
                    weight, drag_a,
@@ -720,19 +740,19 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
                 q += 1
             split[t] = q
         split[nt] = m
-        for t in prange(nt):
-            for q in range(split[t], split[t + 1]):
-                k = todo[q]
-                kr, kc = k // ncc, k % ncc
-                c0 = kc * cw
-                c1 = nx if kc == ncc - 1 else c0 + cw
-                st, nck = _chunk_pairs(kr * CHUNK_ROWS, c0, c1, rows, t, update, count, x, y,
-                                       vx, vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp,
-                                       slot_sx, slot_sy, row_map, cell_start, order, cand,
-                                       par, cnt, errk[q], awake, wflag, s_cell_start, s_order,
-                                       srows, wbuf, wcnt, obins, ocnt, ncoll)
-                kstat[q] = st
-                kres[q] = nck
+        if nt > 1:
+            for t in prange(nt):
+                _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy,
+                               om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy,
+                               row_map, cell_start, order, cand, par, cnt, errk, awake, wflag,
+                               s_cell_start, s_order, srows, wbuf, wcnt, obins, ocnt, ncoll,
+                               kstat, kres)
+        else:               # one thread: no pool at all
+            _thread_chunks(0, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy,
+                           om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy,
+                           row_map, cell_start, order, cand, par, cnt, errk, awake, wflag,
+                           s_cell_start, s_order, srows, wbuf, wcnt, obins, ocnt, ncoll,
+                           kstat, kres)
         for q in range(m):
             ncontact += kres[q]
             if kstat[q] != OK and status == OK:

@@ -49,3 +49,39 @@ def use(n: int | None = None) -> int:
 
 def current() -> int:
     return int(numba.get_num_threads())
+
+
+class Chooser:
+    """One thread or the pool for each kernel call, whichever has lately run faster.
+
+    The results do not depend on it (bit for bit), so the choice may follow the machine:
+    on a quiet 2-core machine the pool ran the paper bed 1.3-1.6 times faster, but with
+    the other core busy (a second run, a test suite) 2-10 times slower, every step
+    waiting at its barriers for a thread the kernel has parked. The first calls and a few
+    in every REPROBE_EVERY alternate the two and time them (wall seconds per
+    grain-step); the rest take the faster."""
+    PROBES = 3
+    REPROBE_EVERY = 500
+
+    def __init__(self):
+        self.calls = 0
+        self.seconds: dict[int, list[float]] = {}
+
+    def pick(self, n: int) -> int:
+        if n <= 1:
+            return 1
+        phase = self.calls % self.REPROBE_EVERY
+        if phase < 2 * self.PROBES:
+            return 1 if phase % 2 == 0 else n
+        one, many = self.seconds.get(1), self.seconds.get(n)
+        if not one or not many:
+            return 1
+        return n if sum(many) / len(many) < sum(one) / len(one) else 1
+
+    def record(self, n: int, seconds_per_grain_step: float) -> None:
+        if self.calls % self.REPROBE_EVERY < 2 * self.PROBES:
+            times = self.seconds.setdefault(n, [])
+            if self.calls % self.REPROBE_EVERY < 2:
+                times.clear()          # a new probe replaces the old one
+            times.append(seconds_per_grain_step)
+        self.calls += 1
