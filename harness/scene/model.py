@@ -152,8 +152,8 @@ class Dem:
                        rule="bool", source="departure: the paper integrates every grain")
     sleep_speed: float = spec(0.01, "m/s", "a grain is at rest while its speed and its rim "
                               "speed stay below this", source="measured (docs/dem.md)")
-    sleep_distance: float = spec(0.01, "d", "... and it moves less than this between "
-                                 "checks (a quarter of sleep_time apart)",
+    sleep_distance: float = spec(0.01, "d", "... and it stays within this distance of "
+                                 "where it came to rest",
                                  source="measured (docs/dem.md)")
     sleep_time: float = spec(0.01, "s", "a grain at rest for this long, whose touching "
                              "grains are all at rest too, falls asleep",

@@ -182,6 +182,23 @@ def _wind_at(h, wind_y, wind_u, wind_lut, lut_h):
 
 
 @njit(inline="always")
+def _ordered(i, j, x, y, w, hw):
+    """(lo, hi, delx, dely, rsq) of grains i and j: lo the lower index, del = x_lo - x_hi
+    with the periodic image nearest in x."""
+    if i < j:
+        lo, hi = i, j
+    else:
+        lo, hi = j, i
+    delx = x[lo] - x[hi]
+    if delx > hw:
+        delx -= w
+    elif delx < -hw:
+        delx += w
+    dely = y[lo] - y[hi]
+    return lo, hi, delx, dely, delx * delx + dely * dely
+
+
+@njit(inline="always")
 def _pair(delx, dely, r, rsq, radi, radj, vr1, vr2, om_lo, om_hi, mi, mj, sx, sy, update,
           kn, kt, gn, gt, mu, dt):
     """pair gran/hooke/history for one touching pair (LAMMPS sign conventions, del = lo -
@@ -349,17 +366,7 @@ def woken_force(g, rows, x, y, vx, vy, om, fx, fy, tq, rad, mass, weight, drag_a
                     # awake (and so binned) at this evaluation
                     if grid == 1 and awake[j] == 1 and wflag[j] == 0:
                         continue
-                    if g < j:
-                        lo, hi = g, j
-                    else:
-                        lo, hi = j, g
-                    delx = x[lo] - x[hi]
-                    if delx > hw:
-                        delx -= w
-                    elif delx < -hw:
-                        delx += w
-                    dely = y[lo] - y[hi]
-                    rsq = delx * delx + dely * dely
+                    lo, hi, delx, dely, rsq = _ordered(g, j, x, y, w, hw)
                     radsum = rad[lo] + rad[hi]
                     if rsq >= radsum * radsum:
                         continue
@@ -560,17 +567,7 @@ def _chunk_pairs(r0, c0, c1, rows, tid, update, count, x, y, vx, vy, om, fx, fy,
                         or om[i] * om[i] * rad[i] * rad[i] > wake_v2)
                 for q in range(nc):
                     j = cand[tid, q]
-                    if i < j:
-                        lo, hi = i, j
-                    else:
-                        lo, hi = j, i
-                    delx = x[lo] - x[hi]
-                    if delx > hw:
-                        delx -= w
-                    elif delx < -hw:
-                        delx += w
-                    dely = y[lo] - y[hi]
-                    rsq = delx * delx + dely * dely
+                    lo, hi, delx, dely, rsq = _ordered(i, j, x, y, w, hw)
                     radi = rad[lo]
                     radj = rad[hi]
                     radsum = radi + radj
@@ -856,14 +853,8 @@ def sleep_check(x, y, vx, vy, om, rad, drag_a, drag_b, drag_c, wind_y, wind_u, w
                     j = order[q]
                     if j == g or wflag[j] >= 2:
                         continue
-                    delx = x[g] - x[j]
-                    if delx > hw:
-                        delx -= w
-                    elif delx < -hw:
-                        delx += w
-                    dely = y[g] - y[j]
                     rs = rad[g] + rad[j]
-                    if delx * delx + dely * dely < rs * rs:
+                    if _ordered(g, j, x, y, w, hw)[4] < rs * rs:
                         ok = False
                         break
                 if not ok:
