@@ -132,8 +132,8 @@ def test_an_impact_on_a_sleeping_bed_rebounds_as_on_an_awake_one(bed):
     re-drawn (three draws); the projectile's path may depart by at most 2 % of the
     impact speed, and its first rebound by 0.5 %. Not within round-off growth: a frozen
     bed does not relax while the projectile lands, and the default wake speed keeps
-    slowly pushed sleepers rigid. Measured on two beds (docs/dem.md): path 0.5-0.7 %,
-    rebound 0.007-0.17 %, 3-40 times the spread of the re-drawn rest noise."""
+    slowly pushed sleepers rigid. Measured on two beds (docs/dem.md): path 0.5-1.1 %,
+    rebound 0.006-0.17 %, 3-40 times the spread of the re-drawn rest noise."""
     scene, cp, st = bed
     d = scene.sand.diameter
     e = Engine(with_dem(scene, sleep=False), cp, st)

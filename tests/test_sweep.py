@@ -25,8 +25,10 @@ def _summaries(out):
     res = {}
     for p in sorted((out / "points").iterdir()):
         s = json.loads((p / "summary.json").read_text())
-        for k in ("wall_time_s", "cpu_time_s", "versions"):   # timings and library versions
+        # timings, library versions, and the DEM threads (a pool worker gets its share)
+        for k in ("wall_time_s", "cpu_time_s", "versions"):
             s.pop(k, None)
+        s.get("parallel", {}).pop("native_dem_threads", None)
         res[p.name] = s
     return res
 
