@@ -744,7 +744,7 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
                                row_map, cell_start, order, cand, par, cnt, errk, awake, wflag,
                                s_cell_start, s_order, srows, wbuf, wcnt, obins, ocnt, ncoll,
                                kstat, kres)
-        else:               # one thread: no pool at all
+        elif m > 0:         # one thread: no pool at all
             _thread_chunks(0, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy,
                            om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy,
                            row_map, cell_start, order, cand, par, cnt, errk, awake, wflag,
