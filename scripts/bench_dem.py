@@ -73,8 +73,11 @@ def rate(engine: Engine, steps: int, repeats: int = 2) -> float:
 
 
 def wall_rate(engine: Engine, steps: int, n_threads: int) -> float:
-    """Grain-steps per wall second on n_threads threads (best of two)."""
+    """Grain-steps per wall second on n_threads threads (best of two; the pool forced,
+    not left to the engine's chooser)."""
     threads.use(n_threads)
+    engine.chooser.pick = lambda n: n
+    engine.parallel_min_grains = 0
     engine.step(10)
     best = float("inf")
     for _ in range(2):
