@@ -45,3 +45,11 @@ def test_bad_thread_counts_are_refused():
     for n in (0, -1, threads.max_threads() + 1):
         with pytest.raises(ValueError, match="threads"):
             threads.use(n)
+
+
+def test_run_refuses_a_bad_thread_count(tmp_path, capsys):
+    from harness.cli import main
+    out = tmp_path / "run"
+    assert main(["run", "quick", "--threads", "0", "--out", str(out)]) == 2
+    assert "--threads 0" in capsys.readouterr().err
+    assert not out.exists()                       # refused before anything was written
