@@ -192,3 +192,14 @@ def test_an_impact_on_a_sleeping_bed_rebounds_as_on_an_awake_one(bed):
     assert np.abs(exact_v - awake_v).max() <= np.abs(sleep_v - awake_v).max()
     for ej in (exact_ej, sleep_ej):
         assert min(ejecta) - 1 <= ej <= max(ejecta) + 1, (ej, ejecta)
+
+
+def test_a_scene_without_sleeping_wakes_a_saved_sleeping_bed(bed):
+    scene, cp, st = bed
+    e = Engine(scene, cp, st)
+    e.step(steps(cp, 2 * scene.dem.sleep_time))
+    saved = e.get_state()
+    assert (~saved.history["awake"]).sum() > 0
+    off = Engine(with_dem(scene, sleep=False), cp, saved)
+    off.step(1)
+    assert off.sleeping_grains == 0

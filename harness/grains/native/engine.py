@@ -163,6 +163,8 @@ class Engine:
         self.wflag[:] = 0
         self.wflag[pend] = 1
         self._bin_sleepers()
+        if not self.sleep_allowed:      # a state saved with sleepers, a scene without
+            self.wake_all()
         self.wtouch = take(h.get("wall_touch", np.zeros(n)), np.uint8)
         self.wsx = take(h.get("wall_shear_x", np.zeros(n)))
         self.wsy = np.zeros(n)
