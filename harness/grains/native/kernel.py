@@ -694,8 +694,6 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
     rows = bin_grains(x, y, alist, na, par[P_CELLX], par[P_CELLY], nx, cnt[C_ROWCAP],
                       row_map, cell_start, cellof, order)
     cnt[C_ROWS] = rows
-    kn, kt, gn, gt, mu = par[P_KN], par[P_KT], par[P_GN], par[P_GT], par[P_MU]
-    dt = par[P_DT]
     ncoll = coll.shape[0]
     # pair gran/hooke/history over a half stencil of cells, in chunks of CHUNK_ROWS
     # rows: the even chunks in parallel, then the odd ones. Each grain's forces are summed
