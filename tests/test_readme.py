@@ -1,4 +1,4 @@
-"""The README's scene reference is the model's own metadata, so it cannot drift."""
+"""The scene reference (docs/scene.md) is the model's own metadata, so it cannot drift."""
 from pathlib import Path
 
 from harness.scene.reference import markdown
@@ -7,7 +7,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_readme_scene_reference_is_current():
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "scene.md").read_text()
     block = text.split("<!-- scene-reference:begin -->")[1].split("<!-- scene-reference:end -->")[0]
     assert block.strip() == markdown().strip(), "regenerate: python -m harness.scene.reference"
 

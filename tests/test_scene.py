@@ -29,7 +29,7 @@ def test_paper_defaults_are_the_papers_run():
     u = s.wind.u_star / s.wind.von_karman * math.log((0.8 + s.wind.roughness_length)
                                                      / s.wind.roughness_length)
     assert abs(u - 16.53) < 0.05
-    # with the paper's grain count, about 7 grains wide, as model.md says
+    # with the paper's grain count, about 7 grains wide, as docs/model.md says
     narrow = load("paper", ["bed.grains=1000"])
     assert 6.5 < narrow.bed.width / narrow.sand.diameter < 8.5
 
@@ -133,7 +133,7 @@ def test_derived_contact_parameters_reproduce_restitution_and_step():
     m_min = 0.5 * pc.inertial_mass_kg(d_min, s.sand.density, s.air.density)
     tc_min = pc.contact_time_s(cp.kn_n_per_m, m_min, cp.gamma_n_per_s)
     assert math.isclose(tc_min / cp.time_step_s, s.dem.steps_per_contact, rel_tol=1e-12)
-    # backends.md's working set: kn = 148 N/m, e = 0.7 -> gamma_n ~ 2.0e4 1/s
+    # docs/backends.md's working set: kn = 148 N/m, e = 0.7 -> gamma_n ~ 2.0e4 1/s
     mono = contact_parameters(load("paper", ["contact.restitution=0.7",
                                              "sand.polydispersity=0"]))
     assert abs(mono.gamma_n_per_s - 2.0e4) / 2.0e4 < 0.01

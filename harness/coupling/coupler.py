@@ -8,7 +8,7 @@ change, else back to 2. The DEM continues from its last state.
 
 Only the WindSolver and GrainSolver interfaces are used here.
 
-Convergence (documented in the README): stages are short (dem.max_time), so one stage's
+Convergence (documented in docs/model.md and docs/coupling.md): stages are short (dem.max_time), so one stage's
 flux is noisy; after iteration i >= 2K (K = coupling.window) the run is converged when the
 mean of the last K iterations differs from the mean of the K before by
   max_y |dU(y)| / U(top) < coupling.wind_tolerance   and

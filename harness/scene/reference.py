@@ -1,4 +1,4 @@
-"""The scene reference table (README), generated from the model's own metadata."""
+"""The scene reference table (docs/scene.md), generated from the model's own metadata."""
 from __future__ import annotations
 
 from dataclasses import MISSING, fields

@@ -2,7 +2,7 @@
 
 y is measured from the initial bed surface (y = 0), upward, in metres. With grains the
 column starts at the bed floor (y = -bed.depth): the bed's grains feel the local wind
-and their drag absorbs the momentum (the canopy reading of the paper; see README).
+and their drag absorbs the momentum (the canopy reading of the paper; see docs/model.md).
 Below y = 0 the cells are uniform (fluid.bed_cells of them); above, fluid.cells cells
 grow geometrically from fluid.first_cell_height to the top, exactly as blockMesh grades
 a block with expansion ratio r^(n-1).

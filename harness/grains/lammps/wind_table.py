@@ -3,7 +3,7 @@
 The native backend and the library mode evaluate U(y) = WindProfile.U_at(y), i.e.
 ``np.interp`` between the column's cell centres (clamped outside). A pure input script
 cannot call NumPy, and a piecewise expression with one term per segment costs O(cells)
-per grain (backends.md: 40x slower). Instead the script computes, per grain, the index
+per grain (docs/backends.md: 40x slower). Instead the script computes, per grain, the index
 of its segment from a closed formula and looks the segment's (U_j, slope_j, c_j) up with
 ``compute global/atom`` in three vector-style variables:
 
