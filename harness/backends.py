@@ -10,11 +10,12 @@ from .errors import SceneError
 FLUID = {
     "native": ("harness.wind.native", "NativeWind", "built in"),
     "openfoam": ("harness.wind.openfoam", "OpenFOAMWind",
-                 "apt-get install -y openfoam (Debian package, OpenFOAM v1912)"),
+                 ('pip install "sandflow[openfoam]" and apt-get install -y openfoam '
+                  "(Debian package, OpenFOAM v1912)")),
 }
 DEM = {
     "native": ("harness.grains.native", "NativeDEM", "built in"),
-    "lammps": ("harness.grains.lammps", "LammpsDEM", 'pip install "lammps[mpi]"'),
+    "lammps": ("harness.grains.lammps", "LammpsDEM", 'pip install "sandflow[lammps]"'),
 }
 
 

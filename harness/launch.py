@@ -15,6 +15,7 @@ how to wrap it in an MPI launcher, where its log goes and what a failure looks l
 from __future__ import annotations
 
 import os
+import re
 import shlex
 import shutil
 import subprocess
@@ -60,6 +61,34 @@ def openfoam_environment(base: Mapping[str, str] | None = None) -> dict[str, str
 
 def openfoam_available() -> bool:
     return find_executable("simpleFoam") is not None
+
+
+_OPENFOAM_VERSION: dict[str, str] = {}
+
+
+def openfoam_version() -> str:
+    """The installed OpenFOAM's version, read from `simpleFoam -help` (its "Using:
+    OpenFOAM-... (API)" and "Build: ... (patch=...)" lines), e.g. "v1912 (patch 200626)";
+    "unknown (...)" with the reason if it cannot be read. Asked once per process."""
+    exe = find_executable("simpleFoam")
+    if exe is None:
+        return "unknown (simpleFoam not on PATH)"
+    if exe not in _OPENFOAM_VERSION:
+        try:
+            out = subprocess.run([exe, "-help"], env=openfoam_environment(), text=True,
+                                 capture_output=True, timeout=60).stdout
+        except (OSError, subprocess.SubprocessError) as exc:
+            out, why = "", f"{exe} -help failed: {exc}"
+        else:
+            why = f"no version in the output of {exe} -help"
+        api = re.search(r"Using:\s*OpenFOAM-(\S*)\s*\((\d+)\)", out)
+        patch = re.search(r"Build:.*patch=(\d+)", out)
+        if api:
+            name = api.group(1) or f"v{api.group(2)}"
+            _OPENFOAM_VERSION[exe] = name + (f" (patch {patch.group(1)})" if patch else "")
+        else:
+            _OPENFOAM_VERSION[exe] = f"unknown ({why})"
+    return _OPENFOAM_VERSION[exe]
 
 
 def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:

@@ -35,11 +35,11 @@ import numpy as np
 from ..errors import SolverError
 from ..physics.constants import GRAVITY_M_PER_S2
 from ..scene.model import Scene
+from ..templates import read_template
 from .base import GrainSources, WindProfile
 from .grid import Column
 from .profile_tools import buoyancy_gradient
 
-TEMPLATE_DIR = Path(__file__).resolve().parents[2] / "foam_case"
 CASE_FILES = (
     "system/controlDict", "system/fvSchemes", "system/fvSolution", "system/blockMeshDict",
     "system/topoSetDict", "system/decomposeParDict",
@@ -47,7 +47,7 @@ CASE_FILES = (
     "0/U", "0/p", "0/k", "0/epsilon", "0/nut",
 )
 SLICE_WIDTH_M = 0.01          # x and z extent of the one-cell slice (irrelevant in 1-D)
-RELAX_U = 0.99                # backends.md: converged in ~1800 iterations for 80 cells
+RELAX_U = 0.99                # docs/backends.md: converged in ~1800 iterations for 80 cells
 RELAX_TURBULENCE = 0.9
 #: floor of the k/epsilon relaxation that keeps an explicit sink stable (solve_plan)
 RELAX_TURBULENCE_MIN = 0.01
@@ -77,7 +77,7 @@ def _num(x, what: str = "value") -> str:
 
 
 def _template(rel: str) -> Template:
-    return Template((TEMPLATE_DIR / rel).read_text())
+    return Template(read_template("foam_case", rel))
 
 
 def _fill(rel: str, **values) -> str:

@@ -210,7 +210,11 @@ class OpenFOAMWind(WindSolver):
             import PyFoam  # noqa: F401  (reads the fields back)
         except ImportError:
             raise SceneError("--fluid openfoam: PyFoam is not installed; install: "
-                             ".venv/bin/pip install PyFoam", "--fluid", "openfoam") from None
+                             'pip install "sandflow[openfoam]"', "--fluid", "openfoam") from None
+        if not launch.openfoam_available():
+            raise SceneError("--fluid openfoam: simpleFoam is not on PATH; install: "
+                             "apt-get install -y openfoam (Debian's OpenFOAM v1912)",
+                             "--fluid", "openfoam")
         self.scene = scene
         self.column = build_column(scene)
         self.nprocs = int(np)
@@ -453,7 +457,7 @@ class OpenFOAMWind(WindSolver):
             # "fell": by RESIDUAL_FALL from the peak, or, for a solve started from a
             # converged neighbour (the coupling's previous wind) whose residuals never had
             # far to fall, below RESIDUAL_FLOOR (OpenFOAM's residuals are normalised). The
-            # blow-up trap of backends.md is caught by the finite-field, momentum-balance
+            # blow-up trap of docs/backends.md is caught by the finite-field, momentum-balance
             # and still-U checks, which stay.
             fell = finite and all(r[-1] < RESIDUAL_FALL * r.max() or r[-1] < RESIDUAL_FLOOR
                                   for r in (res_k, res_e))
@@ -483,4 +487,5 @@ class OpenFOAMWind(WindSolver):
                        nut_wall_m2_per_s=nut_wall, segments=len(logs))), problem
 
     def versions(self) -> dict:
-        return {"openfoam": "v1912 (Debian)", "simpleFoam": launch.find_executable("simpleFoam")}
+        return {"openfoam": launch.openfoam_version(),
+                "simpleFoam": launch.find_executable("simpleFoam")}

@@ -70,7 +70,8 @@ class LammpsDEM(GrainSolver):
         try:
             lammps_env.import_lammps()
         except ImportError as exc:
-            raise SceneError(f"--dem lammps: LAMMPS is not available here ({exc})",
+            raise SceneError(f"--dem lammps: LAMMPS is not available here ({exc}); "
+                             'install: pip install "sandflow[lammps]"',
                              "--dem", "lammps") from None
         self.scene, self.column, self.mode, self.np = scene, column, mode, int(np)
         self.launcher, self.np_flag = tuple(launcher), np_flag

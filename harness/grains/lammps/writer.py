@@ -26,10 +26,11 @@ from ...physics.constants import (A2, ADDED_MASS_COEFFICIENT, DRAG_COEFFICIENT_I
                                   GRAVITY_M_PER_S2)
 from ...scene.derived import contact_parameters
 from ...scene.model import Scene
+from ...templates import read_template
 from ...wind.grid import Column
 from .wind_table import table
 
-TEMPLATE = Path(__file__).resolve().parents[3] / "dem_inputs" / "grains.lammps"
+TEMPLATE = "grains.lammps"   # in dem_inputs/ (harness/templates.py)
 STANDALONE_MARKER = "# ---- standalone run"
 _SLOT = re.compile(r"\{\{(\w+)\}\}")
 
@@ -120,7 +121,7 @@ def input_text(scene: Scene, column: Column, wind_U_m_per_s=None, run: RunSpec =
                template: str | None = None) -> str:
     """The LAMMPS input for this scene, column and wind (U per fluid cell, m/s; None means
     no wind). Library mode (run.standalone False): the text ends before the run section."""
-    tpl = TEMPLATE.read_text() if template is None else template
+    tpl = read_template("dem_inputs", TEMPLATE) if template is None else template
     text = fill(tpl, slot_values(scene, column, wind_U_m_per_s, run))
     if not run.standalone:
         text = text[:text.index(STANDALONE_MARKER)]
