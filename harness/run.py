@@ -172,6 +172,7 @@ def _start(out, scene, col, grains, from_run, resume: bool) -> tuple:
 
 
 RERUN_FILE = "rerun.sh"
+RUN_LOG = "logs/run.log"   # the run's own progress lines (appended to on --resume)
 
 
 def backend_options(fluid: str, dem: str, ranks: int, machine: Machine
@@ -192,21 +193,30 @@ def backend_options(fluid: str, dem: str, ranks: int, machine: Machine
     return wind_kw, dem_kw, applies
 
 
-def _write_rerun_script(folder: Path, run_dir: Path, it: int) -> None:
+def _write_rerun_script(folder: Path, it: int) -> None:
     """stages/iter_NN/rerun.sh: this iteration again, by hand, from the one before."""
     import shlex
     import sys
     path = folder / RERUN_FILE
     if path.exists() or it < 1:
         return
+    # the run directory is found from the script's own place (stages/iter_NN/), so a moved
+    # or copied run directory reruns itself; `sandflow` on PATH is used, else the Python
+    # that wrote the run (or $SANDFLOW_PYTHON)
     path.write_text(
         "#!/bin/sh\n"
         f"# Rerun coupling iteration {it} of this run by hand: the DEM stage with the wind\n"
         f"# frozen (from the state after iteration {it - 1}), the source relaxation and the\n"
         "# wind solve, into ../../reruns/ (or --out DIR), compared with what this directory\n"
         "# recorded. Extra arguments go to `sandflow rerun` (see --help).\n"
-        f"exec {shlex.quote(sys.executable)} -m harness rerun "
-        f"{shlex.quote(str(run_dir))} {it} \"$@\"\n")
+        'RUN_DIR="$(cd "$(dirname "$0")/../.." && pwd)"\n'
+        'if [ -n "$SANDFLOW_PYTHON" ]; then\n'
+        '  exec "$SANDFLOW_PYTHON" -m harness rerun "$RUN_DIR" ' f'{it} "$@"\n'
+        "elif command -v sandflow >/dev/null 2>&1; then\n"
+        f'  exec sandflow rerun "$RUN_DIR" {it} "$@"\n'
+        "else\n"
+        f'  exec {shlex.quote(sys.executable)} -m harness rerun "$RUN_DIR" {it} "$@"\n'
+        "fi\n")
     path.chmod(0o755)
 
 
@@ -265,7 +275,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     parallel = machine.record(ranks, parallel_codes)
     parallel["native_dem_threads"] = n_threads
     rd.write_json(MACHINE_FILE, parallel)   # a resumed run records where it went on
-    progress = Progress(quiet=quiet)
+    progress = Progress(quiet=quiet, log=rd.file(RUN_LOG))
     progress.say(f"sandflow run '{scene.name}' -> {rd.path} (fluid {fluid}, dem {dem})"
                  + (f", {ranks} MPI ranks for {' and '.join(parallel_codes)}"
                     if ranks > 1 and parallel_codes else "")
@@ -277,7 +287,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     def stage_dir(it: int, kind: str) -> Path:
         p = rd.file(f"stages/iter_{it:02d}/{kind}")
         p.mkdir(parents=True, exist_ok=True)
-        _write_rerun_script(p.parent, rd.path, it)
+        _write_rerun_script(p.parent, it)
         return p
 
     from .output.vtk import VtkWriter

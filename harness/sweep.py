@@ -29,6 +29,7 @@ from .errors import SandflowError, SceneError
 from .output.rundir import atomic_write_json, atomic_write_text, table_text
 from .scene import dumps, load
 from .scene.loader import BUILTIN, parse_override
+from .scene.model import unit_of
 
 SUMMARY_KEYS = ("converged", "flux_kg_per_m_s", "u_star_m_per_s", "kawamura_flux_kg_per_m_s",
                 "wall_time_s")
@@ -241,7 +242,7 @@ def _write_outputs(out: Path, meta: dict, axes, points: list[Point]) -> None:
                     "kawamura_flux_kg_per_m_s", "wall_time_s", "error"]
     atomic_write_text(out / "sweep.csv", table_text({k: col(k) for k in names}))
     atomic_write_json(out / "columns.json",
-                      {"sweep.csv": {k: UNITS.get(k, "scene units") for k in names}})
+                      {"sweep.csv": {k: UNITS[k] if k in UNITS else unit_of(k) for k in names}})
 
 
 def sweep(scene_ref, out, sets=(), *, workers: int = 1, scheduler: str | None = None,

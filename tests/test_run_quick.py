@@ -244,15 +244,21 @@ def test_collision_frequency_peaks_near_the_initial_surface(run):
 
 def test_each_iteration_can_be_rerun_by_hand_and_matches_its_record(run, tmp_path):
     """Issue 10: any stage can be rerun by hand. stages/iter_NN/rerun.sh names the command;
-    the native rerun of an iteration from the previous one's checkpoint is bit-identical."""
+    the native rerun of an iteration from the previous one's checkpoint is bit-identical.
+    Issue 19: the script finds its run from its own place, so a moved run reruns itself."""
+    import os
+    import shutil
     import subprocess
     import sys
-    script = run / "stages" / "iter_03" / "rerun.sh"
-    text = script.read_text()
-    assert " rerun " in text and f"{run}" in text and " 3 " in text
     assert (run / "stages" / "iter_00" / "rerun.sh").exists() is False   # iteration 0: the bed
+    moved = tmp_path / "moved"
+    shutil.copytree(run, moved)
+    script = moved / "stages" / "iter_03" / "rerun.sh"
+    text = script.read_text()
+    assert " rerun " in text and " 3 " in text and str(run) not in text
     out = tmp_path / "again"
     proc = subprocess.run(["sh", str(script), "--out", str(out), "--quiet"],
+                          env={**os.environ, "SANDFLOW_PYTHON": sys.executable},
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     res = json.loads((out / "rerun.json").read_text())
@@ -261,4 +267,4 @@ def test_each_iteration_can_be_rerun_by_hand_and_matches_its_record(run, tmp_pat
     # the machine record: serial, native backends take no ranks
     par = json.loads((run / "stages" / "machine.json").read_text())
     assert par["np"] == 1 and par["applies_to"] == [] and par["machine"] == "local"
-    assert text.split("exec ", 1)[1].startswith(sys.executable)   # the run's interpreter
+    assert sys.executable in text   # the run's interpreter, when sandflow is not on PATH

@@ -92,11 +92,15 @@ def test_force_refuses_a_directory_that_is_not_a_run(tmp_path, capsys):
 
 
 def test_wind_only_scene_toml_loads_again(tmp_path):
-    """`sandflow run DIR/scene.toml` reproduces a run, wind-only runs included."""
+    """`sandflow run DIR/scene.toml` reproduces a run, wind-only runs included; the run's
+    progress lines are kept in logs/run.log, --quiet or not (issue 19)."""
     from harness.cli import main
     out = tmp_path / "run"
     assert main(["run", "paper", "--set", "bed.grains=0", "--out", str(out), "--quiet"]) == 0
     assert main(["check", str(out / "scene.toml"), "--json"]) == 0
+    log = (out / "logs" / "run.log").read_text().splitlines()
+    assert log[0].startswith(f"sandflow run 'paper' -> {out}"), log[:2]
+    assert any(line.startswith("flux ") for line in log), log
 
 
 def test_history_keeps_integers_and_progress_never_shows_a_negative_eta(tmp_path, capsys):

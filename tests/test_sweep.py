@@ -68,6 +68,9 @@ def test_pool_sweep_reports_the_broken_point_and_finishes_the_rest(pool_sweep, c
     assert np.all(np.diff(tab["kawamura_flux_kg_per_m_s"][ok][np.argsort(drive)]) > 0)
     assert np.all(tab["wall_time_s"][ok] > 0)
     assert not (out / "points" / "wind.u_star=-1").exists()  # never started
+    # the axis column carries its key's unit (issue 19: it said "scene units")
+    units = json.loads((out / "columns.json").read_text())["sweep.csv"]
+    assert units["wind.u_star"] == "m/s" and units["flux_kg_per_m_s"] == "kg/(m s)"
     rec = json.loads((out / "sweep.json").read_text())
     assert rec["axes"] == {"wind.u_star": U_STARS + ["-1"]} and rec["fixed"] == [FIXED]
     for name in status:  # every ok point is a normal run directory

@@ -3,15 +3,19 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 
 class Progress:
     """Callable (done, total, message) -> prints at most every ``every_s`` seconds."""
 
-    def __init__(self, stream=None, every_s: float = 2.0, quiet: bool = False):
+    def __init__(self, stream=None, every_s: float = 2.0, quiet: bool = False, log=None):
+        """``log``: a file the lines are appended to as well, quiet or not (a run's
+        ``logs/run.log``: what the terminal showed, kept with the run)."""
         self.stream = stream or sys.stderr
         self.every_s = every_s
         self.quiet = quiet
+        self.log = None if log is None else Path(log)
         self._t0 = time.monotonic()
         self._last = -1e9
         self._stage_t0 = self._t0
@@ -27,6 +31,12 @@ class Progress:
     def say(self, text: str) -> None:
         if not self.quiet:
             print(text, file=self.stream, flush=True)
+        if self.log is not None:
+            try:
+                with self.log.open("a") as fh:
+                    fh.write(text + "\n")
+            except OSError:
+                self.log = None   # a log that cannot be written must not stop the run
 
     def __call__(self, done: float, total: float, message: str = "") -> None:
         now = time.monotonic()

@@ -42,7 +42,7 @@ class Sand:
                                  "distribution: d_i in d*(1 +- p); 0 = uniform grains",
                                  rule="unit_interval",
                                  source="departure: uniform discs crystallise and the bed "
-                                        "slides as a plug (README)")
+                                        "slides as a plug (docs/model.md)")
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,7 @@ class Contact:
     restitution: float = spec(0.9, "1", "normal coefficient of restitution e of a "
                               "grain-grain impact (sets gamma_n)", rule="fraction",
                               source="paper silent; quartz grains ~0.9; with 0.7 saltation "
-                                     "died out on quick (README)")
+                                     "died out on quick (docs/model.md)")
     friction: float = spec(0.5, "1", "Coulomb friction coefficient mu (grain-grain and "
                            "grain-floor)", rule="nonneg", source="quartz (paper silent)")
     stiffness_ratio: float = spec(2.0 / 7.0, "1", "k_t / k_n (LAMMPS default for kt NULL)",
@@ -124,7 +124,7 @@ class Contact:
 @dataclass(frozen=True)
 class Dem:
     steps_per_contact: float = spec(10.0, "1", "time step = contact time / steps_per_contact",
-                                    source="departure: paper's 2e-4 s is unstable (model.md)")
+                                    source="departure: paper's 2e-4 s is unstable (docs/model.md)")
     time_step: float | None = spec(None, "s", "explicit DEM time step; overrides "
                                    "steps_per_contact", source="option")
     allow_unstable: bool = spec(False, "-", "run even if the step exceeds the stable limit "
@@ -133,7 +133,7 @@ class Dem:
                               "before the wind acts", source="measured: bed at rest by then")
     check_interval: float = spec(0.05, "s", "simulated time of one averaging interval of "
                                  "the DEM convergence check (paper: 'every fixed interval')",
-                                 source="chosen (short stages, see README)")
+                                 source="chosen (short stages, see docs/model.md)")
     tolerance: float = spec(0.05, "1", "DEM stage converged when the interval-averaged "
                             "grain velocity profile and flux change by less than this "
                             "(relative) between intervals", rule="fraction", source="chosen")
@@ -141,7 +141,7 @@ class Dem:
                               rule="int_positive", source="chosen")
     max_time: float = spec(0.1, "s", "cap on simulated time of one DEM stage",
                            source="departure: the paper runs each stage to convergence; long "
-                                  "frozen-wind stages let saltation die (README)")
+                                  "frozen-wind stages let saltation die (docs/model.md)")
     bin_height: float = spec(1.0, "d", "height of the statistics bins, in grain diameters",
                              source="chosen")
     sample_every: int = spec(20, "1", "steps between statistics samples", rule="int_positive",
@@ -169,10 +169,10 @@ class Dem:
 @dataclass(frozen=True)
 class Fluid:
     cells: int = spec(80, "1", "cells above the initial bed surface (geometric grading)",
-                      rule="int_positive", source="backends.md (80-cell column)")
+                      rule="int_positive", source="docs/backends.md (80-cell column)")
     first_cell_height: float = spec(1.0e-3, "m", "height of the cell just above the initial "
                                     "bed surface (and of the uniform bed cells)",
-                                    source="backends.md: 1-4 mm gave the same top speed")
+                                    source="docs/backends.md: 1-4 mm gave the same top speed")
     bed_cells: int | None = spec(None, "1", "uniform cells in the bed below y = 0; default "
                                  "round(bed.depth / first_cell_height)", rule="int_nonneg",
                                  source="derived")
@@ -249,7 +249,7 @@ class Output:
 
 
 #: what the solvers can do: a value outside [low, high] is refused (exit 2) with the why.
-#: (None: no bound on that side.) The README's scene table shows them.
+#: (None: no bound on that side.) docs/scene.md shows them.
 BOUNDS: dict[str, tuple] = {
     "air.density": (1e-2, 1e2, "a gas"),
     "air.kinematic_viscosity": (1e-7, 1e-2, "a gas"),
@@ -332,3 +332,13 @@ class Scene:
         if not self.has_grains:   # a wind-only scene: width 0 is derived, not a given value
             out["bed"].pop("width", None)
         return out
+
+
+def unit_of(path: str) -> str:
+    """The unit of scene key `path` ("section.key"), as its metadata gives it ("1" for a
+    pure number, "-" for a switch or a name); KeyError for a key that does not exist."""
+    section, _, key = path.partition(".")
+    for f in fields(SECTIONS[section]):
+        if f.name == key:
+            return f.metadata["unit"]
+    raise KeyError(path)
