@@ -19,6 +19,15 @@ DEM = {
 }
 
 
+def check_names(fluid: str, dem: str) -> None:
+    """Both backend names exist (a grain backend is named even when a scene has no grains:
+    a typo is bad input either way)."""
+    for table, kind, name in ((FLUID, "fluid", fluid), (DEM, "dem", dem)):
+        if name not in table:
+            raise SceneError(f"--{kind} {name}: unknown backend; choose one of "
+                             f"{', '.join(table)}", f"--{kind}", name)
+
+
 def _load(table: dict, kind: str, name: str):
     if name not in table:
         raise SceneError(f"--{kind} {name}: unknown backend; choose one of {', '.join(table)}",

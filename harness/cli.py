@@ -193,7 +193,7 @@ def _check(args) -> int:
 
 
 def _run(args) -> int:
-    from .run import run_scene
+    from .runner import run_scene
     run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
               fluid=args.fluid, dem=args.dem, quiet=args.quiet, resume=args.resume,
               ranks=args.np, machine=args.machine, from_run=args.from_run,
@@ -277,6 +277,10 @@ def main(argv=None) -> int:
         return 130
     except SystemExit as exc:  # --help / --version
         return int(exc.code or 0)
+    except BrokenPipeError:   # the reader of our output went away (`sandflow check | head`)
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # no error at exit
+        return 141                                   # 128 + SIGPIPE, as a shell reports it
     except Exception as exc:  # noqa: BLE001 - a bug: one line, the traceback in a file
         import tempfile
         import traceback

@@ -376,7 +376,7 @@ def prepare(scene, coupled: str, scatter=(), seeds: int = 0) -> Plan:
 
 
 def _run_pair(scene_ref, overrides, out: Path, fluid: str, dem: str, quiet: bool):
-    from .run import run_scene
+    from .runner import run_scene
     run_scene(scene_ref, out, overrides=list(overrides), fluid=fluid, dem=dem, quiet=quiet)
     return read_run(out, "--coupled")
 

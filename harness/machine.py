@@ -89,18 +89,8 @@ def load_machine(path: str | os.PathLike | None = None) -> Machine:
     if path is None:
         return Machine()
     p = Path(path).expanduser()
-    try:
-        import tomllib
-    except ImportError:   # Python < 3.11
-        import tomli as tomllib
-    try:
-        raw = tomllib.loads(p.read_text())
-    except OSError as exc:
-        raise SceneError(f"--machine {path}: cannot read it ({exc.strerror})", "--machine",
-                         str(path)) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"--machine {path}: not valid TOML ({exc})", "--machine",
-                         str(path)) from None
+    from .scene.loader import read_toml
+    raw = read_toml(p, f"--machine {path}", "--machine")
     unknown = set(raw) - {"name", "np", "openfoam", "lammps"}
     if unknown:
         raise SceneError(f"machine profile {p}: unknown key(s) {sorted(unknown)} (known: "

@@ -56,7 +56,7 @@ def _first_start(run: Path, scene, col, grains):
 
 def rerun_iteration(run_dir, iteration: int, out=None, *, force: bool = False,
                     ranks: int | None = None, machine=None, quiet: bool = False) -> dict:
-    from .run import BACKENDS_FILE, backend_options
+    from .runner import BACKENDS_FILE, backend_options
     run = Path(run_dir).expanduser().resolve()
     if not (run / "scene.toml").is_file():
         raise SceneError(f"{run_dir}: not a sandflow run directory (no scene.toml)",
@@ -72,7 +72,7 @@ def rerun_iteration(run_dir, iteration: int, out=None, *, force: bool = False,
                          f"({scene.coupling.max_iterations})", "ITERATION", it)
     backends = json.loads((run / BACKENDS_FILE).read_text())
     col = column(scene)
-    from .run import run_identity
+    from .runner import run_identity
     identity = run_identity((run / "scene.toml").read_text(), backends["fluid"],
                             backends["dem"])
     if it == 1:

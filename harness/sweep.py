@@ -99,7 +99,7 @@ def run_point(scene_ref: str, out: str, overrides, fluid: str, dem: str,
     """Run one point into ``out`` (a worker's entry: never raises, returns its record).
     ranks, machine: MPI ranks and machine profile of the point's external codes;
     from_run: start from that run directory's final state (``run --from``)."""
-    from .run import run_scene
+    from .runner import run_scene
     try:
         s = run_scene(scene_ref, out, overrides=list(overrides), force=True, fluid=fluid,
                       dem=dem, quiet=True, ranks=ranks, machine=machine, from_run=from_run)

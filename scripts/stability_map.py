@@ -182,7 +182,7 @@ CHEAP = [
 def coupling_map(relaxations=RELAXATIONS) -> dict:
     import csv
     import tempfile
-    from harness.run import run_scene
+    from harness.runner import run_scene
     rec = {"scene": "quick", "overrides": CHEAP, "points": []}
     for w in relaxations:
         with tempfile.TemporaryDirectory(prefix="sandflow-relax-") as td:

@@ -40,3 +40,51 @@ def test_check_never_crashes_on_hostile_values():
                     refused += 1
                     assert f.name in err.getvalue() or sec in err.getvalue(), where
     assert tried > 900 and refused > tried / 2
+
+
+def _main(argv):
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        rc = main(argv)
+    return rc, err.getvalue()
+
+
+def test_scene_and_machine_files_that_are_not_toml_text_are_refused(tmp_path):
+    """Issue 20, points 4 and 8: a device, a FIFO, a huge file, deep nesting, non-UTF-8
+    bytes and an empty name are exit 2 naming the file and why; a UTF-8 BOM is read."""
+    import os
+    from harness.scene.loader import MAX_TOML_BYTES
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbfname = 'bom'\n[wind]\nu_star = 0.5\n")
+    assert _main(["check", str(bom)])[0] == 0
+    deep = tmp_path / "deep.toml"
+    deep.write_text("a = " + "[" * 3000 + "]" * 3000 + "\n")
+    big = tmp_path / "big.toml"
+    big.write_text("# padding\n" * (MAX_TOML_BYTES // 10 + 1))
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes(b"name = 'caf\xe9'\n")
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    cases = {"/dev/zero": "not a regular file", str(fifo): "not a regular file",
+             str(deep): "nested too deeply", str(big): "-byte limit",
+             str(latin): "not UTF-8 text (byte 0xe9 at offset 11)", "": "empty"}
+    for path, why in cases.items():
+        t0 = time.monotonic()
+        rc, err = _main(["check", path])
+        assert rc == 2 and why in err and "Traceback" not in err, (path, rc, err)
+        assert time.monotonic() - t0 < 1.0, path
+        if path:
+            rc, err = _main(["run", "quick", "--set", "bed.grains=0", "--machine", path,
+                             "--out", str(tmp_path / "never")])
+            assert rc == 2 and why in err and f"--machine {path}" in err, (path, rc, err)
+    assert not (tmp_path / "never").exists()
+    rc, err = _main(["check", "quick", "--set", "wind.u_star=" + "[" * 3000 + "]" * 3000])
+    assert rc == 2 and "nested too deeply" in err and len(err) < 300, err
+
+
+def test_an_unknown_grain_backend_is_refused_without_grains_too(tmp_path):
+    """Issue 20, point 8: `--dem bogus` on a wind-only scene was accepted."""
+    rc, err = _main(["run", "quick", "--set", "bed.grains=0", "--dem", "bogus",
+                     "--out", str(tmp_path / "r")])
+    assert rc == 2 and "--dem bogus: unknown backend" in err, err
+    assert not (tmp_path / "r").exists()

@@ -212,9 +212,9 @@ def test_band_test_counts_failures_against_the_binomial_allowance():
 
 
 def test_pairs_and_seed_pours_are_run_into_the_output(tmp_path, monkeypatch):
-    """A backend pair and --seeds N go through harness.run.run_scene (faked here: it
+    """A backend pair and --seeds N go through harness.runner.run_scene (faked here: it
     writes a synthetic run) with the scene's --set, the pair's backends and new seeds."""
-    import harness.run
+    import harness.runner
     calls, rng = [], np.random.default_rng(11)
 
     def fake_run_scene(scene_ref, out, *, overrides=(), fluid="native", dem="native", **kw):
@@ -223,7 +223,7 @@ def test_pairs_and_seed_pours_are_run_into_the_output(tmp_path, monkeypatch):
         write_run(out, seed=seeds[-1] if seeds else 1, fluid=fluid, dem=dem,
                   z=rng.standard_normal(), noise=rng, overrides=["coupling.relaxation=0.4"])
 
-    monkeypatch.setattr(harness.run, "run_scene", fake_run_scene)
+    monkeypatch.setattr(harness.runner, "run_scene", fake_run_scene)
     a = write_run(tmp_path / "a", overrides=["coupling.relaxation=0.4"])
     rc, rec, out = crosscheck(tmp_path, a, "openfoam/lammps",
                               extra=["--seeds", "4", "--set", "coupling.relaxation=0.4"])
@@ -237,13 +237,13 @@ def test_pairs_and_seed_pours_are_run_into_the_output(tmp_path, monkeypatch):
 
 
 def test_a_failing_pair_is_a_failed_metric(tmp_path, scatter, monkeypatch):
-    import harness.run
+    import harness.runner
     from harness.errors import SolverError
 
     def broken(*args, **kw):
         raise SolverError("simpleFoam diverged")
 
-    monkeypatch.setattr(harness.run, "run_scene", broken)
+    monkeypatch.setattr(harness.runner, "run_scene", broken)
     a = write_run(tmp_path / "a")
     rc, rec, _ = crosscheck(tmp_path, a, "openfoam/native", scatter)
     assert rc == 3

@@ -87,6 +87,19 @@ def test_resumed_run_equals_the_uninterrupted_one(straight, resumed):
     assert [strip(r) for r in hist_b] == [strip(r) for r in hist_a]
 
 
+def test_a_resumed_run_counts_both_segments_and_keeps_both_logs(resumed):
+    """Issue 20, point 8: a resumed summary's wall_time_s counted only the last segment.
+    The killed segment counts up to its last finished iteration (stages/segments.json)."""
+    out, _ = resumed
+    s = json.loads((out / "summary.json").read_text())
+    segs = s["segments"]
+    assert len(segs) == 2 and segs[0]["wall_s"] > 1.0 and segs[1]["wall_s"] > 0, segs
+    assert s["wall_time_s"] == pytest.approx(sum(g["wall_s"] for g in segs))
+    assert s["cpu_time_s"] == pytest.approx(sum(g["cpu_s"] for g in segs))
+    log = (out / "logs" / "run.log").read_text()
+    assert log.count(f"sandflow run 'quick' -> {out}") == 2 and "resuming" in log
+
+
 def test_finished_iterations_are_not_recomputed(resumed):
     out, before = resumed
     after = {p: p.stat().st_mtime_ns for p in before}

@@ -160,7 +160,7 @@ def test_from_a_directory_without_a_state_is_refused(tmp_path, capsys):
 
 
 def test_from_is_refused_for_a_backend_that_cannot_load(run_a, tmp_path, monkeypatch):
-    import harness.run as hr
+    import harness.runner as hr
 
     class NoLoad:
         name = "noload"

@@ -22,9 +22,52 @@ def builtin_path(name: str) -> Path:
     return Path(str(resources.files("harness.scene") / "scenes" / f"{name}.toml"))
 
 
+MAX_TOML_BYTES = 1_000_000   # a scene or machine profile is a few kB; anything larger is not one
+
+
+def read_toml(path: Path, label: str, field: str) -> dict:
+    """The table in TOML file `path`, or SceneError (exit 2) naming `label` and why: not a
+    regular file (a directory, a device such as /dev/zero, a FIFO), larger than
+    MAX_TOML_BYTES, not UTF-8 (a UTF-8 byte-order mark is accepted), malformed, or nested
+    too deeply to parse."""
+    def bad(why):
+        return SceneError(f"{label}: {why}", field=field, value=str(path))
+    try:
+        st = path.stat()
+    except OSError as exc:
+        raise bad(f"cannot read it ({exc.strerror})") from None
+    import stat
+    if stat.S_ISDIR(st.st_mode):
+        raise bad("is a directory, not a TOML file")
+    if not stat.S_ISREG(st.st_mode):
+        raise bad("is not a regular file (a device, FIFO or socket); give a TOML file")
+    if st.st_size > MAX_TOML_BYTES:
+        raise bad(f"is {st.st_size} bytes, over the {MAX_TOML_BYTES}-byte limit of a TOML input")
+    try:
+        with path.open("rb") as fh:
+            data = fh.read(MAX_TOML_BYTES + 1)
+    except OSError as exc:
+        raise bad(f"cannot read it ({exc.strerror})") from None
+    if len(data) > MAX_TOML_BYTES:
+        raise bad(f"grew over the {MAX_TOML_BYTES}-byte limit of a TOML input while read")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise bad(f"is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise bad(f"malformed TOML: {exc}") from None
+    except RecursionError:
+        raise bad("nested too deeply to parse (arrays or tables inside one another)") from None
+
+
 def read_raw(ref: str | Path) -> tuple[str, dict]:
     """Return (scene name, raw table) for a built-in name or a path."""
     ref = str(ref)
+    if ref.strip() == "":
+        raise SceneError(f"scene {ref!r}: empty; give a built-in name ({', '.join(BUILTIN)}) "
+                         "or a TOML file", field="scene", value=ref)
     if ref in BUILTIN:
         path = builtin_path(ref)
     else:
@@ -35,14 +78,7 @@ def read_raw(ref: str | Path) -> tuple[str, dict]:
         if path.is_dir():
             raise SceneError(f"scene '{ref}' is a directory, not a TOML file",
                              field="scene", value=ref)
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"scene file {path}: malformed TOML: {exc}", field="scene",
-                         value=str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SceneError(f"scene file {path}: cannot read: {exc}", field="scene",
-                         value=str(path)) from None
+    raw = read_toml(path, f"scene file {path}", "scene")
     name = raw.pop("name", path.stem)
     if not isinstance(name, str):
         raise SceneError(f"name = {name!r}: must be a string", field="name", value=name)
@@ -63,6 +99,10 @@ def parse_override(text: str) -> tuple[str, str, object]:
         value = tomllib.loads(f"v = {val.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = val.strip()
+    except RecursionError:
+        shown = text if len(text) <= 60 else text[:40] + f"... ({len(text)} characters)"
+        raise SceneError(f"--set {shown!r}: the value is nested too deeply to parse",
+                         field="--set", value=text) from None
     return parts[0], parts[1], value
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .backends import grain_solver, wind_solver
+from .backends import check_names, grain_solver, wind_solver
 from .coupling import Coupler
 from .coupling.start import (LAUNCH_ANGLE_DEG, START_COPY_DIR, START_RECORD, load_start,
                              save_final_state, save_start_copy)
@@ -235,6 +235,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     DEM's force loop (default: every core this process may use; the results do not
     depend on it)."""
     t_start, cpu_start = time.monotonic(), time.process_time()
+    check_names(fluid, dem)
     scene = load(scene_ref, list(overrides))
     n_threads = _threads(threads)
     if not isinstance(machine, Machine):
@@ -284,6 +285,12 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         progress.say(f"note: --np {ranks} has no effect: the native backends run serially")
     vers = versions(wind, grains)
 
+    segments = _Segments(rd, resume, t_start, cpu_start)
+
+    def on_iteration(history) -> None:
+        tables.write_history(rd, history)
+        segments.update()
+
     def stage_dir(it: int, kind: str) -> Path:
         p = rd.file(f"stages/iter_{it:02d}/{kind}")
         p.mkdir(parents=True, exist_ok=True)
@@ -302,17 +309,17 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
 
         coupler = ConcurrentCoupler(scene, wind, grains, stage_dir=concurrent_dir,
                                     progress=progress,
-                                    on_iteration=lambda h: tables.write_history(rd, h),
+                                    on_iteration=on_iteration,
                                     on_wind=vtk.wind, checkpoint_dir=rd.file(CHECKPOINT_DIR),
                                     resume=resume, start=start, identity=identity)
     else:
         coupler = Coupler(scene, wind, grains, stage_dir=stage_dir, progress=progress,
-                          on_iteration=lambda h: tables.write_history(rd, h),
+                          on_iteration=on_iteration,
                           on_wind=vtk.wind,
                           checkpoint_dir=lambda it: rd.file(f"stages/iter_{it:02d}"),
                           resume=resume, start=start, identity=identity)
     try:
-        return _finish(rd, scene, coupler, progress, start_record, t_start, cpu_start, fluid,
+        return _finish(rd, scene, coupler, progress, start_record, segments, fluid,
                        dem, vers, parallel, grains, vtk)
     except BaseException as exc:
         # one boundary: whatever went wrong, the run directory says so (a failed summary
@@ -326,6 +333,32 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
 
 
 TRACEBACK_FILE = "logs/traceback.txt"
+SEGMENTS_FILE = "stages/segments.json"
+
+
+class _Segments:
+    """The wall and CPU time of each segment of a run (the first, and each --resume),
+    kept in stages/segments.json and updated after every coupling iteration or block, so
+    a killed segment counts up to its last finished iteration (the work after it was
+    lost and is done again). A run's wall_time_s and cpu_time_s are the sums."""
+
+    def __init__(self, rd, resume: bool, t_start: float, cpu_start: float):
+        self.rd, self.t0, self.c0 = rd, t_start, cpu_start
+        self.before: list[dict] = []
+        path = rd.file(SEGMENTS_FILE)
+        if resume and path.is_file():
+            try:
+                self.before = [dict(wall_s=float(s["wall_s"]), cpu_s=float(s["cpu_s"]))
+                               for s in json.loads(path.read_text())["segments"]]
+            except (ValueError, KeyError, TypeError):
+                self.before = []   # a damaged record: count this segment alone
+        self.update()
+
+    def update(self) -> tuple[float, float, list[dict]]:
+        now = dict(wall_s=time.monotonic() - self.t0, cpu_s=time.process_time() - self.c0)
+        segs = self.before + [now]
+        self.rd.write_json(SEGMENTS_FILE, {"segments": segs})
+        return (sum(s["wall_s"] for s in segs), sum(s["cpu_s"] for s in segs), segs)
 
 
 def _threads(n: int | None) -> int:
@@ -366,7 +399,7 @@ def _write_failure(rd, scene, coupler, exc, t_start, fluid, dem, vers, parallel,
               f"({type(second).__name__}: {second})", file=sys.stderr)
 
 
-def _finish(rd, scene, coupler, progress, start_record, t_start, cpu_start, fluid, dem, vers,
+def _finish(rd, scene, coupler, progress, start_record, segments, fluid, dem, vers,
             parallel, grains, vtk) -> dict:
     result = coupler.run()
     tables.write_wind_profile(rd, scene, result.wind, result.wind_clear, result.sources)
@@ -380,9 +413,11 @@ def _finish(rd, scene, coupler, progress, start_record, t_start, cpu_start, flui
     if scene.output.figures:
         from .output import figures
         figures.write_all(rd, scene, result)
-    summary = summarise(scene, result, time.monotonic() - t_start, fluid, dem, vers)
+    wall_s, cpu_s, record = segments.update()
+    summary = summarise(scene, result, wall_s, fluid, dem, vers)
     summary["parallel"] = parallel
-    summary["cpu_time_s"] = time.process_time() - cpu_start   # this process (this segment)
+    summary["cpu_time_s"] = cpu_s
+    summary["segments"] = record
     if grains is not None and grains.work():           # grain-steps integrated / asleep
         summary["dem_work"] = grains.work()
     if coupler.launched:   # the grains the seeded start launched (a resume keeps the record)
