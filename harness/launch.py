@@ -109,30 +109,43 @@ cd "$(dirname "$0")"
 
 
 def record_command(cwd: Path, cmd: Sequence[str], env: Mapping[str, str],
-                   log: Path | None = None, note: str = "") -> Path:
+                   log: Path | None = None, note: str = "", preamble: str = "",
+                   append: bool = False) -> Path:
     """Append one command line to ``cwd/commands.sh`` (created with a header, plus
-    ``note`` as comment lines)."""
+    ``note`` as comment lines and ``preamble`` as commands that run first). ``append``:
+    the command's output is appended to its log (``>>``)."""
     path = Path(cwd) / COMMANDS_FILE
     changed = {k: v for k, v in env.items() if os.environ.get(k) != v and k != "PWD"}
     line = " ".join(f"{k}={shlex.quote(v)}" for k, v in sorted(changed.items()))
     line = (line + " " if line else "") + " ".join(shlex.quote(str(c)) for c in cmd)
     if log is not None:
-        line += f" > {shlex.quote(Path(log).name)} 2>&1"
+        line += f" {'>>' if append else '>'} {shlex.quote(Path(log).name)} 2>&1"
     new = not path.exists()
     with open(path, "a") as fh:
         if new:
             fh.write(_COMMANDS_HEADER.replace('set -e', "".join(
                 f"# {line}\n" for line in note.splitlines()) + "set -e"))
+            fh.write(preamble)
         fh.write(line + "\n")
     if new:
         path.chmod(0o755)
     return path
 
 
+def record_line(cwd: Path, line: str) -> Path:
+    """Append a shell line that is not a launched command (a file copy sandflow made
+    between commands) to ``cwd/commands.sh``, which must exist."""
+    path = Path(cwd) / COMMANDS_FILE
+    with open(path, "a") as fh:
+        fh.write(line.rstrip("\n") + "\n")
+    return path
+
+
 def run(args: Sequence[str], *, cwd: Path, env: Mapping[str, str], solver: str,
         log_name: str | None = None, nprocs: int = 1,
         launcher: Sequence[str] = DEFAULT_MPI_LAUNCHER, parallel_flag: str | None = None,
-        timeout_s: float | None = None, np_flag: str = "-np", note: str = "") -> Path:
+        timeout_s: float | None = None, np_flag: str = "-np", note: str = "",
+        preamble: str = "", append: bool = False) -> Path:
     """Run one command in cwd, its output in ``cwd/log.<log_name or args[0]>``.
 
     nprocs > 1 wraps the command as ``launcher... NP_FLAG N exe args... [parallel_flag]``
@@ -159,8 +172,8 @@ def run(args: Sequence[str], *, cwd: Path, env: Mapping[str, str], solver: str,
             cmd.append(parallel_flag)
     env = dict(env)
     env["PWD"] = str(cwd.resolve())   # OpenFOAM warns when PWD is not the cwd
-    record_command(cwd, cmd, env, log, note)
-    with open(log, "w") as fh:
+    record_command(cwd, cmd, env, log, note, preamble, append)
+    with open(log, "a" if append else "w") as fh:
         fh.write("# " + " ".join(cmd) + "\n")
         fh.flush()
         try:

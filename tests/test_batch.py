@@ -110,17 +110,13 @@ def test_openfoam_two_ranks_recorded_and_rerunnable_by_hand(tmp_path):
     commands = (case / launch.COMMANDS_FILE).read_text()
     assert "decomposePar" in commands and "reconstructPar" in commands
     assert " -np 2 " in commands and "simpleFoam -parallel > log.simpleFoam" in commands
-    # by hand: a copy with only the inputs, then its commands.sh
+    # by hand: a copy of the case, then its commands.sh (it replays in copy/replay/)
     copy = tmp_path / "by_hand"
-    copy.mkdir()
-    for name in ("0", "constant", "system", launch.COMMANDS_FILE):
-        src = case / name
-        (shutil.copytree if src.is_dir() else shutil.copy)(src, copy / name)
-    shutil.rmtree(copy / "constant" / "polyMesh", ignore_errors=True)
+    shutil.copytree(case, copy)
     subprocess.run(["sh", str(copy / launch.COMMANDS_FILE)], check=True, timeout=600)
-    from harness.wind.openfoam import _latest_time_dir, _read_field
+    from harness.wind.openfoam import REPLAY_DIR, _latest_time_dir, _read_field
     a = _read_field(_latest_time_dir(case) / "U")[:, 0]
-    b = _read_field(_latest_time_dir(copy) / "U")[:, 0]
+    b = _read_field(_latest_time_dir(copy / REPLAY_DIR) / "U")[:, 0]
     assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a))
 
 
@@ -146,3 +142,9 @@ def test_lammps_two_ranks_recorded_and_commands_kept(tmp_path):
     assert "continuing from the restart" in commands
     from harness.grains import lammps_env
     assert f"{lammps_env.mpirun_executable()} -np 2 " in lines[0]   # the wheel's MPICH
+    # issue 19: every interval keeps its input and log, so the script replays the session
+    session = out / "stages" / "iter_00" / "dem" / "lammps"
+    for i, line in enumerate(lines, start=1):
+        for name in (f"input.{i:04d}.lammps", f"log.{i:04d}.lammps", f"stdout.{i:04d}.lammps"):
+            assert name in line and (session / name).is_file(), (name, line)
+    assert len(lines) >= 2 and not (session / "input.lammps").exists()

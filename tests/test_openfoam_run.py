@@ -91,6 +91,7 @@ def test_dense_bed_drag_converges_balances_and_agrees_with_native(tmp_path):
     src = dense_bed_sources(solver.column, nu_t=first.nu_t_m2_per_s)
     prof = solver.solve(src, initial=first, workdir=tmp_path / "w1")
     assert prof.momentum_residual < MOMENTUM_TOLERANCE
+    _replays_itself(tmp_path / "w1", tmp_path / "copy", prof)
     # the bed's drag takes nearly all of the drive, the floor almost nothing
     assert prof.extra["drag_m2_per_s2"] > 0.99 * prof.extra["drive_m2_per_s2"]
     assert np.all(prof.k_m2_per_s2 > 0) and np.all(np.isfinite(prof.U_m_per_s))
@@ -105,6 +106,30 @@ def test_dense_bed_drag_converges_balances_and_agrees_with_native(tmp_path):
     assert np.max(np.abs(prof.U_m_per_s[air] / native.U_m_per_s[air] - 1)) < 0.01
     assert np.max(np.abs(prof.reynolds_stress_m2_per_s2 - native.reynolds_stress_m2_per_s2)) \
         < 0.05 * scene.wind.u_star ** 2
+
+
+def _replays_itself(case, copy, prof):
+    """Issue 19: a case directory reruns itself. Copied elsewhere, `sh commands.sh` runs
+    in a fresh replay/ of the case as written (the dictionary edits between segments are
+    recorded foamDictionary commands, extrapolated fields recorded copies) and ends on the
+    same fields; the run's own fields and logs are not touched."""
+    import shutil
+    import subprocess
+    assert (case / "case.foam").is_file()
+    script = (case / "commands.sh").read_text()
+    assert prof.extra["segments"] >= 2 and script.count("foamDictionary") >= 5, script
+    shutil.copytree(case, copy)
+    stamps = {p: p.stat().st_mtime_ns for p in copy.rglob("*") if p.is_file()}
+    proc = subprocess.run(["sh", str(copy / "commands.sh")], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps   # nothing of the run touched
+    replay = copy / "replay"
+    latest = max((p for p in case.iterdir() if p.name.isdigit() and p.name != "0"),
+                 key=lambda p: int(p.name))
+    for name in ("U", "k", "epsilon", "nut"):
+        assert (replay / latest.name / name).read_text() == (latest / name).read_text(), name
+    assert sorted(p.name for p in replay.glob("log.*")) == sorted(p.name for p in case.glob("log.*"))
 
 
 def test_stratified_sources_without_previous_profile_use_a_predictor(tmp_path):

@@ -363,11 +363,21 @@ def case_files(scene: Scene, column: Column, sources: GrainSources | None, *,
     return out
 
 
+#: the dictionaries sandflow edits between segments; each is kept as written in NAME.orig
+EDITED = ("system/controlDict", "system/fvSolution")
+FOAM_FILE = "case.foam"   # empty: what ParaView's OpenFOAM reader opens
+
+
 def write_case(files: dict[str, str], case_dir: Path) -> Path:
-    """Write case_files' output under case_dir (the only function here that does I/O)."""
+    """Write case_files' output under case_dir (the only function here that does I/O),
+    with FOAM_FILE and a NAME.orig copy of every EDITED dictionary (commands.sh's replay
+    starts from those)."""
     case_dir = Path(case_dir)
     for rel, text in files.items():
         path = case_dir / rel
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
+        if rel in EDITED:
+            path.with_name(path.name + ".orig").write_text(text)
+    (case_dir / FOAM_FILE).write_text("")
     return case_dir

@@ -107,12 +107,16 @@ def _latest_time_dir(case: Path) -> Path:
     return max(times)[1]
 
 
-def _clean_stale(case: Path) -> None:
-    """Remove results of an earlier run in this case dir (time dirs > 0, processors)."""
+def _clean_stale(case: Path, keep_attempts: bool = False) -> None:
+    """Remove results of an earlier run in this case dir (time dirs > 0, processors, its
+    replay and extrapolations; its failed attempts unless keep_attempts: a retry keeps
+    the attempts it has just set aside)."""
     if not case.exists():
         return
     for p in case.iterdir():
-        stale = p.name.startswith(("processor", "attempt_")) or p.name == "postProcessing"
+        stale = (p.name.startswith(("processor", "extrapolation_"))
+                 or (p.name.startswith("attempt_") and not keep_attempts)
+                 or p.name in ("postProcessing", REPLAY_DIR))
         try:
             stale = stale or float(p.name) > 0
         except ValueError:
@@ -132,22 +136,37 @@ def _remaining_error(changes: list) -> float:
     return changes[-1] * rho / (1.0 - rho) if rho < CONTRACTION_LIMIT else math.inf
 
 
-def _edit_case(case: Path, plan: foam_case.SolvePlan, end: int,
-               continuation: bool = False) -> None:
-    """Set the case's end iteration and k/epsilon relaxation (PyFoam); a continuation
-    also starts from the latest time and drops residualControl."""
-    from PyFoam.RunDictionary.ParsedParameterFile import ParsedParameterFile
-    control = ParsedParameterFile(str(case / "system" / "controlDict"))
+#: Dictionary edits between segments, as foamDictionary commands (recorded in commands.sh
+#: like every other command, so the case replays itself): (file, entry, value or None to
+#: remove the entry).
+def _edits(plan: foam_case.SolvePlan, end: int, continuation: bool) -> list:
+    edits = []
     if continuation:
-        control["startFrom"] = "latestTime"
-    control["endTime"] = control["writeInterval"] = end
-    control.writeFile()
-    solution = ParsedParameterFile(str(case / "system" / "fvSolution"))
+        edits.append(("system/controlDict", "startFrom", "latestTime"))
+    edits += [("system/controlDict", "endTime", str(end)),
+              ("system/controlDict", "writeInterval", str(end))]
     if continuation:
-        solution["SIMPLE"]["residualControl"] = {}
-    solution["relaxationFactors"]["equations"]["k"] = plan.relax_k
-    solution["relaxationFactors"]["equations"]["epsilon"] = plan.relax_epsilon
-    solution.writeFile()
+        edits.append(("system/fvSolution", "SIMPLE/residualControl", None))
+    edits += [("system/fvSolution", "relaxationFactors/equations/k", repr(plan.relax_k)),
+              ("system/fvSolution", "relaxationFactors/equations/epsilon",
+               repr(plan.relax_epsilon))]
+    return edits
+
+
+REPLAY_DIR = "replay"
+#: commands.sh's first lines: a replay (`sh commands.sh`) runs in a fresh copy of the case
+#: as sandflow wrote it, so the run's own fields and logs are never touched
+REPLAY_PREAMBLE = f"""# Replaying runs in a fresh copy of the case as sandflow wrote it, {REPLAY_DIR}/ (the
+# dictionaries before any edit: *.orig; the extrapolated fields sandflow wrote between
+# segments: extrapolation_N/), so this directory's own fields and logs stay as they are.
+rm -rf {REPLAY_DIR} && mkdir {REPLAY_DIR}
+cp -r 0 constant system {REPLAY_DIR}/
+touch {REPLAY_DIR}/case.foam
+for d in extrapolation_*; do if [ -d "$d" ]; then cp -r "$d" {REPLAY_DIR}/; fi; done
+rm -rf {REPLAY_DIR}/constant/polyMesh
+cd {REPLAY_DIR}
+for f in system/controlDict system/fvSolution; do cp "$f.orig" "$f"; done
+"""
 
 
 def _extrapolation_factor(changes: list) -> float | None:
@@ -177,6 +196,18 @@ def _write_extrapolation(case: Path, scene: Scene, now, before, factor: float):
         path = latest / name
         path.write_text(foam_case.replace_internal_field(path.read_text(), values))
     return U
+
+
+def _keep_extrapolation(case: Path, n: int) -> None:
+    """Copy the extrapolated fields into extrapolation_<n>/ and record in commands.sh
+    the copy that puts them back, so a replay repeats the jump."""
+    latest = _latest_time_dir(case)
+    kept = case / f"extrapolation_{n}"
+    kept.mkdir(exist_ok=True)
+    names = ("U", "k", "epsilon", "nut")
+    for name in names:
+        shutil.copyfile(latest / name, kept / name)
+    launch.record_line(case, f"cp {' '.join(f'{kept.name}/{f}' for f in names)} {latest.name}/")
 
 
 def _stalled(changes: list) -> bool:
@@ -226,17 +257,15 @@ class OpenFOAMWind(WindSolver):
         self.env = launch.openfoam_environment()
 
     # -- running ---------------------------------------------------------------------
-    def _run(self, case: Path, args, log_name=None, parallel=False):
+    def _run(self, case: Path, args, log_name=None, parallel=False, append=False):
         return launch.run(args, cwd=case, env=self.env, solver=self.name, log_name=log_name,
                           nprocs=self.nprocs if parallel else 1, launcher=self.launcher,
                           parallel_flag="-parallel" if parallel else None,
-                          timeout_s=self.timeout_s, np_flag=self.np_flag, note=(
-                              "Continuation segments ran after sandflow edited controlDict "
-                              "and fvSolution\n(startFrom latestTime, relaxation); those "
-                              "files now hold the last segment's settings. A serial\nsolve "
-                              "may also have replaced the latest U, k, epsilon, nut with an "
-                              "extrapolation\n(progress lines, profile extra "
-                              "'extrapolations')."))
+                          timeout_s=self.timeout_s, np_flag=self.np_flag,
+                          preamble=REPLAY_PREAMBLE, append=append, note=(
+                              "The dictionary edits between segments are the foamDictionary "
+                              "lines; a copy of\nextrapolated fields is the cp line after "
+                              "its segment."))
 
     def run_case(self, case: Path, segment: int = 1) -> Path:
         """blockMesh, topoSet, [decomposePar] (first segment only), then simpleFoam
@@ -265,8 +294,18 @@ class OpenFOAMWind(WindSolver):
         end = min(latest_iteration + plan.segment_iterations, plan.max_iterations)
         if end <= latest_iteration:
             return False
-        _edit_case(case, plan, end, continuation=True)
+        self._edit_case(case, plan, end, continuation=True)
         return True
+
+    def _edit_case(self, case: Path, plan: foam_case.SolvePlan, end: int,
+                   continuation: bool = False) -> None:
+        """Set the case's end iteration and k/epsilon relaxation; a continuation also
+        starts from the latest time and drops residualControl. Done by foamDictionary,
+        so commands.sh records (and a replay repeats) every edit."""
+        for path, entry, value in _edits(plan, end, continuation):
+            args = (["foamDictionary", path, "-entry", entry, "-remove"] if value is None
+                    else ["foamDictionary", path, "-entry", entry, "-set", value])
+            self._run(case, args, log_name="foamDictionary", append=True)
 
     # -- the interface ---------------------------------------------------------------
     def solve(self, sources: GrainSources | None, *, initial: WindProfile | None = None,
@@ -310,7 +349,7 @@ class OpenFOAMWind(WindSolver):
         for attempt in range(1, MAX_ATTEMPTS + 1):
             foam_case.write_case(files, case)
             if attempt > 1:
-                _edit_case(case, plan, min(plan.first_iterations, plan.max_iterations))
+                self._edit_case(case, plan, min(plan.first_iterations, plan.max_iterations))
             try:
                 # after a blow-up the relaxation that blew up is never reached again
                 ceiling = ((foam_case.RELAX_TURBULENCE,) * 2 if attempt == 1
@@ -324,9 +363,10 @@ class OpenFOAMWind(WindSolver):
                     raise
                 kept = case / f"attempt_{attempt}"
                 kept.mkdir(exist_ok=True)
-                for log in case.glob("log.*"):
-                    log.replace(kept / log.name)
-                _clean_stale(case)
+                for log in [*case.glob("log.*"), case / launch.COMMANDS_FILE]:
+                    if log.exists():
+                        log.replace(kept / log.name)
+                _clean_stale(case, keep_attempts=True)
                 plan = foam_case.relaxed_plan(self.scene, max(floor, plan.relax_k / 2),
                                               max(floor, plan.relax_epsilon / 2),
                                               plan.sink_ratio, plan)
@@ -363,6 +403,7 @@ class OpenFOAMWind(WindSolver):
                     and jumps < MAX_EXTRAPOLATIONS):
                 previous_U = _write_extrapolation(case, self.scene, profile, before, factor)
                 jumps += 1
+                _keep_extrapolation(case, jumps)
                 changes.clear()   # acceptance needs fresh segments from the new start
                 self._say(case, f"extrapolated the geometric decay (rho/(1-rho) = "
                           f"{factor:.3g})")

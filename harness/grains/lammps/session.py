@@ -8,7 +8,7 @@ advance by ``run(steps, sample_every)`` and return the samples taken every
 
 - LibrarySession: one ``lammps.lammps`` instance kept for the whole life of the solver;
   drag by ``fix external pf/callback`` and a NumPy callback (np = 1 only: no mpi4py).
-- StandaloneSession: ``lmp -in input.lammps`` (under the mpich wheel's ``mpirun -np N``
+- StandaloneSession: ``lmp -in input.NNNN.lammps`` (numbered per interval) (under the mpich wheel's ``mpirun -np N``
   when np > 1) per call, state carried over in ``state.restart`` (contact histories too),
   drag from atom-style variables and ``fix addforce``: no Python in the time loop.
 
@@ -292,6 +292,11 @@ class StandaloneSession(_Base):
         self.launcher, self.np_flag = tuple(launcher), np_flag
         self.pour_damping_per_s = pour_damping_per_s
         self.from_restart = self.restart_given
+        # every interval keeps its own input, log and stdout (input.0001.lammps, ...), so
+        # commands.sh replays the whole session; numbering goes on after earlier intervals
+        self.interval = max([int(m.group(1)) for m in (re.fullmatch(r"input\.(\d+)\.lammps", p.name)
+                                                     for p in self.workdir.glob("input.*.lammps"))
+                             if m] + [0])
         self.log = self.workdir / "log.lammps"
         lmp = lammps_env.import_lammps().lammps(cmdargs=["-log", "none", "-screen", "none"])
         try:
@@ -310,8 +315,14 @@ class StandaloneSession(_Base):
         preparation only, as the native bed.py)."""
         self._quench = True
 
+    def _names(self) -> tuple[str, str, str]:
+        """This interval's input, log and stdout file names."""
+        n = f"{self.interval:04d}"
+        return f"input.{n}.lammps", f"log.{n}.lammps", f"stdout.{n}.lammps"
+
     def command_line(self) -> list[str]:
-        exe = [str(lammps_env.lmp_executable()), "-in", "input.lammps", "-log", "log.lammps",
+        inp, log, _ = self._names()
+        exe = [str(lammps_env.lmp_executable()), "-in", inp, "-log", log,
                "-screen", "none", "-nocite", "-var", "statedir", "."]
         if self.np > 1:
             name = self.launcher[0]
@@ -335,15 +346,18 @@ class StandaloneSession(_Base):
                               quench=getattr(self, "_quench", False))
         self._quench = False
         text = writer.input_text(self.scene, self.column, self.wind_U, spec)
-        (self.workdir / "input.lammps").write_text(text)
+        self.interval += 1
+        inp, log_name, out_name = self._names()
+        self.log = self.workdir / log_name
+        (self.workdir / inp).write_text(text)
         for name in ("samples.dump", "final.dump"):
             (self.workdir / name).unlink(missing_ok=True)
         cmd = self.command_line()
         env = lammps_env.subprocess_environment()
-        record_command(self.workdir, cmd, env, self.workdir / "stdout.lammps", note=(
+        record_command(self.workdir, cmd, env, self.workdir / out_name, note=(
             "lmp ran once per DEM check interval, each run continuing from the restart and\n"
-            "state files the previous one left here; input.lammps holds the last interval's\n"
-            "input, so rerunning the last line repeats the last interval."))
+            "state files the previous one left here; each interval's input, log and stdout\n"
+            "are numbered (input.0001.lammps, ...), so the lines below replay the session."))
         try:
             proc = subprocess.run(cmd, cwd=self.workdir, env=env,
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -352,7 +366,7 @@ class StandaloneSession(_Base):
             raise SolverError(f"timed out after {self.timeout_s} s", solver=SOLVER,
                               where=" ".join(cmd), directory=self.workdir,
                               log_tail=log_tail(self.log)) from None
-        (self.workdir / "stdout.lammps").write_bytes(proc.stdout or b"")
+        (self.workdir / out_name).write_bytes(proc.stdout or b"")
         final = self.workdir / "final.dump"
         if proc.returncode != 0 or not final.exists():
             tail = log_tail(self.log) or (proc.stdout or b"").decode(errors="replace")[-3000:]
