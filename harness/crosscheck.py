@@ -6,7 +6,7 @@ sources (issue 6: |dU| <= 0.01 U_top, |d Reynolds stress| <= 0.05 u*^2).
 Grains: the native DEM against LAMMPS (library mode) on deterministic micro-cases (two-grain
 head-on and oblique impacts, a floor impact, a lone grain in shear): the largest relative
 difference of x, y, vx, vy and spin after the case must stay <= 1e-6. With dem_stats_s > 0
-(--dem-stats S) also statistically on a frozen wind (harness.grains.lammps.statcompare):
+(--dem-stats S) also statistically on a frozen wind (harness.verification.statcompare):
 transport rate within 10 % or the 95 % batch-means CI, u_p and f_B bin by bin.
 
 Writes DIR/crosscheck.json (every metric: name, value, tolerance, pass), DIR/crosscheck.md
@@ -294,7 +294,7 @@ def _grain_stat_part(scene, col, time_s: float, run_dir, log) -> tuple[list, dic
     try:
         from .grains.lammps_env import import_lammps
         import_lammps()
-        from .grains.lammps import statcompare
+        from .verification import statcompare
     except ImportError as exc:
         return _failed(names, f'LAMMPS not available ({exc}); pip install "lammps[mpi]"'), {}
     t = time.perf_counter()

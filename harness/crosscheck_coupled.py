@@ -39,11 +39,14 @@ from pathlib import Path
 
 import numpy as np
 
+from .backends import DEM, FLUID
 from .errors import SandflowError, SceneError
-from .grains.lammps.statcompare import allowed_failures   # the frozen-wind comparison's rule
+from .verification.statcompare import allowed_failures   # the frozen-wind comparison's rule
 from .output.rundir import read_table
 
-PAIR_RE = re.compile(r"^(native|openfoam)/(native|lammps)$")
+# the backend names come from the registry (harness/backends.py), never from here
+PAIR_CHOICES = f"({'|'.join(FLUID)})/({'|'.join(DEM)})"
+PAIR_RE = re.compile(rf"^{PAIR_CHOICES}$")
 MIN_SCATTER = 3              # converged scatter runs needed for a seed sd
 MIN_BIN_SAMPLES = 100        # grain samples in a bin, in every run, to check the bin
 U_STAR_FLOOR = 0.005         # |du*| / u* always accepted below this
@@ -349,7 +352,7 @@ def prepare(scene, coupled: str, scatter=(), seeds: int = 0) -> Plan:
             sides.append(tuple(s.split("/")))
         else:
             raise SceneError(f"--coupled {s}: neither a run directory nor a backend pair "
-                             "fluid/dem (native|openfoam)/(native|lammps)", "--coupled", s)
+                             f"fluid/dem {PAIR_CHOICES}", "--coupled", s)
     la = [x.label if isinstance(x, RunData) else "/".join(x) for x in sides]
     if la[0] == la[1]:
         raise SceneError(f"--coupled {coupled}: both runs are {la[0]} on the same scene and "

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from harness.grains.lammps.statcompare import allowed_failures
+from harness.verification.statcompare import allowed_failures
 from harness.output.rundir import read_table
 
 MIN_BIN_SAMPLES = 100

@@ -29,7 +29,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from harness.grains.native.engine import Engine
-from harness.grains.native.state_io import load_state
+from harness.grains.state_io import load_state
 from harness.output.rundir import read_table
 from harness.output.tables import wind_faces_m
 from harness.physics import flux as pf

@@ -5,7 +5,7 @@ run's last iteration, under the wind that iteration produced (frozen), and run f
 same simulated time (--wind-factor scales that wind: under the run's own wind the
 quick bed's transport dies within seconds, an absorbing state, see docs/lammps.md); the
 transport rate and the u_p and f_B profiles are compared by
-batch means (harness/grains/lammps/batchmeans.py: batches of 4 integrated
+batch means (harness/verification/batchmeans.py: batches of 4 integrated
 autocorrelation times of the flux series, 95 % Welch CI of the difference, or 10 %).
 
   .venv/bin/python scripts/stat_compare_dem.py [--run runs/quick] [--time 8] [--warmup 0.5]
@@ -26,7 +26,7 @@ import sys
 import time
 from pathlib import Path
 
-from harness.grains.lammps import statcompare as sc
+from harness.verification import statcompare as sc
 from harness.scene import load
 from harness.wind.grid import column
 

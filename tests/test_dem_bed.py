@@ -102,7 +102,7 @@ def test_bit_identical_repeat_and_restart(tmp_path):
     d3 = NativeDEM(scene, col)
     st = d3.prepare(tmp_path / "one")                  # loads dem_settled.npz
     assert np.array_equal(st.x_m, NativeDEM(scene, col).prepare(tmp_path / "two").x_m)
-    from harness.grains.native.state_io import load_state
+    from harness.grains.state_io import load_state
     saved, _ = load_state(tmp_path / "one" / "dem_state.npz")
     d3.load(saved)
     b3 = d3.run_stage(wind)

@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 from harness.grains.base import GrainState
-from harness.grains.lammps import batchmeans as bm
-from harness.grains.lammps import statcompare as sc
+from harness.verification import batchmeans as bm
+from harness.verification import statcompare as sc
 from harness.scene import load
 from harness.wind.base import WindProfile
 from harness.wind.grid import column

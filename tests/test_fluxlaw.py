@@ -11,7 +11,7 @@ import pytest
 from harness import fluxlaw as fl
 from harness.cli import main
 from harness.errors import SceneError
-from harness.grains.native.state_io import load_state
+from harness.grains.state_io import load_state
 from harness.output.rundir import read_table
 
 TINY = ["bed.grains=60", "fluid.cells=20", "coupling.max_iterations=2", "dem.max_time=0.02",

@@ -18,7 +18,7 @@ from harness.coupling.start import (launch_choice, load_start, save_final_state,
                                     seed_saltation, wind_from_start)
 from harness.errors import SceneError
 from harness.grains.native import NativeDEM
-from harness.grains.native.state_io import load_state
+from harness.grains.state_io import load_state
 from harness.scene import load
 from harness.wind.grid import column
 from harness.wind.native import NativeWind

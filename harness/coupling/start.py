@@ -96,7 +96,7 @@ def _atomic_npz(path: Path, arrays: dict) -> None:
 def _write(folder: Path, grain_state: GrainState, wind: dict, meta: dict) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    from ..grains.native.state_io import save_state   # (the package imports numba: lazily)
+    from ..grains.state_io import save_state   # (the package imports numba: lazily)
     meta_path = folder / META_FILE
     if meta_path.exists():
         meta_path.unlink()   # the marker goes first: a half-written state is not complete
@@ -207,7 +207,7 @@ def load_start(run_dir, scene: Scene, column: Column, subdir: str = STATE_DIR) -
             why = "not a sandflow run directory"
         raise SceneError(f"{label}: no {subdir}/ folder with {META_FILE}: {why}",
                          "--from", str(run_dir))
-    from ..grains.native.state_io import load_state
+    from ..grains.state_io import load_state
     try:
         meta = json.loads((folder / META_FILE).read_text())
         grains, _ = load_state(folder / GRAINS_FILE)

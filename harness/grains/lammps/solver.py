@@ -1,8 +1,8 @@
 """LammpsDEM: the native DEM's grain problem run by LAMMPS (``--dem lammps``).
 
-- prepare: the native pour's initial positions (harness.grains.native.bed.pour, the same
+- prepare: the shared pour's initial positions (harness.grains.pour.pour, the same
   seeded rules), settled by LAMMPS with the native schedule: dem.settle_time, the first
-  half with the extra damping -c m v (c = bed.POUR_DAMPING_PER_S), then the quench (all
+  half with the extra damping -c m v (c = pour.POUR_DAMPING_PER_S), then the quench (all
   velocities and spins 0), then the second half undamped; no wind.
 - run_stage: the native stage loop: samples every dem.sample_every steps into the shared
   statistics (harness.grains.stats), intervals of dem.check_interval judged by the shared
@@ -106,14 +106,14 @@ class LammpsDEM(GrainSolver):
     # ------------------------------------------------------------------ interface
     def prepare(self, workdir: Path | None = None, progress: Progress | None = None
                 ) -> GrainState:
-        from ..native import bed   # the pour's rules live with the native backend
+        from .. import pour   # the pour's rules are shared by every grain backend
         home = self._ensure_home(workdir)
-        state = bed.pour(self.scene)
+        state = pour.pour(self.scene)
         dt = self.cp.time_step_s
         total = int(math.ceil(self.scene.dem.settle_time / dt))
         half = total // 2
         # drag on (library: the callback is registered) but no wind until the first stage
-        s = self._new_session(home, state, None, drag=True, damping=bed.POUR_DAMPING_PER_S)
+        s = self._new_session(home, state, None, drag=True, damping=pour.POUR_DAMPING_PER_S)
         done = 0
         while done < total:
             k = min(SETTLE_CHUNK_STEPS, (half if done < half else total) - done)

@@ -20,9 +20,10 @@ from ...wind.grid import Column
 from ..base import GrainSolver, GrainStageResult, GrainState, Progress, asleep_text
 from ..convergence import StageLog
 from ..stats import Accumulator, Geometry
+from .. import pour
 from . import bed
 from .engine import INERTIA_FACTOR, Engine
-from .state_io import load_state, save_state
+from ..state_io import load_state, save_state
 
 SETTLED_FILE = "dem_settled.npz"
 STATE_FILE = "dem_state.npz"
@@ -99,7 +100,7 @@ class NativeDEM(GrainSolver):
             if self._meta_matches(meta):
                 self._adopt(self._new_engine(state))
                 return self.state
-        self._adopt(self._new_engine(bed.pour(self.scene)))
+        self._adopt(self._new_engine(pour.pour(self.scene)))
         bed.settle(self._engine, self.scene, progress)
         if path is not None:
             save_state(path, self._engine.get_state(), self._meta())

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...analysis.timeseries import (BATCH_TAUS, SOKAL_WINDOW,  # noqa: F401 (re-exported)
+from ..analysis.timeseries import (BATCH_TAUS, SOKAL_WINDOW,  # noqa: F401 (re-exported)
                                    autocorrelation, integrated_time)
 
 MIN_BATCHES = 4           # fewer batches than this and the CI means little

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..base import GrainState
+from .base import GrainState
 
 _FIELDS = ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s", "diameter_m")
 

@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ...wind.base import WindProfile
-from ..base import GrainState
-from ..stats import Geometry
+from ..wind.base import WindProfile
+from ..grains.base import GrainState
+from ..grains.stats import Geometry
 from . import batchmeans as bm
 
 MIN_BIN_SAMPLES = 10        # grain samples per batch in a bin, in both runs, to check it
@@ -99,7 +99,7 @@ class FrozenWindRun:
 def _sampler(backend, scene, column, state, wind, mode, np_, workdir):
     """take(k, every) -> k samples (y_dem, vx, d) every ``every`` steps; close()."""
     if backend == "native":
-        from ..native import NativeDEM
+        from ..grains.native import NativeDEM
         dem = NativeDEM(scene, column)
         dem.load(state)
         eng = dem._engine           # stepping with samples in between: the engine itself
@@ -114,7 +114,7 @@ def _sampler(backend, scene, column, state, wind, mode, np_, workdir):
         return take, (lambda: None)
     if backend != "lammps":
         raise ValueError(f"unknown backend {backend!r}")
-    from .session import LibrarySession, StandaloneSession
+    from ..grains.lammps.session import LibrarySession, StandaloneSession
     U = wind.U_m_per_s
     s = (LibrarySession(scene, column, workdir, state, U) if mode == "library" else
          StandaloneSession(scene, column, workdir, state, U, np_=np_))
@@ -133,7 +133,7 @@ def frozen_wind_run(backend: str, scene, column, state: GrainState, wind: WindPr
     """Run ``backend`` from ``state`` under the frozen ``wind`` for warmup_s + time_s
     (simulated seconds; the warm-up is discarded) and record the flux and bin sums."""
     import tempfile
-    from ...scene.derived import contact_parameters
+    from ..scene.derived import contact_parameters
     dt = contact_parameters(scene).time_step_s
     every = max(1, int(round(sample_dt_s / dt)))
     sdt = every * dt
@@ -312,7 +312,7 @@ def prerun_state(scene, column, state: GrainState, wind: WindProfile, time_s: fl
                  ) -> GrainState:
     """The native DEM's state after time_s under the frozen wind (histories dropped): a
     common start already at the level transport settles to under that wind."""
-    from ..native import NativeDEM
+    from ..grains.native import NativeDEM
     dem = NativeDEM(scene, column)
     st = dem.advance(state, wind, int(round(time_s / dem.cp.time_step_s)))
     return GrainState(st.x_m, st.y_m, st.vx_m_per_s, st.vy_m_per_s, st.omega_rad_per_s,
@@ -323,7 +323,7 @@ def checkpoint_inputs(run_dir: Path) -> tuple[GrainState, WindProfile, int]:
     """(bed, wind, iteration) from a coupled run's last finished iteration: the DEM state
     at its end and the wind it produced (what the next stage would run under). The
     contact histories are dropped (LAMMPS cannot take the native ones), for both backends."""
-    from ...coupling.coupler import load_checkpoint
+    from ..coupling.coupler import load_checkpoint
     iters = sorted((p for p in Path(run_dir, "stages").glob("iter_*")
                     if (p / "done.json").is_file()), key=lambda p: int(p.name[5:]))
     if not iters:
@@ -342,7 +342,7 @@ def crosscheck_comparison(scene, column, *, time_s: float, warmup_s: float = 0.0
     LAMMPS (library mode) for time_s each after warmup_s, from a coupled run's last
     checkpoint (run_dir, when it has one) or else from the native settled bed under the
     scene's initial log-law wind. Returns the comparison and what the inputs were."""
-    from ...wind.loglaw import log_law_wind
+    from ..wind.loglaw import log_law_wind
     state = wind = None
     source = ""
     if run_dir is not None and Path(run_dir).is_dir():
@@ -354,7 +354,7 @@ def crosscheck_comparison(scene, column, *, time_s: float, warmup_s: float = 0.0
         except FileNotFoundError:
             state = None
     if state is None:
-        from ..native import NativeDEM
+        from ..grains.native import NativeDEM
         state = NativeDEM(scene, column).prepare()
         state = GrainState(state.x_m, state.y_m, state.vx_m_per_s, state.vy_m_per_s,
                            state.omega_rad_per_s, state.diameter_m, state.time_s, state.step)
