@@ -10,7 +10,6 @@ import pytest
 from reference import REFERENCE_SCENE
 from harness.grains.base import GrainState
 from harness.grains.native.engine import Engine
-from harness.physics.constants import GRAVITY_M_PER_S2
 from harness.scene import contact_parameters, load
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))

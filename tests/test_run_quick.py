@@ -6,7 +6,6 @@ eq. 10 identity, and the structure of the profiles that the paper reports.
 from __future__ import annotations
 
 import json
-import math
 import xml.etree.ElementTree as ET
 
 import numpy as np

@@ -2,4 +2,4 @@
 from .solver import NativeDEM
 from . import threads
 
-__all__ = ["NativeDEM"]
+__all__ = ["NativeDEM", "threads"]

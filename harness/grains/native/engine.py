@@ -45,7 +45,7 @@ class Engine:
     def __init__(self, scene: Scene, cp: ContactParameters, state: GrainState,
                  speed_cap_m_per_s: float | None = None):
         self.scene, self.cp = scene, cp
-        s, a, b = scene.sand, scene.air, scene.bed
+        s, b = scene.sand, scene.bed
         d = np.ascontiguousarray(state.diameter_m, dtype=float)
         n = len(d)
         self.n = n
