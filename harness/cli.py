@@ -56,6 +56,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="start from the final state of a finished run (RUN_DIR/state/: its "
                    "grains and wind) instead of pouring; the grains and geometry must match "
                    "the scene, u* and other keys may differ")
+    r.add_argument("--max-cost", type=float, default=None, metavar="SECONDS", dest="max_cost",
+                   help="refuse a scene whose worst-case CPU estimate (sandflow check) "
+                        "exceeds this; default 1e5 s, 'inf' lifts it")
     r.add_argument("--threads", type=int, default=None, metavar="N",
                    help="threads of the native DEM's force loop (default: every core this "
                    "process may use; results do not depend on it)")
@@ -164,6 +167,10 @@ def _print_check(scene, rep: dict) -> None:
         "worst_case_grain_steps": ("grain-steps, worst case", ""),
         "worst_case_cpu_s_at_5M_grain_steps_per_s": ("cost, worst case at 5e6 grain-steps/s",
                                                      "s"),
+        "fluid_cells": ("fluid cells (with the bed's)", ""),
+        "worst_case_fluid_cpu_s": ("fluid cost, worst case (every solve steady)", "s"),
+        "worst_case_cpu_s": ("total cost, worst case (run --max-cost)", "s"),
+        "memory_estimate_bytes": ("memory, estimate", "bytes"),
     }
     labels["expected_grains_in_flight"] = ("grains in flight expected (Kok 2012 flux)", "")
     labels["sleeping"] = ("sleeping grains", "")
@@ -197,7 +204,7 @@ def _run(args) -> int:
     run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
               fluid=args.fluid, dem=args.dem, quiet=args.quiet, resume=args.resume,
               ranks=args.np, machine=args.machine, from_run=args.from_run,
-              threads=args.threads)
+              threads=args.threads, max_cost_s=args.max_cost)
     return 0
 
 

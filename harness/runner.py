@@ -223,7 +223,7 @@ def _write_rerun_script(folder: Path, it: int) -> None:
 def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem="native",
               quiet=False, resume=False, ranks: int | None = None,
               machine: Machine | str | None = None, from_run=None,
-              threads: int | None = None) -> dict:
+              threads: int | None = None, max_cost_s: float | None = None) -> dict:
     """Run a scene into the run directory ``out``. ``from_run``: a finished run directory
     whose final state (RUN_DIR/state/) the run starts from instead of pouring (same grains
     and geometry; u* and other keys may differ); refused (exit 2) if it does not match.
@@ -237,6 +237,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     t_start, cpu_start = time.monotonic(), time.process_time()
     check_names(fluid, dem)
     scene = load(scene_ref, list(overrides))
+    _resource_guard(scene, max_cost_s)
     n_threads = _threads(threads)
     if not isinstance(machine, Machine):
         machine = load_machine(machine)
@@ -333,6 +334,40 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
 
 
 TRACEBACK_FILE = "logs/traceback.txt"
+
+
+def available_memory_bytes() -> float | None:
+    """MemAvailable of /proc/meminfo (None where it cannot be read)."""
+    try:
+        for line in open("/proc/meminfo"):
+            if line.startswith("MemAvailable:"):
+                return float(line.split()[1]) * 1024.0
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _resource_guard(scene, max_cost_s: float | None) -> None:
+    """Refuse (exit 2), before anything is written, a scene whose worst-case CPU estimate
+    exceeds max_cost_s (default DEFAULT_MAX_COST_S; --max-cost inf lifts it) or whose
+    memory estimate exceeds the memory available now."""
+    from .scene.derived import DEFAULT_MAX_COST_S, resources
+    r = resources(scene)
+    limit = DEFAULT_MAX_COST_S if max_cost_s is None else float(max_cost_s)
+    if not limit > 0:
+        raise SceneError(f"--max-cost {max_cost_s}: must be > 0 (seconds)", "--max-cost",
+                         max_cost_s)
+    if r["worst_case_cpu_s"] > limit:
+        raise SceneError(
+            f"this scene may cost up to {r['worst_case_cpu_s']:.3g} CPU seconds in the worst "
+            f"case (sandflow check prints the estimate), over --max-cost {limit:.3g} s; "
+            "raise --max-cost (or give --max-cost inf) to run it anyway", "--max-cost", limit)
+    free = available_memory_bytes()
+    if free is not None and r["memory_estimate_bytes"] > free:
+        raise SceneError(
+            f"this scene needs about {r['memory_estimate_bytes'] / 1e9:.3g} GB "
+            f"({scene.bed.grains} grains, {r['fluid_cells']} fluid cells), more than the "
+            f"{free / 1e9:.3g} GB available on this machine", "bed.grains", scene.bed.grains)
 SEGMENTS_FILE = "stages/segments.json"
 
 

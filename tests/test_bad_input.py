@@ -88,3 +88,25 @@ def test_an_unknown_grain_backend_is_refused_without_grains_too(tmp_path):
                      "--out", str(tmp_path / "r")])
     assert rc == 2 and "--dem bogus: unknown backend" in err, err
     assert not (tmp_path / "r").exists()
+
+
+def test_run_refuses_what_would_cost_too_much_or_not_fit(tmp_path, monkeypatch):
+    """Issue 20, point 4: a resource guard before anything is written. The worst-case CPU
+    (DEM and fluid, as `check` prints it) against --max-cost (default 1e5 s; the paper
+    passes), the memory estimate against the memory available."""
+    from harness import runner
+    from harness.scene import load, report
+    assert report(load("paper"))["worst_case_cpu_s"] < 1e4
+    out = tmp_path / "r"
+    rc, err = _main(["run", "quick", "--set", "bed.grains=2000000", "--set", "bed.depth=0.9",
+                     "--out", str(out)])
+    assert rc == 2 and "--max-cost" in err and "CPU seconds" in err, err
+    rc, err = _main(["run", "quick", "--max-cost", "10", "--out", str(out)])
+    assert rc == 2 and "over --max-cost 10 s" in err, err
+    rc, err = _main(["run", "quick", "--set", "fluid.cells=100000", "--set",
+                     "fluid.first_cell_height=1e-7", "--out", str(out)])
+    assert rc == 2 and "--max-cost" in err, err       # the fluid's cost counts too
+    monkeypatch.setattr(runner, "available_memory_bytes", lambda: 1.0e6)
+    rc, err = _main(["run", "quick", "--out", str(out)])
+    assert rc == 2 and "GB available" in err, err
+    assert not out.exists()

@@ -55,6 +55,43 @@ def contact_parameters(scene: Scene) -> ContactParameters:
         wall_restitution=pc.restitution(kn, m, gn))
 
 
+#: resources, measured on this machine class (docs/backends.md, "Sizes and costs"): the
+#: native DEM's arrays take 760 bytes per grain (tracemalloc, 2e4 -> 8e4 grains), kept
+#: snapshots and samples add about as much again per kept copy: 4 kB per grain bounds
+#: both; the native wind column takes 3.9 kB per cell, and one steady solve took 1 s of
+#: CPU at 2000 cells and 63 s at 8000 (cells^3)
+BYTES_PER_GRAIN = 4000
+BYTES_PER_CELL = 4000
+FLUID_SOLVE_CPU_S_AT_2000_CELLS = 1.0
+FLUID_SOLVE_MIN_CPU_S = 0.05
+#: `sandflow run` refuses a scene whose worst-case CPU estimate exceeds this (--max-cost);
+#: the paper scene's is about 2e3 s
+DEFAULT_MAX_COST_S = 1.0e5
+
+
+def resources(scene: Scene) -> dict:
+    """Worst-case CPU seconds (DEM at 5e6 grain-steps/s plus the fluid's steady solves,
+    each exchange of the concurrent mode counted as one) and the memory estimate."""
+    cells = scene.fluid.cells + (scene.fluid.bed_cells or 0)
+    per_solve = max(FLUID_SOLVE_MIN_CPU_S, FLUID_SOLVE_CPU_S_AT_2000_CELLS * (cells / 2000) ** 3)
+    cpl = scene.coupling
+    if cpl.mode == "concurrent":
+        solves = 2 + cpl.max_time / cpl.exchange_interval
+    else:
+        solves = 2 + cpl.max_iterations
+    fluid_cpu = solves * per_solve
+    dem_cpu = 0.0
+    if scene.has_grains:
+        cp = contact_parameters(scene)
+        sim = scene.dem.settle_time + (cpl.max_time if cpl.mode == "concurrent"
+                                       else cpl.max_iterations * scene.dem.max_time)
+        dem_cpu = sim / cp.time_step_s * scene.bed.grains / 5.0e6
+    return {"fluid_cells": cells, "worst_case_fluid_cpu_s": fluid_cpu,
+            "worst_case_cpu_s": dem_cpu + fluid_cpu,
+            "memory_estimate_bytes": float(scene.bed.grains * BYTES_PER_GRAIN
+                                           + cells * BYTES_PER_CELL)}
+
+
 def report(scene: Scene) -> dict:
     """What a user needs to know before spending CPU (``sandflow check``)."""
     s, a, b = scene.sand, scene.air, scene.bed
@@ -66,6 +103,7 @@ def report(scene: Scene) -> dict:
     out["kawamura_flux_kg_per_m_s"] = pf.kawamura_flux(scene.wind.u_star, ut, a.density)
     if not scene.has_grains:
         out["dem"] = "none (bed.grains = 0: wind-only run)"
+        out.update(resources(scene))
         return out
     cp = contact_parameters(scene)
     w = pc.buoyant_weight_n(s.diameter, s.density, a.density, GRAVITY_M_PER_S2)
@@ -98,6 +136,7 @@ def report(scene: Scene) -> dict:
         "worst_case_grain_steps": sim_time * steps_per_s * b.grains,
         "worst_case_cpu_s_at_5M_grain_steps_per_s": sim_time * steps_per_s * b.grains / rate,
     })
+    out.update(resources(scene))
     out.update(grains_in_flight(scene))
     dem = scene.dem
     out["sleeping"] = (
