@@ -284,6 +284,12 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
                  + (" resuming" if resume else ""))
     if ranks > 1 and not parallel_codes:
         progress.say(f"note: --np {ranks} has no effect: the native backends run serially")
+    cells = scene.fluid.cells + (scene.fluid.bed_cells or 0)
+    if ranks > 1 and "openfoam" in parallel_codes and cells / ranks < MIN_CELLS_PER_RANK:
+        progress.say(f"warning: --np {ranks} splits a column of {cells} cells into "
+                     f"{cells // ranks} per rank: below about {MIN_CELLS_PER_RANK} cells per "
+                     "rank OpenFOAM's parallel solve costs more than it saves (an 80-cell "
+                     "column on 2 ranks: 56 s against 8.6 s serial, docs/openfoam.md)")
     vers = versions(wind, grains)
 
     segments = _Segments(rd, resume, t_start, cpu_start)
@@ -334,6 +340,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
 
 
 TRACEBACK_FILE = "logs/traceback.txt"
+MIN_CELLS_PER_RANK = 2000   # below this an OpenFOAM rank costs more than it saves (measured)
 
 
 def available_memory_bytes() -> float | None:

@@ -151,7 +151,6 @@ def test_vtk_files_match_the_profiles(run, summary):
 
 
 def test_view_renders_a_png(run, tmp_path):
-    pytest.importorskip("pyvista")
     png = tmp_path / "view.png"
     assert main(["view", str(run), "--png", str(png), "--size", "800x600"]) == 0
     import matplotlib.image as mpimg
@@ -161,6 +160,31 @@ def test_view_renders_a_png(run, tmp_path):
     assert rgb.std() > 0.05                       # not blank
     non_white = np.mean(np.any(rgb < 0.9, axis=-1))
     assert 0.01 < non_white < 0.9
+
+
+def test_view_puts_grains_and_wind_on_one_height_axis(run, tmp_path):
+    """Issue 19: a grain and the wind at the same height land on the same pixel row, no
+    label leaves the figure, and a wind-only run is drawn too."""
+    from harness.output.view import figure
+    fig, ax_g, ax_w, g, _ = figure(run, size=(900, 700))
+    fig.canvas.draw()
+    d = load("quick").sand.diameter
+    k = int(np.argmin(np.abs(g["y_m"] - np.quantile(g["y_m"], 0.98))))   # a high grain, shown
+    y = g["y_m"][k] / d
+    row_g = ax_g.transData.transform((g["x_m"][k] / d, y))[1]
+    row_w = ax_w.transData.transform((1.0, y))[1]
+    assert abs(row_g - row_w) < 0.5, (row_g, row_w)
+    lo, hi = ax_g.get_ylim()
+    assert lo < 0 < y < hi and ax_w.get_ylim() == (lo, hi)
+    box = fig.bbox
+    for text in [ax_g.title, ax_w.title, ax_g.yaxis.label, ax_w.xaxis.label,
+                 *[a.yaxis.label for a in fig.axes]]:
+        ext = text.get_window_extent()
+        assert ext.x0 >= 0 and ext.y0 >= 0 and ext.x1 <= box.x1 and ext.y1 <= box.y1, text
+    wind_only = tmp_path / "w"
+    assert main(["run", "quick", "--set", "bed.grains=0", "--out", str(wind_only), "--quiet"]) == 0
+    assert main(["view", str(wind_only), "--png", str(tmp_path / "w.png")]) == 0
+    assert (tmp_path / "w.png").stat().st_size > 5000
 
 
 def test_view_errors(tmp_path, capsys):

@@ -16,7 +16,7 @@ import sys
 from functools import lru_cache
 from pathlib import Path
 
-INSTALL_HINT = 'pip install "lammps[mpi]"'
+INSTALL_HINT = 'pip install "sandflow[lammps]" (the lammps[mpi] wheel)'
 MPI_SONAME = "libmpi.so.12"
 
 

@@ -1,91 +1,112 @@
-"""``sandflow view``: render a run's grains and wind off-screen to a PNG (pyvista).
+"""``sandflow view``: a run's grains and wind, drawn off-screen to a PNG.
 
-The grains of one snapshot are drawn as spheres of their own radius, coloured by speed,
-over the whole depth; the wind profile U(y/d) is drawn beside them on the same heights.
+One figure, two panels on one shared height axis (y/d from the initial bed surface): the
+grains of one snapshot as discs of their own diameter, coloured by speed (x/d across the
+periodic bed, equal scales), and beside them the mean wind U(y/d) of the run's result over
+the same heights. A wind-only run draws the wind alone, over the whole column. Drawn with
+matplotlib (a core dependency), so nothing beyond sandflow itself is needed; the VTK files
+in DIR/vtk/ are for ParaView and pyvista (docs/view.md).
 """
 from __future__ import annotations
 
+import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import SandflowError, SceneError
+from ..errors import SceneError
 from .rundir import read_table
 
-INSTALL_HINT = 'sandflow view needs pyvista: pip install "sandflow[view]" (or pip install pyvista)'
-
-
-class MissingExtra(SandflowError):
-    exit_code = 1
-
-
-def _pyvista():
-    try:
-        import pyvista
-    except ImportError:
-        raise MissingExtra(INSTALL_HINT) from None
-    pyvista.OFF_SCREEN = True
-    return pyvista
+MARGIN_D = 3.0    # heights shown beyond the lowest and highest grain, in diameters
+TOP_SHARE = 0.995  # the view's top: the height below which this share of the grains lie
 
 
 def snapshots(run_dir: Path) -> list[tuple[float, Path]]:
+    """(time, file) of every grain snapshot in vtk/grains.pvd; [] for a wind-only run."""
     pvd = run_dir / "vtk" / "grains.pvd"
     if not pvd.exists():
-        raise SceneError(f"{run_dir}: no vtk/grains.pvd (a wind-only run, or not a sandflow "
-                         "run directory)", "RUN_DIR", str(run_dir))
+        return []
     root = ET.parse(pvd).getroot()
-    out = [(float(e.get("timestep")), run_dir / "vtk" / e.get("file"))
-           for e in root.iter("DataSet")]
-    if not out:
-        raise SceneError(f"{pvd}: lists no snapshot", "RUN_DIR", str(run_dir))
-    return out
+    return [(float(e.get("timestep")), run_dir / "vtk" / e.get("file"))
+            for e in root.iter("DataSet")]
 
 
-def render(run_dir, png=None, time_s: float | None = None,
-           size: tuple[int, int] = (1000, 1000)) -> Path:
+def _grains(path: Path) -> dict:
+    import meshio
+    m = meshio.read(path)
+    return {"x_m": m.points[:, 0], "y_m": m.points[:, 1],
+            "radius_m": np.asarray(m.point_data["radius"]),
+            "speed_m_per_s": np.asarray(m.point_data["speed"])}
+
+
+def figure(run_dir, time_s: float | None = None, size: tuple[int, int] = (1000, 1000)):
+    """(figure, grain axes or None, wind axes, grains dict or None, snapshot time or None)."""
+    from matplotlib.figure import Figure
     run_dir = Path(run_dir)
     if not (run_dir / "summary.json").exists():
         raise SceneError(f"{run_dir}: not a sandflow run directory (no summary.json)",
                          "RUN_DIR", str(run_dir))
-    pv = _pyvista()
-    snaps = snapshots(run_dir)
-    if time_s is None:
-        t, path = snaps[-1]
-    else:
-        t, path = min(snaps, key=lambda e: abs(e[0] - time_s))
-    grains = pv.read(str(path))
-    import tomllib
     scene = tomllib.loads((run_dir / "scene.toml").read_text())
-    d = scene["sand"]["diameter"]
-    sphere = pv.Sphere(radius=1.0, theta_resolution=12, phi_resolution=12)
-    glyphs = grains.glyph(geom=sphere, scale="radius", orient=False)
-    plotter = pv.Plotter(off_screen=True, shape=(1, 2), window_size=list(size),
-                         border=False)
-    plotter.set_background("white")
-    plotter.subplot(0, 0)
-    plotter.add_mesh(glyphs, scalars="speed", cmap="viridis", show_scalar_bar=True,
-                     scalar_bar_args={"title": "grain speed (m/s)", "color": "black",
-                                      "vertical": True, "fmt": "%.2f"})
-    plotter.add_text(f"grains at t = {t:.3f} s", font_size=10, color="black")
-    plotter.view_xy()
-    plotter.enable_parallel_projection()
-    plotter.reset_camera(bounds=grains.bounds)
-    plotter.subplot(0, 1)
+    d = float(scene["sand"]["diameter"])
     wind = read_table(run_dir / "wind_profile.csv")
-    chart = pv.Chart2D()
-    ymin = float(np.min(grains.points[:, 1])) / d
-    ymax = float(np.max(grains.points[:, 1])) / d
-    sel = (wind["y_over_d"] >= ymin - 5) & (wind["y_over_d"] <= ymax + 5)
-    if sel.sum() < 2:
-        sel = np.ones_like(wind["y_over_d"], dtype=bool)
-    chart.line(wind["U"][sel], wind["y_over_d"][sel], color="black", width=2.0, label="U")
-    chart.x_label = "mean wind U (m/s)"
-    chart.y_label = "y/d (from the initial bed surface)"
-    chart.title = "wind beside the grains (same heights)"
-    plotter.add_chart(chart)
-    out = Path(png) if png else run_dir / "figures" / "view.png"
+    snaps = snapshots(run_dir)
+    dpi = 100
+    fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi, layout="constrained")
+    if not snaps:
+        ax_w = fig.add_subplot(1, 1, 1)
+        ax_w.plot(wind["U"], wind["y_over_d"], color="black", lw=2)
+        ax_w.set_xlabel("mean wind U (m/s)")
+        ax_w.set_ylabel("y/d (from the initial bed surface)")
+        ax_w.set_title("wind (a wind-only run: no grains)")
+        return fig, None, ax_w, None, None
+    t, path = snaps[-1] if time_s is None else min(snaps, key=lambda e: abs(e[0] - time_s))
+    g = _grains(path)
+    y_d, x_d, dia_d = g["y_m"] / d, g["x_m"] / d, 2 * g["radius_m"] / d
+    lo = float(np.min(y_d - dia_d)) - MARGIN_D
+    # the few highest grains would squeeze the bed to a line: show up to the height below
+    # which TOP_SHARE of the grains lie (at least the bed and 20 d of air), say how many
+    # fly higher
+    hi = max(float(np.quantile(y_d + dia_d, TOP_SHARE)), float(np.max(y_d[y_d < 0.0], initial=0.0)) + 20.0) + MARGIN_D
+    above = int(np.sum(y_d - 0.5 * dia_d > hi))
+    ax_g, ax_w = fig.subplots(1, 2, sharey=True, width_ratios=[3, 1])
+    from matplotlib.collections import EllipseCollection
+    discs = EllipseCollection(dia_d, dia_d, np.zeros_like(dia_d), units="xy",
+                              offsets=np.column_stack([x_d, y_d]),
+                              offset_transform=ax_g.transData, cmap="viridis")
+    discs.set_array(g["speed_m_per_s"])
+    ax_g.add_collection(discs)
+    width_d = float(scene["bed"]["width"]) / d
+    ax_g.set_xlim(0.0, width_d)
+    ax_g.set_ylim(lo, hi)
+    ax_g.set_aspect("equal", adjustable="box")
+    ax_g.set_xlabel("x/d (periodic bed)")
+    ax_g.set_ylabel("y/d (from the initial bed surface)")
+    ax_g.set_title(f"grains at t = {t:.3f} s" + (
+        f" ({above} higher, up to y/d = {float(np.max(y_d)):.0f})" if above else ""))
+    bar = fig.colorbar(discs, ax=ax_g, label="grain speed (m/s)")
+    sel = (wind["y_over_d"] >= lo) & (wind["y_over_d"] <= hi)
+    ax_w.plot(wind["U"][sel], wind["y_over_d"][sel], color="black", lw=2, marker=".")
+    ax_w.set_xlabel("mean wind U (m/s)")
+    ax_w.set_title("wind, same heights")
+    ax_w.grid(alpha=0.3)
+    # the grain panel keeps equal x and y scales, so its box is shorter than the layout's
+    # row: give the wind panel the same vertical extent, so each height is one pixel row
+    # in both panels (tests/test_run_quick.py checks it)
+    fig.canvas.draw()
+    fig.set_layout_engine("none")
+    g_box = ax_g.get_position()
+    for ax in (ax_w, bar.ax):
+        box = ax.get_position()
+        ax.set_position([box.x0, g_box.y0, box.width, g_box.height])
+    return fig, ax_g, ax_w, g, t
+
+
+def render(run_dir, png=None, time_s: float | None = None,
+           size: tuple[int, int] = (1000, 1000)) -> Path:
+    """Write the view of run_dir to png (default DIR/figures/view.png); returns the path."""
+    fig, *_ = figure(run_dir, time_s, size)
+    out = Path(png) if png else Path(run_dir) / "figures" / "view.png"
     out.parent.mkdir(parents=True, exist_ok=True)
-    plotter.screenshot(str(out))
-    plotter.close()
+    fig.savefig(out, dpi=fig.dpi)
     return out
