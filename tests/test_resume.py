@@ -165,3 +165,34 @@ def test_a_checkpoint_of_another_run_is_refused(straight, tmp_path, capsys):
             (other / "stages" / "iter_02" / name).read_bytes())
     assert main(["run", "quick", "--out", str(out), "--resume", "--quiet", *SETS]) == 2
     assert "written by another run" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_run_killed_at_a_random_moment_resumes_to_the_same_result(straight, tmp_path):
+    """Issue 20: a fault at a random point, not only during one chosen stage. SIGINT or
+    SIGKILL at a time drawn uniformly over 15-95 % of the uninterrupted run's wall time
+    (the seed is in the message: set SANDFLOW_KILL_SEED to repeat it), then
+    --resume: the same numbers and profiles as the uninterrupted run, bit for bit."""
+    import os
+    import random
+    from killing import run_until
+    seed = int(os.environ.get("SANDFLOW_KILL_SEED", random.SystemRandom().randrange(10**6)))
+    rng = random.Random(seed)
+    wall = json.loads((straight / "summary.json").read_text())["wall_time_s"]
+    at = rng.uniform(0.15, 0.95) * wall
+    sig = rng.choice([signal.SIGINT, signal.SIGKILL])
+    out = tmp_path / "run"
+    args = ["run", "quick", "--out", str(out), "--quiet", *SETS]
+    t0 = time.monotonic()
+    rc, err = run_until(args, lambda: time.monotonic() - t0 >= at, sig, timeout_s=600)
+    where = f"seed {seed}: {signal.Signals(sig).name} after {at:.1f} s of {wall:.1f} s"
+    assert rc in (-signal.SIGKILL, 130, -signal.SIGINT), (where, rc, err[-2000:])
+    if (out / "summary.json").exists() and json.loads((out / "summary.json").read_text())[
+            "converged"] is not False:
+        pytest.skip(f"{where}: the run had finished before the signal")
+    assert main([*args, "--resume"]) == 0, where
+    a = json.loads((straight / "summary.json").read_text())
+    b = json.loads((out / "summary.json").read_text())
+    assert _numbers(b) == _numbers(a), where
+    for name in ("wind_profile.csv", "grain_profile.csv"):
+        assert (out / name).read_bytes() == (straight / name).read_bytes(), (where, name)

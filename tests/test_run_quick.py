@@ -166,8 +166,9 @@ def test_view_puts_grains_and_wind_on_one_height_axis(run, tmp_path):
     """Issue 19: a grain and the wind at the same height land on the same pixel row, no
     label leaves the figure, and a wind-only run is drawn too."""
     from harness.output.view import figure
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     fig, ax_g, ax_w, g, _ = figure(run, size=(900, 700))
-    fig.canvas.draw()
+    FigureCanvasAgg(fig).draw()      # lay out and draw as savefig does
     d = load("quick").sand.diameter
     k = int(np.argmin(np.abs(g["y_m"] - np.quantile(g["y_m"], 0.98))))   # a high grain, shown
     y = g["y_m"][k] / d

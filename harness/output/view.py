@@ -71,7 +71,9 @@ def figure(run_dir, time_s: float | None = None, size: tuple[int, int] = (1000, 
     above = int(np.sum(y_d - 0.5 * dia_d > hi))
     ax_g, ax_w = fig.subplots(1, 2, sharey=True, width_ratios=[3, 1])
     from matplotlib.collections import EllipseCollection
-    discs = EllipseCollection(dia_d, dia_d, np.zeros_like(dia_d), units="xy",
+    # diameters in units of the y axis: round discs of their true size in height, whatever
+    # the x scale (the panels keep the layout's boxes, so they stay the same height)
+    discs = EllipseCollection(dia_d, dia_d, np.zeros_like(dia_d), units="y",
                               offsets=np.column_stack([x_d, y_d]),
                               offset_transform=ax_g.transData, cmap="viridis")
     discs.set_array(g["speed_m_per_s"])
@@ -79,26 +81,18 @@ def figure(run_dir, time_s: float | None = None, size: tuple[int, int] = (1000, 
     width_d = float(scene["bed"]["width"]) / d
     ax_g.set_xlim(0.0, width_d)
     ax_g.set_ylim(lo, hi)
-    ax_g.set_aspect("equal", adjustable="box")
     ax_g.set_xlabel("x/d (periodic bed)")
     ax_g.set_ylabel("y/d (from the initial bed surface)")
     ax_g.set_title(f"grains at t = {t:.3f} s" + (
         f" ({above} higher, up to y/d = {float(np.max(y_d)):.0f})" if above else ""))
-    bar = fig.colorbar(discs, ax=ax_g, label="grain speed (m/s)")
+    fig.colorbar(discs, ax=ax_g, label="grain speed (m/s)")
     sel = (wind["y_over_d"] >= lo) & (wind["y_over_d"] <= hi)
     ax_w.plot(wind["U"][sel], wind["y_over_d"][sel], color="black", lw=2, marker=".")
     ax_w.set_xlabel("mean wind U (m/s)")
     ax_w.set_title("wind, same heights")
     ax_w.grid(alpha=0.3)
-    # the grain panel keeps equal x and y scales, so its box is shorter than the layout's
-    # row: give the wind panel the same vertical extent, so each height is one pixel row
-    # in both panels (tests/test_run_quick.py checks it)
-    fig.canvas.draw()
-    fig.set_layout_engine("none")
-    g_box = ax_g.get_position()
-    for ax in (ax_w, bar.ax):
-        box = ax.get_position()
-        ax.set_position([box.x0, g_box.y0, box.width, g_box.height])
+    # one row, shared y, no fixed aspect: both panels get the same box height, so each
+    # height is one pixel row in both (tests/test_run_quick.py checks it)
     return fig, ax_g, ax_w, g, t
 
 
