@@ -48,9 +48,9 @@ def test_reduced_crosscheck_writes_consistent_metrics(tmp_path, capsys):
         assert m["pass"] == (m["value"] is not None and m["value"] <= m["tolerance"]), m
         assert f"{m['name']}:" in text.out                     # one verdict line each
     assert rec["pass"] == all(m["pass"] for m in rec["metrics"])
-    assert code == (0 if rec["pass"] else 3)
-    if not rec["pass"]:
-        assert all(n in text.err for n in rec["failed"])
+    # the native solvers agree with OpenFOAM and LAMMPS on these cases (issue 21: the test
+    # used to accept either verdict, so it could not fail on a disagreement)
+    assert rec["pass"] and code == 0 and rec["failed"] == [], (rec["failed"], text.err[-2000:])
     md = (out / "crosscheck.md").read_text()
     for png in ("wind_clear_air.png", "wind_sources.png"):
         assert (out / png).stat().st_size > 1000 and f"]({png})" in md
