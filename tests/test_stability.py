@@ -241,10 +241,16 @@ def test_explicit_drag_beyond_its_limit_is_an_error_semi_implicit_handles_1e7():
     scene = load("quick", ["bed.grains=0", "fluid.cells=20", "fluid.max_iterations=400"])
     start = NativeWind(scene).solve(None)
     beta = 1e3                                    # beta dt = 10 at the paper's 0.01 s
-    with pytest.raises(SolverError, match="diverged") as e:
-        NativeWind(scene, explicit_drag=True, pseudo_time_step_s=0.01).solve(
-            _layer(start.column, beta), initial=start)
+    import warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(SolverError, match="diverged") as e:
+            NativeWind(scene, explicit_drag=True, pseudo_time_step_s=0.01).solve(
+                _layer(start.column, beta), initial=start)
     assert e.value.exit_code == 3 and "native" in str(e.value)
+    # issue 20: the divergence is one message, not a flood of NumPy overflow warnings first
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], \
+        [str(w.message) for w in caught][:5]
     p = NativeWind(scene).solve(_layer(start.column, 1e7))
     assert p.converged and p.momentum_residual < 1e-6
     inside = p.column.centers_m < 0.01 - 1e-3
