@@ -284,7 +284,8 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
                  + (" resuming" if resume else ""))
     if ranks > 1 and not parallel_codes:
         progress.say(f"note: --np {ranks} has no effect: the native backends run serially")
-    cells = scene.fluid.cells + (scene.fluid.bed_cells or 0)
+    from .scene.derived import fluid_cells
+    cells = fluid_cells(scene)
     if ranks > 1 and "openfoam" in parallel_codes and cells / ranks < MIN_CELLS_PER_RANK:
         progress.say(f"warning: --np {ranks} splits a column of {cells} cells into "
                      f"{cells // ranks} per rank: below about {MIN_CELLS_PER_RANK} cells per "

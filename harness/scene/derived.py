@@ -69,10 +69,15 @@ FLUID_SOLVE_MIN_CPU_S = 0.05
 DEFAULT_MAX_COST_S = 1.0e5
 
 
+def fluid_cells(scene: Scene) -> int:
+    """Cells of the fluid column: those above the initial bed surface and the bed's."""
+    return scene.fluid.cells + (scene.fluid.bed_cells or 0)
+
+
 def resources(scene: Scene) -> dict:
     """Worst-case CPU seconds (DEM at 5e6 grain-steps/s plus the fluid's steady solves,
     each exchange of the concurrent mode counted as one) and the memory estimate."""
-    cells = scene.fluid.cells + (scene.fluid.bed_cells or 0)
+    cells = fluid_cells(scene)
     per_solve = max(FLUID_SOLVE_MIN_CPU_S, FLUID_SOLVE_CPU_S_AT_2000_CELLS * (cells / 2000) ** 3)
     cpl = scene.coupling
     if cpl.mode == "concurrent":
