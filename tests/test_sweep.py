@@ -26,7 +26,7 @@ def _summaries(out):
     for p in sorted((out / "points").iterdir()):
         s = json.loads((p / "summary.json").read_text())
         # timings, library versions, and the DEM threads (a pool worker gets its share)
-        for k in ("wall_time_s", "cpu_time_s", "versions"):
+        for k in ("wall_time_s", "cpu_time_s", "segments", "versions"):
             s.pop(k, None)
         s.get("parallel", {}).pop("native_dem_threads", None)
         res[p.name] = s
