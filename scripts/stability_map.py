@@ -13,9 +13,14 @@ Parts (default: all three; they print one JSON object each and write a figure):
 - wind: the strongest drag beta (1/s) each wind solver handles on a drag layer: the native
   column with explicit and with semi-implicit drag at the paper's fluid step (0.01 s), the
   native default (Newton), and OpenFOAM (if installed).
+- exchange: the concurrent mode's exchange interval from 0.005 s (the default) to 0.2 s on
+  quick from rest (seed 1, u* = 0.6 m/s, at most 15 s simulated): how the run ends, its flux
+  with the standard error, and the U_top and block-flux series. `--keep DIR` keeps the run
+  directories (else a temporary folder); each point is merged into the JSON as it ends.
 
 Numbers go to stdout as JSON (and to OUT/stability_*.json); figures to OUT/stability_*.png.
-Cost (measured, shared machine): dem ~5 s (LAMMPS included), coupling ~6 min, wind ~1.5 min.
+Cost (measured, shared machine): dem ~5 s (LAMMPS included), coupling ~6 min, wind ~1.5 min,
+exchange ~1.5 CPU-hours (one run of 10-30 CPU-minutes per interval).
 """
 from __future__ import annotations
 
@@ -348,9 +353,101 @@ def wind_figure(rec: dict, path: Path) -> None:
     plt.close(fig)
 
 
+# ---------------------------------------------------------------- exchange ----------------
+EXCHANGES = (0.2, 0.1, 0.05, 0.025, 0.01, 0.005)     # s; cheapest (fewest exchanges) first
+EXCHANGE_RUN = ["coupling.mode=concurrent", "bed.seed=1", "coupling.max_time=15",
+                "output.figures=false"]
+
+
+def exchange_point(x: float, keep: Path | None) -> dict:
+    """One concurrent quick run at exchange interval x (s); dem.check_interval (the block
+    of the statistics) is raised to x where x is longer than its 0.05 s."""
+    import csv
+    import tempfile
+    from harness.runner import run_scene
+    over = EXCHANGE_RUN + [f"coupling.exchange_interval={x:g}",
+                           f"dem.check_interval={max(0.05, x):g}"]
+    ctx = tempfile.TemporaryDirectory(prefix="sandflow-exchange-") if keep is None else None
+    run_dir = Path(ctx.name) if ctx else keep / f"exchange_{x:g}"
+    t, c = time.perf_counter(), time.process_time()
+    try:
+        s = run_scene("quick", run_dir, overrides=over, force=keep is None,
+                      resume=keep is not None and run_dir.exists(), quiet=True)
+        outcome = "converged" if s["converged"] else (
+            "collapsed" if "died out" in s["reason"] else "not converged")
+        reason, exit_code = s["reason"], 0
+    except SandflowError as exc:
+        reason, exit_code = _fmt_err(exc), exc.exit_code
+        outcome = "failed"
+        s = json.loads((run_dir / "summary.json").read_text()) \
+            if (run_dir / "summary.json").exists() else {}
+    rows = list(csv.DictReader(open(run_dir / "history.csv"))) \
+        if (run_dir / "history.csv").exists() else []
+    num = lambda r, k: float(r[k]) if r.get(k) not in ("", None) else math.nan  # noqa: E731
+    point = {"exchange_interval_s": x, "outcome": outcome, "exit_code": exit_code,
+             "reason": reason, "overrides": over,
+             "flux_kg_per_m_s": s.get("flux_kg_per_m_s"),
+             "flux_std_error_kg_per_m_s": s.get("flux_std_error_kg_per_m_s"),
+             "u_star_m_per_s": s.get("u_star_m_per_s"),
+             "simulated_s": num(rows[-1], "time_s") if rows else math.nan,
+             "cpu_s": s.get("cpu_time_s", time.process_time() - c),
+             "wall_s": time.perf_counter() - t,
+             "time_s": [num(r, "time_s") for r in rows],
+             "U_top_m_per_s": [num(r, "U_top_m_per_s") for r in rows],
+             "block_flux_kg_per_m_s": [num(r, "flux_kg_per_m_s") for r in rows]}
+    if ctx:
+        ctx.cleanup()
+    return point
+
+
+def exchange_map(intervals=EXCHANGES, keep: Path | None = None, merge: Path | None = None):
+    rec = {"scene": "quick", "overrides": EXCHANGE_RUN, "points": []}
+    if merge is not None and merge.exists():
+        rec["points"] = [q for q in json.loads(merge.read_text())["points"]
+                         if q["exchange_interval_s"] not in intervals]
+    for x in intervals:
+        point = exchange_point(x, keep)
+        rec["points"] = sorted(rec["points"] + [point], key=lambda q: q["exchange_interval_s"])
+        if merge is not None:           # nothing lost if a later point is stopped
+            merge.write_text(json.dumps(rec, indent=1) + "\n")
+        print(json.dumps({k: v for k, v in point.items() if not isinstance(v, list)}),
+              file=sys.stderr, flush=True)
+    return rec
+
+
+def exchange_figure(rec: dict, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.2))
+    pts = rec["points"]
+    cmap = plt.get_cmap("viridis")
+    marks = {"converged": "o", "not converged": "s", "collapsed": "v", "failed": "x"}
+    for k, p in enumerate(pts):
+        c = cmap(k / max(len(pts) - 1, 1))
+        q, e = p.get("flux_kg_per_m_s"), p.get("flux_std_error_kg_per_m_s")
+        if q is not None:
+            a.errorbar(p["exchange_interval_s"], q, yerr=e or 0, fmt=marks[p["outcome"]],
+                       color=c, capsize=3, ms=7)
+        b.plot(p["time_s"], p["U_top_m_per_s"], "-", color=c, lw=1,
+               label=f"{p['exchange_interval_s']:g} s: {p['outcome']}")
+    a.set_xscale("log")
+    a.set_xlabel("coupling.exchange_interval, s")
+    a.set_ylabel("flux +- standard error, kg/(m s)")
+    a.set_title("concurrent quick, seed 1, u* = 0.6 m/s (o converged, s not, v died)")
+    b.set_xlabel("simulated time, s")
+    b.set_ylabel("U at the top, m/s")
+    b.legend(fontsize=7, title="exchange interval")
+    for ax in (a, b):
+        ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 # ---------------------------------------------------------------- main --------------------
 PARTS = {"dem": (dem_map, dem_figure), "coupling": (coupling_map, coupling_figure),
-         "wind": (wind_map, wind_figure)}
+         "wind": (wind_map, wind_figure), "exchange": (exchange_map, exchange_figure)}
 
 
 def redraw(out: Path) -> None:
@@ -363,11 +460,16 @@ def redraw(out: Path) -> None:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("parts", nargs="*", default=[], help="dem, coupling, wind (default all)")
+    p.add_argument("parts", nargs="*", default=[],
+                   help="dem, coupling, wind, exchange (default all)")
     p.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "img"))
     p.add_argument("--relaxations", default=None, metavar="W1,W2",
                    help="coupling part: these relaxation factors only (merged into the "
                    "existing OUT/stability_coupling.json)")
+    p.add_argument("--exchanges", default=None, metavar="X1,X2",
+                   help="exchange part: these intervals (s) only, merged into the JSON")
+    p.add_argument("--keep", default=None, metavar="DIR",
+                   help="exchange part: keep (and resume) the run directories in DIR")
     p.add_argument("--redraw", action="store_true", help="figures from the stored JSON only")
     args = p.parse_args(argv)
     out = Path(args.out)
@@ -386,6 +488,11 @@ def main(argv=None) -> int:
                 keep = [q for q in json.loads(old.read_text())["points"]
                         if q["relaxation"] not in ws]
                 rec["points"] = sorted(keep + rec["points"], key=lambda q: q["relaxation"])
+        elif part == "exchange":
+            xs = tuple(float(v) for v in args.exchanges.split(",")) if args.exchanges \
+                else EXCHANGES
+            rec = exchange_map(xs, Path(args.keep) if args.keep else None,
+                               merge=out / "stability_exchange.json")
         else:
             rec = measure()
         rec["wall_s"] = time.perf_counter() - t
