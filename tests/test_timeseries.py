@@ -42,6 +42,24 @@ def test_batch_means_error_covers_the_true_mean():
     assert naive < 150, naive
 
 
+def test_batch_means_error_covers_a_mean_under_a_slow_swing():
+    """A swing of 60 samples (random phase) on AR(1) noise, over windows of 2.5 and 5
+    periods (what a concurrent run at u* = 0.5 m/s sees): the batch-means 2-SE interval
+    still holds the true mean (0) in at least 90 % of 200 series, where the naive
+    sd/sqrt(n) interval misses it in a quarter or more (docs/coupling.md)."""
+    rng = np.random.default_rng(6)
+    for n in (150, 300):
+        hit = naive = 0
+        for _ in range(200):
+            x = np.sin(2 * np.pi * np.arange(n) / 60 + rng.uniform(0, 2 * np.pi)) \
+                + _ar1(n, 0.7, rng)
+            est = ts.mean_error(x)
+            hit += abs(est["mean"]) <= 2 * est["std_error"]
+            naive += abs(np.mean(x)) <= 2 * np.std(x, ddof=1) / math.sqrt(n)
+        assert hit >= 180, (n, hit)
+        assert naive <= 160, (n, naive)
+
+
 def test_swing_is_found_and_noise_is_not():
     rng = np.random.default_rng(3)
     t = np.arange(60)
