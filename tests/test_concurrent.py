@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from harness.cli import main
-from harness.coupling.concurrent import CHECKPOINT_DIR, CHECKPOINT_JSON, ConcurrentCoupler
+from harness.coupling.concurrent import (CHECKPOINT_DIR, CHECKPOINT_JSON, ConcurrentCoupler,
+                                        died_out)
 from harness.grains.native import NativeDEM
 from harness.scene import load
 from harness.wind.base import GrainSources
@@ -172,6 +173,25 @@ def test_concurrent_run_writes_a_full_run_directory(tmp_path):
 
 
 @pytest.mark.openfoam
+def test_a_burst_decaying_to_a_steady_flux_is_not_an_extinction():
+    """The stability map's 0.2 s exchange: a burst of 8 kg/(m s), then decay towards the
+    steady ~0.04 kg/(m s) (u* = 0.6 m/s, Owen 0.046). Its last second, 0.06 kg/(m s), is
+    below 1 % of the peak, but not of Owen's flux: running. The same burst falling to
+    1e-5 kg/(m s) (no grain in flight) is an extinction, and so is any flux falling to
+    1e-4 of its peak below the threshold u*, where Owen's law gives 0."""
+    block = 0.2
+    burst = np.array([4.7, 8.2, 7.3, 6.3, 5.0, 3.9, 2.8, 1.9, 1.1, 0.63, 0.38, 0.22, 0.13])
+    alive = np.concatenate([burst, [0.08, 0.06, 0.05, 0.05, 0.04]])
+    assert died_out(alive, alive[8:], block, 0.046, 0.6) is None
+    dead = np.concatenate([burst, [1e-5] * 5])
+    why = died_out(dead, dead[8:], block, 0.046, 0.6)
+    assert why is not None and "Owen" in why
+    low = np.array([0.01, 0.004, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6])
+    why = died_out(low, low[2:], block, 0.0, 0.2)
+    assert why is not None and "peak" in why
+    assert died_out(low[:3], low[2:3], block, 0.0, 0.2) is None     # under a second
+
+
 def test_concurrent_with_openfoam_is_refused(tmp_path, capsys):
     code = main(["run", "quick", "--out", str(tmp_path / "r"), "--fluid", "openfoam",
                  *_sets(TINY)])

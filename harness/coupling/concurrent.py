@@ -26,7 +26,10 @@ judges after each block (harness.analysis.timeseries):
   - no swing of the flux longer than half the window (a dominant period P of the
     autocorrelation: the window must hold 2 P).
 It stops converged when all hold, unconverged at coupling.max_time, and "transport died
-out" when the flux of the last DIED_WINDOW_S seconds is below 1 % of the peak block flux.
+out" when the flux of the last DIED_WINDOW_S seconds is below 1 % of the peak block flux,
+or of Owen's (1964) flux at the scene's u* where that is lower: a burst far above the
+steady flux (too long an exchange interval: 8 kg/(m s) against 0.04 at u* = 0.6 m/s,
+docs/stability.md) must not make its decay to the steady state read as an extinction.
 The result: statistics accumulated over the window, the wind re-solved steady under the
 window's mean drag (what the alternating mode reports too; reached by implicit time steps
 of doubling length from the last wind: WindSolver.relax; the window's time-mean U is
@@ -56,6 +59,8 @@ from ..analysis import timeseries as ts
 from ..errors import SceneError, SolverError
 from ..grains.base import GrainSolver, GrainStageResult, GrainState, asleep_text
 from ..grains.stats import Accumulator, Geometry
+from ..physics import flux as pf
+from ..physics.drag import terminal_velocity_m_per_s
 from ..scene.model import Scene
 from ..wind.base import GrainSources, WindProfile, WindSolver
 from .coupler import CouplingResult, _stage_warning
@@ -87,6 +92,25 @@ def refusal(wind: WindSolver, grains: GrainSolver | None) -> str | None:
     return None
 
 
+def died_out(all_flux, window_flux, block_s: float, law_flux: float,
+             u_star: float) -> str | None:
+    """The reason the transport counts as died out, or None: the mean block flux of the
+    last DIED_WINDOW_S seconds of the window (window_flux, kg/(m s), blocks of block_s
+    seconds) is below 1 % of the reference, the peak |block flux| of the whole run
+    (all_flux) or Owen's flux at u* (law_flux, kg/(m s)) where that is lower and > 0."""
+    peak = float(np.max(np.abs(all_flux))) if len(all_flux) else 0.0
+    ref = min(peak, law_flux) if law_flux > 0 else peak
+    last = max(1, int(round(DIED_WINDOW_S / block_s)))
+    if len(window_flux) < last or ref <= 0:
+        return None
+    if abs(float(np.mean(window_flux[-last:]))) >= 0.01 * ref:
+        return None
+    what = ("the peak block flux" if ref == peak else
+            f"Owen's (1964) flux at u* = {u_star:g} m/s")
+    return (f"transport died out: the flux of the last {DIED_WINDOW_S:g} s is below 1 % of "
+            f"{what}, {ref:.3g} kg/(m s)")
+
+
 class ConcurrentCoupler:
     """Same constructor shape as Coupler; ``checkpoint_dir`` is the folder of the rolling
     checkpoint (or None: none kept)."""
@@ -113,6 +137,11 @@ class ConcurrentCoupler:
         self.launched: list[int] = []
         self.resumed_blocks = 0
         self.uncertainty: dict = {}
+        sand, air = scene.sand, scene.air
+        ws = terminal_velocity_m_per_s(sand.diameter, sand.density, air.density,
+                                       air.kinematic_viscosity)
+        self._law_flux = pf.owen_flux(scene.wind.u_star, pf.bagnold_threshold_u_star(
+            sand.diameter, sand.density, air.density), air.density, ws)   # kg/(m s)
 
     # ------------------------------------------------------------------ helpers
     def _say(self, text: str) -> None:
@@ -253,12 +282,9 @@ class ConcurrentCoupler:
         block_s = float(s[0, 0])   # every block is as long as the first
         est = ts.mean_error(q, block_s)
         out = {"status": "running", "window_s": len(q) * block_s, **est}
-        peak = float(np.max(np.abs(s[:, 1])))
-        last = max(1, int(round(DIED_WINDOW_S / block_s)))
-        if len(q) >= last and peak > 0 and abs(float(np.mean(q[-last:]))) < 0.01 * peak:
-            out.update(status="died", reason=(
-                f"transport died out: the flux of the last {DIED_WINDOW_S:g} s is below 1 % "
-                f"of the peak block flux {peak:.3g} kg/(m s)"))
+        why = died_out(s[:, 1], q, block_s, self._law_flux, self.scene.wind.u_star)
+        if why:
+            out.update(status="died", reason=why)
             return out
         period = ts.dominant_period(q)
         half = ts.halves(q, est["tau_int"] / block_s)
