@@ -2,6 +2,8 @@
 
 SceneError  -> exit 2: bad input (names the field, the value and the rule).
 SolverError -> exit 3: a solver failed or diverged (names what, where, and the run dir).
+  CommandFailed: an external command (OpenFOAM, LAMMPS) exited non-zero;
+  Runaway: a solve ran away (OpenFOAM's k beyond its bound) without the command failing.
 """
 from __future__ import annotations
 
@@ -37,6 +39,20 @@ class SolverError(SandflowError):
         if log_tail:
             text += "\n--- log tail ---\n" + log_tail
         super().__init__(text)
+
+
+class CommandFailed(SolverError):
+    """An external command exited with a non-zero status (negative: killed by that
+    signal). ``command`` the argument list, ``returncode``, ``log`` its log file."""
+
+    def __init__(self, message: str, *, command, returncode: int, log, **kw):
+        self.command, self.returncode, self.log = list(command), int(returncode), log
+        super().__init__(message, **kw)
+
+
+class Runaway(SolverError):
+    """A solve ran away (a field beyond its physical bound) though the solver itself
+    finished; a smaller relaxation may save it."""
 
 
 class Interrupted(SandflowError):

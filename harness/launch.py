@@ -22,7 +22,7 @@ import subprocess
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from .errors import SolverError
+from .errors import CommandFailed, SolverError
 
 #: Debian's OpenFOAM v1912 needs only this variable (see docs/openfoam.md).
 OPENFOAM_PROJECT_DIR = Path("/usr/share/openfoam")
@@ -185,8 +185,7 @@ def run(args: Sequence[str], *, cwd: Path, env: Mapping[str, str], solver: str,
                               where=" ".join(cmd), directory=cwd,
                               log_tail=log_tail(log)) from None
     if proc.returncode != 0:
-        err = SolverError(f"command failed with exit status {proc.returncode}", solver=solver,
-                          where=" ".join(cmd), directory=cwd, log_tail=log_tail(log))
-        err.command, err.returncode, err.log = cmd, proc.returncode, log
-        raise err
+        raise CommandFailed(f"command failed with exit status {proc.returncode}",
+                            command=cmd, returncode=proc.returncode, log=log, solver=solver,
+                            where=" ".join(cmd), directory=cwd, log_tail=log_tail(log))
     return log

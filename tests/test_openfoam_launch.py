@@ -6,7 +6,7 @@ import sys
 import pytest
 
 from harness import launch
-from harness.errors import SolverError
+from harness.errors import CommandFailed, SolverError
 
 
 def test_command_output_goes_to_its_log(tmp_path):
@@ -30,6 +30,7 @@ def test_failure_names_command_status_directory_and_log_tail(tmp_path):
         launch.run([sys.executable, "-c", code], cwd=tmp_path, env={}, solver="demo",
                    log_name="demo")
     err = info.value
+    assert isinstance(err, CommandFailed) and isinstance(err, SolverError)
     assert err.exit_code == 3 and err.returncode == 4 and err.directory == tmp_path
     assert "exit status 4" in str(err) and "the last words" in str(err)
     assert (tmp_path / "log.demo").is_file()
@@ -49,3 +50,51 @@ def test_parallel_wraps_in_the_launcher(tmp_path):
                      log_name="par")
     out = log.read_text()
     assert "launched --flag -np 3" in out and out.rstrip().endswith("-parallel")
+
+
+def test_a_runaway_under_a_sink_is_retried_with_halved_relaxation(tmp_path, monkeypatch):
+    """The OpenFOAM wind's blow-up controller without OpenFOAM: the case's solve is
+    replaced by one that raises Runaway (then CommandFailed with a signal, then a plain
+    failure). A runaway or a killed solver under a k sink is started again with the k and
+    epsilon relaxation halved, the failed attempt's logs kept in attempt_N/; an ordinary
+    failure (exit status 1) is not retried."""
+    import numpy as np
+
+    from harness.errors import Runaway
+    from harness.scene import load
+    from harness.wind import openfoam
+    from harness.wind.base import GrainSources
+
+    wind = openfoam.OpenFOAMWind(load("quick", ["bed.grains=0"]))
+    n = len(wind.column.centers_m)
+    beta = np.zeros(n)
+    beta[:5] = 50.0                       # 1/s: a drag layer, so k has a sink
+    sources = GrainSources(beta, np.zeros(n), np.full(n, 1e-3))
+    calls = []
+
+    def fake(self, case, sources, previous, rows, plan, ceiling):
+        calls.append((plan.relax_k, plan.relax_epsilon))
+        (case / "log.simpleFoam").write_text(f"attempt {len(calls)}\n")
+        if len(calls) == 1:
+            raise Runaway("k ran away", solver="demo", directory=case)
+        if len(calls) == 2:
+            raise CommandFailed("killed", command=["simpleFoam"], returncode=-8,
+                                log=case / "log.simpleFoam", solver="demo")
+        if len(calls) == 3:
+            return "solved"
+        raise CommandFailed("failed", command=["simpleFoam"], returncode=1,
+                            log=case / "log.simpleFoam", solver="demo")
+
+    monkeypatch.setattr(openfoam.OpenFOAMWind, "_iterate_case", fake)
+    case = tmp_path / "case"
+    assert wind._solve_case(case, sources, None, None) == "solved"
+    assert len(calls) == 3
+    for (k0, e0), (k1, e1) in zip(calls, calls[1:]):
+        assert k1 == pytest.approx(max(k0 / 2, openfoam.foam_case.RELAX_TURBULENCE_MIN))
+        assert e1 == pytest.approx(max(e0 / 2, openfoam.foam_case.RELAX_TURBULENCE_MIN))
+    assert (case / "attempt_1" / "log.simpleFoam").read_text() == "attempt 1\n"
+    assert (case / "attempt_2" / "log.simpleFoam").read_text() == "attempt 2\n"
+    calls[:] = [None, None, None]         # the next call fails with exit status 1
+    with pytest.raises(CommandFailed):
+        wind._solve_case(tmp_path / "case2", sources, None, None)
+    assert len(calls) == 4

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import launch
-from ..errors import SceneError, SolverError
+from ..errors import CommandFailed, Runaway, SceneError, SolverError
 from ..scene.model import Scene
 from . import foam_case, loglaw, profile_tools
 from .base import GrainSources, WindProfile, WindSolver
@@ -356,7 +356,8 @@ class OpenFOAMWind(WindSolver):
                            else (plan.relax_k, plan.relax_epsilon))
                 return self._iterate_case(case, sources, previous, rows, plan, ceiling)
             except SolverError as exc:
-                blew_up = getattr(exc, "returncode", 0) < 0 or getattr(exc, "runaway", False)
+                blew_up = isinstance(exc, Runaway) or (isinstance(exc, CommandFailed)
+                                                       and exc.returncode < 0)
                 floor = foam_case.RELAX_TURBULENCE_MIN
                 if not (sinks and blew_up and min(plan.relax_k, plan.relax_epsilon) > floor
                         and attempt < MAX_ATTEMPTS):
@@ -466,12 +467,11 @@ class OpenFOAMWind(WindSolver):
         k_wall = scene.wind.u_star ** 2 / math.sqrt(scene.fluid.c_mu)
         if k.max() > K_RUNAWAY_FACTOR * k_wall:
             i = int(np.argmax(k))
-            err = fail(f"k ran away: {k[i]:.3g} m^2/s^2 in cell {i} (y = "
-                       f"{col.centers_m[i]:.4g} m), over {K_RUNAWAY_FACTOR:g} times "
-                       f"u*^2/sqrt(Cmu) = {k_wall:.3g}; a source term grows k there "
-                       "(see constant/fvOptions)")
-            err.runaway = True
-            raise err
+            raise Runaway(f"k ran away: {k[i]:.3g} m^2/s^2 in cell {i} (y = "
+                          f"{col.centers_m[i]:.4g} m), over {K_RUNAWAY_FACTOR:g} times "
+                          f"u*^2/sqrt(Cmu) = {k_wall:.3g}; a source term grows k there "
+                          "(see constant/fvOptions)", solver=self.name, where=str(log.name),
+                          directory=case, log_tail=tail)
         wall = float(-wss[0])
         rows = foam_case.row_sources(scene, col, sources, previous)
         budget = profile_tools.momentum_budget(col, rows.body_x, rows.beta_per_s,
