@@ -40,7 +40,7 @@ def _first_start(run: Path, scene, col, grains):
     rec_path = run / START_RECORD
     rec = json.loads(rec_path.read_text()) if rec_path.is_file() else None
     if rec is not None and rec.get("from") is not None:
-        if getattr(grains, "load", None) is None:
+        if not grains.loads_state:
             raise SceneError(f"the {grains.name} grain backend cannot start from a saved "
                              "state", "--dem", grains.name)
         start = load_start(run, scene, col, subdir=START_COPY_DIR)
@@ -49,7 +49,7 @@ def _first_start(run: Path, scene, col, grains):
                 start.sources if start.sources is not None else GrainSources.none(col.n))
     grains.prepare(workdir=run / "stages" / "iter_00" / "dem")   # reuses the settled bed
     if rec is not None and int(rec.get("launch_grains", 0) or 0) > 0 \
-            and getattr(grains, "load", None) is not None:
+            and grains.loads_state:
         grains.load(seed_saltation(grains.state, scene))
     return log_law_wind(scene, col), GrainSources.none(col.n)
 
@@ -93,7 +93,7 @@ def rerun_iteration(run_dir, iteration: int, out=None, *, force: bool = False,
     wind_kw, dem_kw, _ = backend_options(backends["fluid"], backends["dem"], ranks, machine)
     wind = wind_solver(backends["fluid"], scene, **wind_kw)
     grains = grain_solver(backends["dem"], scene, col, **dem_kw)
-    if previous is not None and getattr(grains, "load", None) is None:
+    if previous is not None and not grains.loads_state:
         raise SceneError(f"the {grains.name} grain backend cannot continue from a saved "
                          "state", "--dem", grains.name)
     rd = RunDir(out if out is not None else run / "reruns" / f"iter_{it:02d}", force=force)

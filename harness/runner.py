@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import math
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -159,7 +160,7 @@ def _start(out, scene, col, grains, from_run, resume: bool) -> tuple:
     if Path(from_run).expanduser().resolve() == rd_path:
         raise SceneError(f"--from {from_run}: the same directory as --out; write the "
                          "continuation into another", "--from", str(from_run))
-    if getattr(grains, "load", None) is None:
+    if not grains.loads_state:
         raise SceneError(f"--from {from_run}: the {grains.name} grain backend cannot start "
                          "from a saved state (it has no load)", "--from", str(from_run))
     start = load_start(from_run, scene, col)
@@ -196,7 +197,6 @@ def backend_options(fluid: str, dem: str, ranks: int, machine: Machine
 def _write_rerun_script(folder: Path, it: int) -> None:
     """stages/iter_NN/rerun.sh: this iteration again, by hand, from the one before."""
     import shlex
-    import sys
     path = folder / RERUN_FILE
     if path.exists() or it < 1:
         return
@@ -338,6 +338,13 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
             raise
         raise SolverError(f"internal error: {type(exc).__name__}: {exc} (the traceback is in "
                           f"{rd.file(TRACEBACK_FILE)})", solver="sandflow") from exc
+    finally:
+        if grains is not None:
+            try:
+                grains.close()       # a LAMMPS instance and its ranks go with the run
+            except Exception as exc:  # noqa: BLE001 - must not hide the run's own outcome
+                print(f"sandflow: warning: closing the {grains.name} grain backend failed: "
+                      f"{exc}", file=sys.stderr)
 
 
 TRACEBACK_FILE = "logs/traceback.txt"
@@ -437,7 +444,6 @@ def _write_failure(rd, scene, coupler, exc, t_start, fluid, dem, vers, parallel,
             "backends": {"fluid": fluid, "dem": dem}, "versions": vers,
             "parallel": parallel, "start": start_record})
     except Exception as second:  # noqa: BLE001 - report, keep the first error
-        import sys
         print(f"sandflow: warning: could not write the failed summary into {rd.path} "
               f"({type(second).__name__}: {second})", file=sys.stderr)
 

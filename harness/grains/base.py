@@ -93,6 +93,18 @@ class GrainSolver(abc.ABC):
     @abc.abstractmethod
     def state(self) -> GrainState: ...
 
+    #: True when load() exists (--from, a seeded start, --resume of a concurrent run)
+    loads_state: bool = False
+
+    def load(self, state: GrainState) -> None:
+        """Replace the grains by a saved state (same grains and geometry): positions,
+        velocities and contact history; only backends with ``loads_state = True``."""
+        raise NotImplementedError(f"{self.name}: this grain backend cannot load a state")
+
+    def close(self) -> None:
+        """Release what the backend holds (a LAMMPS instance, MPI ranks); a no-op by
+        default. The runner calls it once, when the run ends or fails."""
+
     #: True when run_interval() exists (coupling.mode = "concurrent")
     concurrent: bool = False
     #: why not, for the exit-2 message when concurrent is False

@@ -45,6 +45,7 @@ SETTLE_CHUNK_STEPS = 20000
 
 class LammpsDEM(GrainSolver):
     name = "lammps"
+    loads_state = True   # load() below
     concurrent_refusal = ("the standalone mode (MPI ranks, --np > 1) starts lmp as a "
                           "child process per run, seconds per exchange of a few "
                           "milliseconds; the library mode (one rank) exchanges through "

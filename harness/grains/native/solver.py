@@ -32,6 +32,7 @@ MAX_SNAPSHOTS = 12
 
 class NativeDEM(GrainSolver):
     name = "native"
+    loads_state = True   # load() below
 
     def __init__(self, scene: Scene, column: Column, contact: ContactParameters | None = None):
         self.scene, self.column = scene, column
