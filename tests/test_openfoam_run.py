@@ -93,7 +93,9 @@ def test_dense_bed_drag_converges_balances_and_agrees_with_native(tmp_path):
     assert prof.momentum_residual < MOMENTUM_TOLERANCE
     _replays_itself(tmp_path / "w1", tmp_path / "copy", prof)
     # the bed's drag takes nearly all of the drive, the floor almost nothing
-    assert prof.extra["drag_m2_per_s2"] > 0.99 * prof.extra["drive_m2_per_s2"]
+    assert prof.extra["drag_integral_m2_per_s2"] > 0.99 * prof.extra["drive_integral_m2_per_s2"]
+    from harness.wind.base import COMMON_EXTRA
+    assert set(COMMON_EXTRA) <= set(prof.extra)       # the same names as the native wind
     assert np.all(prof.k_m2_per_s2 > 0) and np.all(np.isfinite(prof.U_m_per_s))
     bed = solver.column.centers_m < 0
     assert np.max(np.abs(prof.U_m_per_s[bed])) < 0.05 * prof.U_m_per_s[-1]

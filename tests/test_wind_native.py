@@ -113,6 +113,8 @@ def test_strong_drag_layer(ref, overrides):
     assert np.all(np.abs(p.U_m_per_s[inner]) <= 1.01 * g[inner] / 1e5)
     # drive = wall shear + drag, with the drag nearly all of it
     assert p.extra["drag_integral_m2_per_s2"] > 0.99 * p.extra["drive_integral_m2_per_s2"]
+    from harness.wind.base import COMMON_EXTRA
+    assert set(COMMON_EXTRA) <= set(p.extra)
 
 
 def test_frozen_buoyancy_uses_given_nu_t_and_damps_turbulence():

@@ -37,6 +37,11 @@ class GrainSources:
         return GrainSources(z, z.copy(), z.copy())
 
 
+#: WindProfile.extra keys every wind backend gives (see WindProfile.extra)
+COMMON_EXTRA = ("drive_integral_m2_per_s2", "drag_integral_m2_per_s2", "u_star_fit_window_m",
+                "nut_wall_m2_per_s")
+
+
 @dataclass(frozen=True)
 class WindProfile:
     column: Column
@@ -53,6 +58,10 @@ class WindProfile:
     iterations: int
     converged: bool
     solver: str
+    #: backend details; every backend gives the column's momentum budget as
+    #: drive_integral_m2_per_s2 and drag_integral_m2_per_s2 (the integrals of the driving
+    #: force and the grains' drag over the column, per unit mass of air), u_star_fit_window_m
+    #: and nut_wall_m2_per_s
     extra: dict = field(default_factory=dict)
 
     def U_at(self, y_m) -> np.ndarray:

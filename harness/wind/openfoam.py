@@ -521,8 +521,9 @@ class OpenFOAMWind(WindSolver):
             total_stress_m2_per_s2=total, wall_shear_m2_per_s2=wall,
             u_star_recovered_m_per_s=u_star, momentum_residual=budget["residual"],
             iterations=info["iterations"], converged=problem is None, solver=self.name,
-            extra=dict(case_dir=str(case), nprocs=self.nprocs, drive_m2_per_s2=budget["drive"],
-                       drag_m2_per_s2=budget["drag"],
+            extra=dict(case_dir=str(case), nprocs=self.nprocs,
+                       drive_integral_m2_per_s2=budget["drive"],
+                       drag_integral_m2_per_s2=budget["drag"],
                        final_residual_k=float(res_k[-1]), final_residual_epsilon=float(res_e[-1]),
                        zones=int(rows.active.sum()), u_star_fit_window_m=window,
                        nut_wall_m2_per_s=nut_wall, segments=len(logs))), problem
