@@ -164,6 +164,28 @@ def test_non_finite_sources_are_refused():
         foam_case._num(float("inf"))
 
 
+def test_both_wind_backends_refuse_bad_sources_by_one_rule():
+    """GrainSources.check is the one check: the native column and the OpenFOAM case
+    writer refuse a negative beta and a C of 1 with the same words."""
+    from harness.wind.native import NativeWind
+    scene = small_scene()
+    col = column(scene)
+    ok = small_sources(col)
+    neg = ok.beta_per_s.copy()
+    neg[0] = -1.0
+    full = ok.concentration.copy()
+    full[0] = 1.0
+    for bad in (GrainSources(neg, ok.u_p_m_per_s, ok.concentration),
+                GrainSources(ok.beta_per_s, ok.u_p_m_per_s, full)):
+        words = []
+        for call in (lambda: foam_case.case_files(scene, col, bad),
+                     lambda: NativeWind(scene).solve(bad)):
+            with pytest.raises(SolverError) as info:
+                call()
+            words.append(str(info.value).split(": ", 1)[1].split(" at ")[0])
+        assert words[0] == words[1] == "sources need beta >= 0 and 0 <= C < 1", words
+
+
 def test_parse_log_reads_residuals_and_convergence():
     text = ("Time = 1\n\nDILUPBiCGStab:  Solving for k, Initial residual = 0.5, Final "
             "residual = 0.01, No Iterations 2\nTime = 2\n\nDILUPBiCGStab:  Solving for k, "

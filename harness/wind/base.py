@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import SolverError
 from .grid import Column
 
 
@@ -35,6 +36,20 @@ class GrainSources:
     def none(n: int) -> "GrainSources":
         z = np.zeros(n)
         return GrainSources(z, z.copy(), z.copy())
+
+    def check(self, n: int, solver: str, where: str) -> None:
+        """The one check of what a grain solver hands a wind solver: n finite values per
+        field, beta >= 0 and 0 <= C < 1 (SolverError naming the field: a grain backend
+        produced them, not the user)."""
+        for name in ("beta_per_s", "u_p_m_per_s", "concentration"):
+            a = np.asarray(getattr(self, name))
+            if a.shape != (n,) or not np.all(np.isfinite(a)):
+                raise SolverError(f"sources.{name} must be {n} finite values",
+                                  solver=solver, where=where)
+        c = np.asarray(self.concentration)
+        if np.any(np.asarray(self.beta_per_s) < 0) or np.any(c >= 1) or np.any(c < 0):
+            raise SolverError("sources need beta >= 0 and 0 <= C < 1", solver=solver,
+                              where=where)
 
 
 #: WindProfile.extra keys every wind backend gives (see WindProfile.extra)

@@ -114,13 +114,7 @@ def row_sources(scene: Scene, column: Column, sources: GrainSources | None,
     beta = np.asarray(src.beta_per_s, float)
     u_p = np.asarray(src.u_p_m_per_s, float)
     conc = np.asarray(src.concentration, float)
-    for name, arr in (("beta", beta), ("u_p", u_p), ("concentration", conc)):
-        if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-            raise SolverError(f"grain source '{name}' must be {n} finite values",
-                              solver="openfoam", where="case writer")
-    if np.any(beta < 0) or np.any(conc < 0) or np.any(conc >= 1):
-        raise SolverError("grain sources need beta >= 0 and 0 <= C < 1",
-                          solver="openfoam", where="case writer")
+    src.check(n, "openfoam", "case writer")
     f = scene.fluid
     gx = scene.wind.u_star ** 2 / scene.domain.height
     body = gx / (1.0 - conc)

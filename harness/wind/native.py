@@ -123,15 +123,7 @@ class NativeWind(WindSolver):
         t0 = time.perf_counter()
         n = self.column.n
         src = sources or GrainSources.none(n)
-        for name in ("beta_per_s", "u_p_m_per_s", "concentration"):
-            a = np.asarray(getattr(src, name))
-            if a.shape != (n,) or not np.all(np.isfinite(a)):
-                raise SolverError(f"sources.{name} must be {n} finite values",
-                                  solver=self.name, where="input")
-        if np.any(np.asarray(src.beta_per_s) < 0) or np.any(np.asarray(src.concentration) >= 1) \
-                or np.any(np.asarray(src.concentration) < 0):
-            raise SolverError("sources need beta >= 0 and 0 <= C < 1", solver=self.name,
-                              where="input")
+        src.check(n, self.name, "input")
         model = ColumnModel.build(self.scene, self.column, src, *self._frozen(src))
         x, iters, res, converged = self._iterate(model, self._initial(initial, model))
         prof = self._profile(model, x, src, iters, res, converged, time.perf_counter() - t0)
