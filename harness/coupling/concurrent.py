@@ -20,7 +20,9 @@ coupling.spin_up seconds are discarded; over the rest (the averaging window) the
 judges after each block (harness.analysis.timeseries):
   - the flux's standard error by batch means (autocorrelation counted) is below
     coupling.target_error of its mean, with at least MIN_WINDOW_BATCHES batches and a
-    window of at least MIN_WINDOW_S seconds;
+    window of at least coupling.min_window seconds (5 s: an autocorrelation time estimated
+    from a shorter series comes out low; split into 2.5 s windows, long runs' window means
+    scattered 1.8 times their own errors, docs/coupling.md);
   - the two halves of the window agree: the flux within 2 combined standard errors and
     the mean top wind within coupling.wind_tolerance (relative);
   - no swing of the flux longer than half the window (a dominant period P of the
@@ -66,11 +68,6 @@ from ..wind.base import GrainSources, WindProfile, WindSolver
 from .coupler import CouplingResult, _stage_warning
 
 MIN_WINDOW_BATCHES = 8      # batches of the flux series before the error is trusted
-#: and at least this long a window: an autocorrelation time estimated from a short series
-#: comes out low (a quick point at u* = 0.4 once stopped after 1.2 s, tau_int 0.035 s, where
-#: its neighbour at 0.5 swung with a 3 s period), so the batches could be shorter than the
-#: correlation they must outlast
-MIN_WINDOW_S = 2.0
 DIED_WINDOW_S = 1.0         # transport died: the last second's flux < 1 % of the peak
 MAX_SNAPSHOTS = 12
 CHECKPOINT_DIR = "stages/concurrent"
@@ -213,6 +210,9 @@ class ConcurrentCoupler:
             self.on_iteration(self.history)
             self.on_wind(0, wind, None)
         converged, reason = False, f"not converged in coupling.max_time = {cp.max_time} s"
+        if cp.max_time - cp.spin_up < cp.min_window:
+            reason += (f" (it cannot: coupling.min_window = {cp.min_window:g} s is longer "
+                       f"than max_time - spin_up = {cp.max_time - cp.spin_up:g} s)")
         self._say(f"concurrent coupling: exchanges every {cp.exchange_interval:g} s, "
                   f"blocks of {block_s:g} s, spin-up {cp.spin_up:g} s, at most "
                   f"{cp.max_time:g} s simulated")
@@ -294,7 +294,7 @@ class ConcurrentCoupler:
         out.update(period_s=None if period is None else period * block_s,
                    halves=half, wind_halves_change=du, relative_error=rel)
         ok = (est["batches"] >= MIN_WINDOW_BATCHES and rel <= cp.target_error
-              and out["window_s"] >= MIN_WINDOW_S * (1 - 1e-9)
+              and out["window_s"] >= cp.min_window * (1 - 1e-9)
               and half["agree"] and du < cp.wind_tolerance
               and (period is None or 2 * period <= len(q)))
         if ok:

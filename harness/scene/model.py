@@ -239,6 +239,10 @@ class Coupling:
                                "error (batch means) is below this fraction of the mean",
                                rule="fraction", source="chosen")
     max_time: float = spec(30.0, "s", "concurrent: cap on simulated time", source="chosen (cost)")
+    min_window: float = spec(5.0, "s", "concurrent: shortest averaging window the run may stop "
+                             "on (the flux's error from a shorter one comes out low)",
+                             source="measured (docs/coupling.md: 2.5 s windows' errors 1.8x "
+                             "too small)")
 
 
 @dataclass(frozen=True)
@@ -294,6 +298,7 @@ BOUNDS: dict[str, tuple] = {
     "coupling.inertial_height": (1e-4, None, "a height in the column"),
     "coupling.spin_up": (None, 1e4, "a spin-up"),
     "coupling.max_time": (None, 1e5, "a run"),
+    "coupling.min_window": (None, 1e5, "an averaging window"),
     "output.snapshot_interval": (1e-5, None, "a snapshot interval"),
 }
 
