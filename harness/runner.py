@@ -452,10 +452,11 @@ def _finish(rd, scene, coupler, progress, start_record, segments, fluid, dem, ve
             parallel, grains, vtk) -> dict:
     result = coupler.run()
     tables.write_wind_profile(rd, scene, result.wind, result.wind_clear, result.sources)
-    vtk.wind(result.iterations + 1, result.wind, result.sources, name="wind_result.vtu")
+    vtk.wind(result.iterations + 1, result.wind, result.sources, name="wind_result.vtu",
+             time_s=grains.state.time_s if grains is not None else 0.0)
     if result.stage is not None:
         tables.write_grain_profile(rd, scene, result.stage.stats)
-        vtk.grains(result.stage.snapshots, result.stage_wind)
+        vtk.grains(result.stage.snapshots, result.stage.snapshot_winds or result.stage_wind)
     if grains is not None and result.stage is not None:   # the state a --from run starts from
         save_final_state(rd.path, scene, grains.state, result.wind, {"fluid": fluid, "dem": dem},
                          sources=result.sources)

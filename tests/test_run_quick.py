@@ -108,10 +108,18 @@ def test_vtk_files_match_the_profiles(run, summary):
     vtk = run / "vtk"
     wind = read_table(run / "wind_profile.csv")
     entries = [e for e in ET.parse(vtk / "wind.pvd").getroot().iter("DataSet")]
-    # iterations 0..N, then the result (the wind of the window-mean sources)
-    assert len(entries) == summary["coupling_iterations"] + 2
-    assert entries[-1].get("file") == "wind_result.vtu"
-    last = meshio.read(vtk / entries[-1].get("file"))
+    # one timeline: the winds of iterations 0..N at the grains' simulated seconds, from
+    # which the grains felt each; the result (a mean) is a file of its own
+    assert len(entries) == summary["coupling_iterations"] + 1
+    t_wind = [float(e.get("timestep")) for e in entries]
+    assert np.all(np.diff(t_wind) > 0)
+    for k in (0, len(entries) - 1):
+        f = meshio.read(vtk / entries[k].get("file")).field_data
+        assert f["time_s"][0] == t_wind[k] and f["coupling_iteration"][0] == k
+    assert "wind_result.vtu" not in [e.get("file") for e in entries]
+    last = meshio.read(vtk / "wind_result.vtu")
+    units = json.loads((vtk / "units.json").read_text())
+    assert set(last.cell_data) == set(units["wind_cell_data"])
     for field, col in (("U", "U"), ("k", "k"), ("nu_t", "nu_t"), ("C", "C"), ("beta", "beta")):
         np.testing.assert_allclose(last.cell_data[field][0], wind[col], rtol=1e-12, atol=0)
     ycells = last.points[last.cells_dict["quad"]][:, :, 1].mean(axis=1)
@@ -119,7 +127,11 @@ def test_vtk_files_match_the_profiles(run, summary):
     grains = [e for e in ET.parse(vtk / "grains.pvd").getroot().iter("DataSet")]
     times = [float(e.get("timestep")) for e in grains]
     assert len(grains) >= 2 and times == sorted(times)
+    # the snapshots come from the averaging window's stages: inside the winds' time span
+    assert t_wind[0] < times[0] and times[-1] <= t_wind[-1] + 1e-9
     snap = meshio.read(vtk / grains[-1].get("file"))
+    assert snap.field_data["time_s"][0] == times[-1]
+    assert set(snap.point_data) == set(units["grain_point_data"])
     fig2 = read_table(run / "figures" / "fig2_snapshot.csv")
     np.testing.assert_allclose(snap.points[:, 1], fig2["y_m"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(snap.point_data["speed"], fig2["speed"], rtol=1e-12)

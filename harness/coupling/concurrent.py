@@ -115,7 +115,8 @@ class ConcurrentCoupler:
     def __init__(self, scene: Scene, wind: WindSolver, grains: GrainSolver | None, *,
                  stage_dir: Callable[[int, str], Path] | None = None, progress=None,
                  on_iteration: Callable[[list], None] | None = None,
-                 on_wind: Callable[[int, WindProfile, GrainSources | None], None] | None = None,
+                 on_wind: Callable[[int, WindProfile, GrainSources | None, float], None]
+                 | None = None,
                  checkpoint_dir: Path | None = None, resume: bool = False, start=None,
                  identity: str | None = None):
         why = refusal(wind, grains)
@@ -125,7 +126,9 @@ class ConcurrentCoupler:
         self.stage_dir = stage_dir or (lambda i, kind: None)
         self.progress = progress
         self.on_iteration = on_iteration or (lambda history: None)
-        self.on_wind = on_wind or (lambda it, wind, sources: None)
+        # on_wind(iteration, wind, sources, time_s): time_s the grains' simulated clock
+        # (GrainState.time_s) from which they feel this wind
+        self.on_wind = on_wind or (lambda it, wind, sources, time_s: None)
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         self.resume, self.start = resume, start
         self.identity = identity   # hash of the resolved scene and backends (checkpoints)
@@ -187,7 +190,7 @@ class ConcurrentCoupler:
         if self.grains is None or not sc.has_grains:
             self.history.append(_row(0, 0.0, clear, None, 0.0, 0))
             self.on_iteration(self.history)
-            self.on_wind(0, clear, None)
+            self.on_wind(0, clear, None, 0.0)
             return CouplingResult(clear.converged, "wind-only run: no grains"
                                   if clear.converged else "wind solve did not converge",
                                   0, clear, clear, None, None, self.history)
@@ -208,7 +211,7 @@ class ConcurrentCoupler:
             wind = self._begin(clear)
             self.history.append(_row(0, 0.0, wind, None, time.monotonic() - t_wall0, 0))
             self.on_iteration(self.history)
-            self.on_wind(0, wind, None)
+            self.on_wind(0, wind, None, float(self.grains.state.time_s))
         converged, reason = False, f"not converged in coupling.max_time = {cp.max_time} s"
         if cp.max_time - cp.spin_up < cp.min_window:
             reason += (f" (it cannot: coupling.min_window = {cp.min_window:g} s is longer "
@@ -270,7 +273,7 @@ class ConcurrentCoupler:
                            f"{wind.U_m_per_s[-1]:.4g} m/s{extra}{asleep_text(*work)}")
             if converged or (verdict is not None and verdict["status"] == "died"):
                 break
-        self.on_wind(st.block, wind, None)
+        self.on_wind(st.block, wind, None, float(self.grains.state.time_s))
         return self._result(st, clear, wind, converged, reason)
 
     # ------------------------------------------------------------------ verdict
@@ -342,14 +345,14 @@ class ConcurrentCoupler:
             stats=stats, sources=sources, converged=converged,
             reason=f"concurrent: {len(w)} blocks of {block_s:g} s averaged",
             simulated_time_s=float(st.t), snapshots=[g for g, _ in st.snapshots],
-            wall_time_s=0.0)
+            wall_time_s=0.0,
+            snapshot_winds=[replace(wind, U_m_per_s=np.asarray(u)) for _, u in st.snapshots])
         stage_wind = wind
         if st.snapshots:   # the wind the last snapshot ran under
             stage_wind = replace(wind, U_m_per_s=st.snapshots[-1][1])
         return CouplingResult(converged, reason, st.block, clear, final, stage, sources,
                               self.history, stage_wind, list(self.warnings),
-                              uncertainty=dict(self.uncertainty),
-                              snapshot_winds=[u for _, u in st.snapshots])
+                              uncertainty=dict(self.uncertainty))
 
     # ------------------------------------------------------------------ checkpoint
     def _save_checkpoint(self, st: "_RunState", wind: WindProfile) -> None:

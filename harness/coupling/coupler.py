@@ -149,14 +149,14 @@ class CouplingResult:
     stage_wind: WindProfile | None = None   # the frozen wind the final DEM stage ran under
     warnings: list = field(default_factory=list)   # grains at the top/below the floor, ...
     uncertainty: dict = field(default_factory=dict)  # the flux's standard error, its method
-    snapshot_winds: list = field(default_factory=list)  # U each snapshot ran under (concurrent)
 
 
 class Coupler:
     def __init__(self, scene: Scene, wind: WindSolver, grains: GrainSolver | None, *,
                  stage_dir: Callable[[int, str], Path] | None = None,
                  progress=None, on_iteration: Callable[[list], None] | None = None,
-                 on_wind: Callable[[int, WindProfile, GrainSources | None], None] | None = None,
+                 on_wind: Callable[[int, WindProfile, GrainSources | None, float], None]
+                 | None = None,
                  checkpoint_dir: Callable[[int], Path] | None = None, resume: bool = False,
                  start: "StartState | None" = None, identity: str | None = None):
         """start: the saved state of another run to continue from (``--from``): no pour,
@@ -172,7 +172,9 @@ class Coupler:
         self.stage_dir = stage_dir or (lambda i, kind: None)
         self.progress = progress
         self.on_iteration = on_iteration or (lambda history: None)
-        self.on_wind = on_wind or (lambda it, wind, sources: None)
+        # on_wind(iteration, wind, sources, time_s): time_s the grains' simulated clock
+        # (GrainState.time_s) from which they feel this wind
+        self.on_wind = on_wind or (lambda it, wind, sources, time_s: None)
         self.history: list[dict] = []
         self.warnings: list[str] = []
 
@@ -196,25 +198,23 @@ class Coupler:
             wind = self.wind.solve(None, workdir=self.stage_dir(0, "wind"))
             self.history.append(self._row(0, wind, None, None, time.monotonic() - t0))
             self.on_iteration(self.history)
-            self.on_wind(0, wind, None)
+            self.on_wind(0, wind, None, 0.0)
             return CouplingResult(wind.converged, "wind-only run: no grains"
                                   if wind.converged else "wind solve did not converge",
                                   0, wind, wind, None, None, self.history)
         done = self._load_done()
         if done:
-            load = getattr(self.grains, "load", None)
-            if load is None:
+            if not self.grains.loads_state:
                 raise SceneError(f"--resume: the {self.grains.name} grain backend cannot "
                                  "continue from a saved state", "--resume", self.grains.name)
             self._say(f"resuming after iteration {len(done)}: DEM state of that stage")
-            load(done[-1]["grain_state"])
+            self.grains.load(done[-1]["grain_state"])
         elif self.start is not None:
-            load = getattr(self.grains, "load", None)
-            if load is None:
+            if not self.grains.loads_state:
                 raise SceneError(f"--from: the {self.grains.name} grain backend cannot "
                                  "start from a saved state", "--from", self.grains.name)
             self._say(f"starting from the final state of {self.start.source_dir}")
-            load(self.start.grains)
+            self.grains.load(self.start.grains)
         else:
             self._say("pouring and settling the bed")
             self.grains.prepare(workdir=self.stage_dir(0, "dem"), progress=self.progress)
@@ -228,13 +228,17 @@ class Coupler:
             wind = wind_from_start(self.start, clear.column, sc)
         self.history.append(self._row(0, wind, None, None, time.monotonic() - t0))
         self.on_iteration(self.history)
-        self.on_wind(0, wind, None)
+        # the grains' clock where the coupling starts (on a resume: before the first stage)
+        clock = (float(done[0]["grain_state"].time_s) - float(done[0]["stage"].simulated_time_s)
+                 if done else float(self.grains.state.time_s))
+        self.on_wind(0, wind, None, clock)
         applied = GrainSources.none(wind.column.n)
         if self.start is not None and self.start.sources is not None:
             applied = self.start.sources   # relaxation continues from the source run's
         stage = stage_wind = None
         K = sc.coupling.window
         stages, applied_hist, winds = [], [], []
+        stage_winds = []    # the frozen wind each stage ran under (its snapshots' wind)
         converged = False
         reason = f"not converged in {sc.coupling.max_iterations} iterations"
         for it in range(1, sc.coupling.max_iterations + 1):
@@ -251,6 +255,8 @@ class Coupler:
                     sc, self.grains, self.wind, wind, applied, self.stage_dir(it, "dem"),
                     self.stage_dir(it, "wind"), it, self.progress)
             stages.append(stage)
+            stage_winds.append(stage_wind)
+            clock += float(stage.simulated_time_s)
             self._warn(it, stage)
             applied_hist.append(applied)
             winds.append(new_wind.U_m_per_s)
@@ -260,7 +266,7 @@ class Coupler:
                 self.history.append(row)
                 if it == len(done):
                     self.on_iteration(self.history)
-                self.on_wind(it, new_wind, applied)   # the output's series stays complete
+                self.on_wind(it, new_wind, applied, clock)   # the output's series stays whole
             else:
                 row = self._row(it, new_wind, stage, applied, time.monotonic() - t0, du, dq)
                 self.history.append(row)
@@ -270,7 +276,7 @@ class Coupler:
                         "applied": applied,
                         "wind": new_wind, "row": row, "grain_state": self.grains.state})
                 self.on_iteration(self.history)
-                self.on_wind(it, new_wind, applied)
+                self.on_wind(it, new_wind, applied, clock)
             if self.progress is not None and restored is None:
                 self.progress.say(f"    iteration {it}: flux {stage.stats.flux_kg_per_m_s:.4g} "
                                   f"kg/(m s), u* {new_wind.u_star_recovered_m_per_s:.4g} m/s; "
@@ -327,12 +333,14 @@ class Coupler:
         final_wind = self.wind.solve(mean_sources, initial=wind,
                                      workdir=self.stage_dir(len(stages), "wind_mean"))
         snapshots = [snap for s in stages[-n:] for snap in s.snapshots]
+        snap_winds = [w for s, w in zip(stages[-n:], stage_winds[-n:]) for _ in s.snapshots]
         final_stage = GrainStageResult(
             stats=stats, sources=stage.sources, converged=all(s.converged for s in stages[-n:]),
             reason=f"averaged over the last {n} stages; last: {stage.reason}",
             simulated_time_s=float(sum(s.simulated_time_s for s in stages[-n:])),
             intervals=[r for s in stages[-n:] for r in s.intervals], snapshots=snapshots,
-            wall_time_s=float(sum(s.wall_time_s for s in stages[-n:])))
+            wall_time_s=float(sum(s.wall_time_s for s in stages[-n:])),
+            snapshot_winds=snap_winds)
         q_all = [s.stats.flux_kg_per_m_s for s in stages]
         cycle = _cycle(q_all, K)
         if not converged and cycle is not None:

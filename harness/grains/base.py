@@ -67,6 +67,9 @@ class GrainStageResult:
     intervals: list = field(default_factory=list)  # per interval: time, flux, profile change
     snapshots: list = field(default_factory=list)  # GrainState copies from the stage
     wall_time_s: float = 0.0
+    #: the wind each snapshot's grains felt (one WindProfile per snapshot; empty: the
+    #: stage's frozen wind for all)
+    snapshot_winds: list = field(default_factory=list)
 
 
 Progress = Callable[[float, float, str], None]   # (simulated s, cap s, message)

@@ -1,18 +1,29 @@
 """VTK output that ParaView opens without help (VTK XML, binary, zlib-compressed, via meshio).
 
+One timeline: every series is on the grains' simulated clock (GrainState.time_s, s), so
+ParaView's time axis runs through the winds and the grain snapshots in step.
+
 vtk/wind_iter_NN.vtu   the fluid column as quad cells (x over the bed width, y the cell
                        faces from the initial bed surface), cell data U, k, epsilon, nu_t,
-                       reynolds_stress, C, beta, u_p_drag, drag_source; one per iteration;
-vtk/wind_result.vtu    the run's result: the wind of the window-mean sources (last entry);
-vtk/wind.pvd           the wind files as a series over coupling iterations;
-vtk/grains_NNNN.vtu    grain snapshots of the final DEM stage as vertex cells with point
-                       data radius, velocity, spin, speed, contact_count, drag_force;
-vtk/grains.pvd         the snapshots as a time series (ParaView plays it as an animation).
+                       reynolds_stress, C, beta, u_p_drag, drag_source; one per coupling
+                       iteration (alternating) or statistics block (concurrent), the wind
+                       the grains felt from its time on;
+vtk/wind.pvd           those files as a time series (simulated seconds);
+vtk/wind_result.vtu    the run's result: the wind of the window-mean sources (not in the
+                       series: it is a mean, not a moment);
+vtk/grains_NNNN.vtu    grain snapshots of the averaging window as vertex cells with point
+                       data radius, velocity, spin, speed, contact_count, drag_force (the
+                       drag of the wind that snapshot's grains felt);
+vtk/grains.pvd         the snapshots as a time series (ParaView plays it as an animation);
+vtk/units.json         the unit of every array and field (VTK files carry none).
 
-Heights are from the initial bed surface (m); z = 0.
+Every file carries field data time_s (s); the wind files also coupling_iteration (the
+coupling iteration, or statistics block, after which that wind was solved). Heights are from the initial
+bed surface (m); z = 0.
 """
 from __future__ import annotations
 
+import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -30,10 +41,41 @@ def _meshio():
     return meshio
 
 
-def _write(path: Path, mesh) -> None:
+def _write(path: Path, mesh, fields: dict | None = None) -> None:
+    """The mesh as VTU; ``fields``: {name: number} written as the grid's FieldData (one
+    tuple each, ascii), which meshio's writer leaves out."""
     tmp = path.with_name(f".{path.name}.tmp.vtu")
     _meshio().write(tmp, mesh, file_format="vtu", binary=True, compression="zlib")
+    if fields:
+        arrays = "".join(
+            f'<DataArray type="{"Int64" if isinstance(v, int) else "Float64"}" Name="{k}" '
+            f'NumberOfTuples="1" format="ascii">{v if isinstance(v, int) else repr(float(v))}'
+            "</DataArray>\n" for k, v in fields.items())
+        text = tmp.read_text()
+        tag = "<UnstructuredGrid>\n"
+        assert tag in text, "meshio's VTU layout changed"
+        tmp.write_text(text.replace(tag, f"{tag}<FieldData>\n{arrays}</FieldData>\n", 1))
     tmp.replace(path)
+
+
+UNITS = {
+    "points": "m (x along the bed, y from the initial bed surface, z = 0)",
+    "field_data": {"time_s": "s (the grains' simulated clock)", "coupling_iteration": "1"},
+    "wind_cell_data": {"U": "m/s", "k": "m^2/s^2", "epsilon": "m^2/s^3", "nu_t": "m^2/s",
+                       "reynolds_stress": "m^2/s^2", "C": "1 (grain volume fraction)",
+                       "beta": "1/s (drag coefficient per unit mass of air)",
+                       "u_p_drag": "m/s (drag-weighted grain velocity)",
+                       "drag_source": "m/s^2 (beta (u_p - U), on the air)"},
+    "grain_point_data": {"radius": "m", "velocity": "m/s", "spin": "rad/s", "speed": "m/s",
+                         "contact_count": "1", "drag_force": "N (on the grain, a sphere of its diameter)"},
+}
+
+
+def _fields(time_s: float, iteration: int | None = None) -> dict:
+    out = {"time_s": float(time_s)}
+    if iteration is not None:
+        out["coupling_iteration"] = int(iteration)
+    return out
 
 
 def wind_mesh(scene, wind, sources):
@@ -124,19 +166,39 @@ class VtkWriter:
         self.rd, self.scene = rd, scene
         self.dir = rd.file("vtk")
         self.dir.mkdir(exist_ok=True)
-        self.wind_entries: list[tuple[float, str]] = []
+        pvd = self.dir / "wind.pvd"
+        # a resumed run keeps the series written before it stopped
+        self.wind_entries: list[tuple[float, str]] = [
+            (float(e.get("timestep")), e.get("file"))
+            for e in ET.parse(pvd).getroot().iter("DataSet")] if pvd.is_file() else []
+        atomic_write_text(self.dir / "units.json", json.dumps(UNITS, indent=1) + "\n")
 
-    def wind(self, iteration: int, wind, sources, name: str | None = None) -> None:
-        """One wind file; the series index is the coupling iteration."""
-        name = name or f"wind_iter_{iteration:02d}.vtu"
-        _write(self.dir / name, wind_mesh(self.scene, wind, sources))
-        self.wind_entries = [e for e in self.wind_entries if e[1] != name] + [(iteration, name)]
+    def wind(self, iteration: int, wind, sources, time_s: float | None = None,
+             name: str | None = None) -> None:
+        """One wind file, the wind the grains feel from ``time_s`` (their simulated clock,
+        s; None: placed at its iteration number) on; ``name`` given: a file outside the
+        series (the result)."""
+        t = float(iteration) if time_s is None else float(time_s)
+        mesh = wind_mesh(self.scene, wind, sources)
+        fields = _fields(t, iteration)
+        if name is not None:
+            _write(self.dir / name, mesh, fields)
+            return
+        name = f"wind_iter_{iteration:02d}.vtu"
+        _write(self.dir / name, mesh, fields)
+        # a resumed run rewrites an iteration: one entry per file and per time
+        self.wind_entries = [e for e in self.wind_entries if e[1] != name and e[0] != t] \
+            + [(t, name)]
         write_pvd(self.dir / "wind.pvd", self.wind_entries)
 
-    def grains(self, snapshots, wind) -> None:
+    def grains(self, snapshots, winds) -> None:
+        """The snapshots, each with the drag of its own wind (``winds``: one profile per
+        snapshot, or one for all)."""
+        if not isinstance(winds, (list, tuple)) or not winds:
+            winds = [winds if not isinstance(winds, (list, tuple)) else None] * len(snapshots)
         entries = []
-        for k, state in enumerate(snapshots):
+        for k, (state, wind) in enumerate(zip(snapshots, winds)):
             name = f"grains_{k:04d}.vtu"
-            _write(self.dir / name, grain_mesh(self.scene, state, wind))
+            _write(self.dir / name, grain_mesh(self.scene, state, wind), _fields(state.time_s))
             entries.append((state.time_s, name))
         write_pvd(self.dir / "grains.pvd", entries)
