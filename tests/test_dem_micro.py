@@ -229,3 +229,15 @@ def test_reflecting_top_counts_hits(quick):
     e.step(10)
     assert e.top_hits == 1
     assert e.vy[0] < -4.9 and e.y[0] < top
+
+
+def test_an_overlap_beyond_half_a_diameter_names_both_grains(quick):
+    """The pair loop's own failure: two grains placed 0.6 d into each other (among others
+    that touch nothing) stop the step with a SolverError naming the pair."""
+    cp = contact_parameters(quick)
+    w = quick.bed.width
+    xs = [0.2 * w, 0.2 * w + 0.4 * D, 0.6 * w, 0.8 * w]
+    e = Engine(quick, cp, state(xs, 0.1))
+    with pytest.raises(SolverError, match=r"grain-grain overlap beyond half a diameter "
+                                          r"\(grain [01] and grain [01];"):
+        e.step(1)

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from numba import njit, prange
 
 
@@ -62,14 +64,14 @@ def bin_grains(x, y, alist, na, cell_x, cell_y, nx, rows_cap, row_map, cell_star
         i = alist[a]
         if y[i] > ymax:
             ymax = y[i]
-    rows = int(ymax / cell_y) + 1
+    rows = np.int64(ymax / cell_y) + 1
     if rows > rows_cap - 1:
         rows = rows_cap - 1
     for r in range(rows + 1):
         row_map[r] = 0
     for a in range(na):
         i = alist[a]
-        r = int(y[i] / cell_y)
+        r = np.int64(y[i] / cell_y)
         if r < 0:
             r = 0
         elif r >= rows:
@@ -89,7 +91,7 @@ def bin_grains(x, y, alist, na, cell_x, cell_y, nx, rows_cap, row_map, cell_star
         cell_start[c] = 0
     for a in range(na):
         i = alist[a]
-        col = int(x[i] / cell_x)
+        col = np.int64(x[i] / cell_x)
         if col < 0:
             col = 0
         elif col >= nx:
@@ -119,7 +121,7 @@ def bin_sleepers(x, y, awake, cell_x, cell_y, nx, rows_cap, s_cell_start, s_orde
     srows = 0
     for i in range(n):
         if awake[i] == 0:
-            r = int(y[i] / cell_y) + 1
+            r = np.int64(y[i] / cell_y) + 1
             if r > srows:
                 srows = r
     if srows > rows_cap - 1:
@@ -145,12 +147,12 @@ def bin_sleepers(x, y, awake, cell_x, cell_y, nx, rows_cap, s_cell_start, s_orde
 
 @njit(inline="always")
 def _sleeper_cell(xi, yi, cell_x, cell_y, nx, srows):
-    r = int(yi / cell_y)
+    r = np.int64(yi / cell_y)
     if r < 0:
         r = 0
     elif r >= srows:
         r = srows - 1
-    col = int(xi / cell_x)
+    col = np.int64(xi / cell_x)
     if col < 0:
         col = 0
     elif col >= nx:
@@ -167,7 +169,7 @@ def _wind_at(h, wind_y, wind_u, wind_lut, lut_h):
     if h >= wind_y[nw - 1]:
         return wind_u[nw - 1]
     # largest lo with wind_y[lo] <= h: start from the lookup table
-    k = int((h - wind_y[0]) / lut_h)
+    k = np.int64((h - wind_y[0]) / lut_h)
     if k >= wind_lut.shape[0]:
         k = wind_lut.shape[0] - 1
     lo = wind_lut[k]
@@ -496,14 +498,19 @@ def column_chunks(nx):
 
 
 @njit(cache=True)
-def _chunk_pairs(r0, c0, c1, rows, tid, update, count, x, y, vx, vy, om, fx, fy, tq, rad,
-                 mass, slot_j, slot_stamp, slot_sx, slot_sy, row_map, cell_start, order, cand,
-                 par, cnt, errk, awake, wflag, s_cell_start, s_order, srows, wbuf, wcnt, obins,
-                 ocnt, ncoll):
-    """The pairs of the cells in rows r0 .. r0 + CHUNK_ROWS - 1, columns c0 .. c1 - 1
-    (thread tid's scratch). It writes grains and contacts of the cells one row and one
-    column around those only, so two chunks of one colour never touch the same grain or
-    contact. Returns (status, contacts)."""
+def _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy, om, fx, fy,
+                   tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy, row_map, cell_start,
+                   order, cand, par, cnt, errk, awake, wflag, s_cell_start, s_order, srows,
+                   wbuf, wcnt, obins, ocnt, ncoll, kstat, kres):
+    """Thread t's run of chunks, split[t] .. split[t + 1] - 1 of todo: for each, the pairs of
+    the cells in rows r0 .. r0 + CHUNK_ROWS - 1, columns c0 .. c1 - 1 (thread t's scratch),
+    its status in kstat and its contacts in kres. A chunk writes grains and contacts of the
+    cells one row and one column around its own only, so two chunks of one colour never
+    touch the same grain or contact. At the first bad contact the thread stops (kstat of
+    that chunk, its pair in errk; the caller set every kstat to OK). One call per thread
+    and colour, the chunks' loop inside: a call per chunk cost ~10 % of the step in calls
+    and reference counting of its ~40 arrays (perf profile, docs/dem.md)."""
+    tid = t
     nx = cnt[C_NX]
     kn, kt, gn, gt, mu = par[P_KN], par[P_KT], par[P_GN], par[P_GT], par[P_MU]
     dt = par[P_DT]
@@ -514,146 +521,137 @@ def _chunk_pairs(r0, c0, c1, rows, tid, update, count, x, y, vx, vy, om, fx, fy,
     nslot = cnt[C_NSLOT]
     ev = cnt[C_EV]
     prev = ev - 1
-    ncontact = 0
-    # pair gran/hooke/history over a half stencil of cells: for each grain the
-    # candidates are collected first (awake ones, then the sleepers of the 3 x 3 cells
-    # around it), then one loop computes the contacts
-    for row in range(r0, min(r0 + CHUNK_ROWS, rows)):
-        cr = row_map[row]
-        if cr < 0:
-            continue
-        ra = row_map[row + 1]
-        up = ra >= 0
-        for col in range(c0, c1):
-            c = cr * nx + col
-            ce = cr * nx + (col + 1) % nx
-            cn = ra * nx + col
-            cnw = ra * nx + (col - 1 + nx) % nx
-            cne = ra * nx + (col + 1) % nx
-            if col == 0:
-                b0, b1, e0, e1 = cn, cne + 1, cnw, cnw + 1
-            elif col == nx - 1:
-                b0, b1, e0, e1 = cnw, cn + 1, cne, cne + 1
-            else:
-                b0, b1, e0, e1 = cnw, cne + 1, 0, 0
-            for a in range(cell_start[c], cell_start[c + 1]):
-                i = order[a]
-                nc = 0
-                for q in range(a + 1, cell_start[c + 1]):
-                    cand[tid, nc] = order[q]
-                    nc += 1
-                for q in range(cell_start[ce], cell_start[ce + 1]):
-                    cand[tid, nc] = order[q]
-                    nc += 1
-                if up:
-                    for q in range(cell_start[b0], cell_start[b1]):
-                        cand[tid, nc] = order[q]
-                        nc += 1
-                    for q in range(cell_start[e0], cell_start[e1]):
-                        cand[tid, nc] = order[q]
-                        nc += 1
-                nawake_cand = nc
-                if row - 1 < srows:
-                    for rr in range(max(0, row - 1), min(srows, row + 2)):
-                        for dc in range(-1, 2):
-                            cs = rr * nx + (col + dc + nx) % nx
-                            for q in range(s_cell_start[cs], s_cell_start[cs + 1]):
-                                j = s_order[q]
-                                if awake[j] == 0:
-                                    cand[tid, nc] = j
-                                    nc += 1
-                fast = (vx[i] * vx[i] + vy[i] * vy[i] > wake_v2
-                        or om[i] * om[i] * rad[i] * rad[i] > wake_v2)
-                for q in range(nc):
-                    j = cand[tid, q]
-                    lo, hi, delx, dely, rsq = _ordered(i, j, x, y, w, hw)
-                    radi = rad[lo]
-                    radj = rad[hi]
-                    radsum = radi + radj
-                    if rsq >= radsum * radsum:
-                        continue
-                    r = math.sqrt(rsq)
-                    if radsum - r > min(radi, radj):
-                        errk[0], errk[1] = lo, hi
-                        return BAD_OVERLAP, ncontact
-                    # history slot of the pair: continuing (stamped by the previous
-                    # evaluation) or a free one for a new contact
-                    s = -1
-                    free = -1
-                    for k in range(nslot):
-                        stk = slot_stamp[lo, k]
-                        if stk == prev:
-                            if slot_j[lo, k] == hi:
-                                s = k
-                                break
-                        elif stk < prev and free < 0:
-                            free = k
-                    asleep_j = q >= nawake_cand
-                    if s >= 0:
-                        sx = slot_sx[lo, s]
-                        sy = slot_sy[lo, s]
-                        if asleep_j and fast and wflag[j] == 0:
-                            wflag[j] = 1
-                            wbuf[tid, wcnt[tid]] = j
-                            wcnt[tid] += 1
-                    else:
-                        if free < 0:
-                            errk[0], errk[1] = lo, hi
-                            return BAD_SLOTS, ncontact
-                        s = free
-                        slot_j[lo, s] = hi
-                        sx = 0.0
-                        sy = 0.0
-                        if count:
-                            yc = y[hi] + dely * (1.0 / r) * (radj - 0.5 * (radsum - r))
-                            bb = int(yc / binh)
-                            if bb < 0:
-                                bb = 0
-                            elif bb >= ncoll:
-                                bb = ncoll - 1
-                            obins[tid, ocnt[tid]] = bb
-                            ocnt[tid] += 1
-                        if asleep_j and wflag[j] == 0:
-                            wflag[j] = 1
-                            wbuf[tid, wcnt[tid]] = j
-                            wcnt[tid] += 1
-                    slot_stamp[lo, s] = ev
-                    ncontact += 1
-                    fxp, fyp, tor3, sx, sy = _pair(
-                        delx, dely, r, rsq, radi, radj, vx[lo] - vx[hi], vy[lo] - vy[hi],
-                        om[lo], om[hi], mass[lo], mass[hi], sx, sy, update,
-                        kn, kt, gn, gt, mu, dt)
-                    slot_sx[lo, s] = sx
-                    slot_sy[lo, s] = sy
-                    if not asleep_j or lo == i:
-                        fx[lo] += fxp
-                        fy[lo] += fyp
-                        tq[lo] -= radi * tor3
-                    if not asleep_j or hi == i:
-                        fx[hi] -= fxp
-                        fy[hi] -= fyp
-                        tq[hi] -= radj * tor3
-    return OK, ncontact
-
-
-@njit(cache=True)
-def _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy, om, fx, fy,
-                   tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy, row_map, cell_start,
-                   order, cand, par, cnt, errk, awake, wflag, s_cell_start, s_order, srows,
-                   wbuf, wcnt, obins, ocnt, ncoll, kstat, kres):
-    """Thread t's run of chunks, split[t] .. split[t + 1] - 1 of todo."""
-    for q in range(split[t], split[t + 1]):
-        k = todo[q]
+    for kq in range(split[t], split[t + 1]):
+        k = todo[kq]
         kr, kc = k // ncc, k % ncc
+        r0 = kr * CHUNK_ROWS
         c0 = kc * cw
         c1 = nx if kc == ncc - 1 else c0 + cw
-        st, nck = _chunk_pairs(kr * CHUNK_ROWS, c0, c1, rows, t, update, count, x, y, vx,
-                               vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx,
-                               slot_sy, row_map, cell_start, order, cand, par, cnt, errk[q],
-                               awake, wflag, s_cell_start, s_order, srows, wbuf, wcnt, obins,
-                               ocnt, ncoll)
-        kstat[q] = st
-        kres[q] = nck
+        ncontact = 0
+        r1 = r0 + CHUNK_ROWS if r0 + CHUNK_ROWS < rows else rows
+        for row in range(r0, r1):
+            cr = row_map[row]
+            if cr < 0:
+                continue
+            ra = row_map[row + 1]
+            up = ra >= 0
+            for col in range(c0, c1):
+                c = cr * nx + col
+                ce = cr * nx + (col + 1) % nx
+                cn = ra * nx + col
+                cnw = ra * nx + (col - 1 + nx) % nx
+                cne = ra * nx + (col + 1) % nx
+                if col == 0:
+                    b0, b1, e0, e1 = cn, cne + 1, cnw, cnw + 1
+                elif col == nx - 1:
+                    b0, b1, e0, e1 = cnw, cn + 1, cne, cne + 1
+                else:
+                    b0, b1, e0, e1 = cnw, cne + 1, 0, 0
+                for a in range(cell_start[c], cell_start[c + 1]):
+                    i = order[a]
+                    nc = 0
+                    for q in range(a + 1, cell_start[c + 1]):
+                        cand[tid, nc] = order[q]
+                        nc += 1
+                    for q in range(cell_start[ce], cell_start[ce + 1]):
+                        cand[tid, nc] = order[q]
+                        nc += 1
+                    if up:
+                        for q in range(cell_start[b0], cell_start[b1]):
+                            cand[tid, nc] = order[q]
+                            nc += 1
+                        for q in range(cell_start[e0], cell_start[e1]):
+                            cand[tid, nc] = order[q]
+                            nc += 1
+                    nawake_cand = nc
+                    if row - 1 < srows:
+                        ra0 = row - 1 if row > 0 else 0
+                        ra1 = row + 2 if row + 2 < srows else srows
+                        for rr in range(ra0, ra1):
+                            for dc in range(-1, 2):
+                                cs = rr * nx + (col + dc + nx) % nx
+                                for q in range(s_cell_start[cs], s_cell_start[cs + 1]):
+                                    j = s_order[q]
+                                    if awake[j] == 0:
+                                        cand[tid, nc] = j
+                                        nc += 1
+                    fast = (vx[i] * vx[i] + vy[i] * vy[i] > wake_v2
+                            or om[i] * om[i] * rad[i] * rad[i] > wake_v2)
+                    for q in range(nc):
+                        j = cand[tid, q]
+                        lo, hi, delx, dely, rsq = _ordered(i, j, x, y, w, hw)
+                        radi = rad[lo]
+                        radj = rad[hi]
+                        radsum = radi + radj
+                        if rsq >= radsum * radsum:
+                            continue
+                        r = math.sqrt(rsq)
+                        if radsum - r > (radi if radi < radj else radj):
+                            errk[kq, 0], errk[kq, 1] = lo, hi
+                            kstat[kq] = BAD_OVERLAP
+                            kres[kq] = ncontact
+                            return
+                        # history slot of the pair: continuing (stamped by the previous
+                        # evaluation) or a free one for a new contact
+                        s = -1
+                        free = -1
+                        for k in range(nslot):
+                            stk = slot_stamp[lo, k]
+                            if stk == prev:
+                                if slot_j[lo, k] == hi:
+                                    s = k
+                                    break
+                            elif stk < prev and free < 0:
+                                free = k
+                        asleep_j = q >= nawake_cand
+                        if s >= 0:
+                            sx = slot_sx[lo, s]
+                            sy = slot_sy[lo, s]
+                            if asleep_j and fast and wflag[j] == 0:
+                                wflag[j] = 1
+                                wbuf[tid, wcnt[tid]] = j
+                                wcnt[tid] += 1
+                        else:
+                            if free < 0:
+                                errk[kq, 0], errk[kq, 1] = lo, hi
+                                kstat[kq] = BAD_SLOTS
+                                kres[kq] = ncontact
+                                return
+                            s = free
+                            slot_j[lo, s] = hi
+                            sx = 0.0
+                            sy = 0.0
+                            if count:
+                                yc = y[hi] + dely * (1.0 / r) * (radj - 0.5 * (radsum - r))
+                                bb = np.int64(yc / binh)
+                                if bb < 0:
+                                    bb = 0
+                                elif bb >= ncoll:
+                                    bb = ncoll - 1
+                                obins[tid, ocnt[tid]] = bb
+                                ocnt[tid] += 1
+                            if asleep_j and wflag[j] == 0:
+                                wflag[j] = 1
+                                wbuf[tid, wcnt[tid]] = j
+                                wcnt[tid] += 1
+                        slot_stamp[lo, s] = ev
+                        ncontact += 1
+                        fxp, fyp, tor3, sx, sy = _pair(
+                            delx, dely, r, rsq, radi, radj, vx[lo] - vx[hi], vy[lo] - vy[hi],
+                            om[lo], om[hi], mass[lo], mass[hi], sx, sy, update,
+                            kn, kt, gn, gt, mu, dt)
+                        slot_sx[lo, s] = sx
+                        slot_sy[lo, s] = sy
+                        if not asleep_j or lo == i:
+                            fx[lo] += fxp
+                            fy[lo] += fyp
+                            tq[lo] -= radi * tor3
+                        if not asleep_j or hi == i:
+                            fx[hi] -= fxp
+                            fy[hi] -= fyp
+                            tq[hi] -= radj * tor3
+        kstat[kq] = OK
+        kres[kq] = ncontact
 
 
 @njit(cache=True, parallel=True)
@@ -734,6 +732,9 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
                 q += 1
             split[t] = q
         split[nt] = m
+        for q in range(m):
+            kstat[q] = OK
+            kres[q] = 0
         if nt > 1:
             for t in prange(nt):
                 _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy,
