@@ -375,6 +375,21 @@ def _start_of(run_dir: Path) -> str | None:
 
 
 # ---------------------------------------------------------------------- the command
+def _end_if_died(ch: "Chain", p: FluxPoint) -> bool:
+    """End the chain after a descending point whose transport died out: a lower wind
+    cannot restart a dead bed (it is below the fluid threshold that lifted it from rest),
+    so the points after it are skipped, not run from a dead state. True if it ended."""
+    if p.branch != "down" or not str(p.summary.get("reason", "")).startswith(
+            "transport died out"):
+        return False
+    ch.ended = f"transport died out at {p.name}"
+    for q in ch.points[ch.i:]:
+        q.status, q.error = "skipped", (
+            f"transport died out at u* = {p.u_star:g} m/s in this chain; a lower wind cannot "
+            "restart it (a new chain from rest, or a wider slab: sandflow check)")
+    return True
+
+
 def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False,
             workers: int = 1, scheduler: str | None = None, fluid: str = "native",
             dem: str = "native", quiet: bool = False, ranks: int | None = None,
@@ -416,6 +431,7 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
                 p.status, p.resumed, p.summary = "ok", True, done
                 p.derived = point_quantities(p.dir, done, scene)
                 ch.previous, ch.i = p.dir, ch.i + 1
+                _end_if_died(ch, p)
                 continue
             return p
         return None
@@ -431,11 +447,15 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
             p.derived = point_quantities(p.dir, p.summary, scene)
             ch.previous, ch.i = p.dir, ch.i + 1
             n = p.derived.get("grains_in_flight", math.nan)
+            died = str(p.summary.get("reason", "")).startswith("transport died out")
             say(f"  [{count[0]}] seed {p.seed}, u* {p.u_star:g} m/s ({p.branch}): flux "
                 f"{p.derived['flux_kg_per_m_s']:.4g} kg/(m s), {n:.3g} grains in flight, "
                 + ("sustained" if sustained(p.summary, p.derived) else
                    "converged, not sustained" if p.summary.get("converged") else
+                   "transport died out" if died else
                    "not converged") + f" ({p.summary.get('wall_time_s', math.nan):.1f} s)")
+            if _end_if_died(ch, p):
+                say(f"      chain {p.seed} ends: its transport died out at u* {p.u_star:g} m/s")
         else:
             first = p.error.splitlines()[0] if p.error else "failed"
             ch.ended = f"point {p.name} failed: {first}"

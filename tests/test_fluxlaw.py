@@ -114,17 +114,38 @@ def test_rerun_skips_the_finished_points(law, capsys):
     assert all(p["resumed"] for p in rec["points"])
 
 
-def _fake_run(fail: set):
-    """A run_point that writes nothing and fails at the (seed, u*) in ``fail``."""
+def _fake_run(fail: set, died: set = frozenset(), calls: list | None = None):
+    """A run_point that writes nothing, fails at the (seed, u*) in ``fail`` and ends with
+    transport died out at those in ``died``."""
     def run_point(scene_ref, out, overrides, fluid, dem, ranks=None, machine=None,
                   from_run=None):
         seed = int(next(o for o in overrides if o.startswith("bed.seed="))[9:])
         u = float(next(o for o in overrides if o.startswith("wind.u_star="))[12:])
+        if calls is not None:
+            calls.append((seed, u))
         if (seed, u) in fail:
             return {"status": "failed", "summary": {}, "error": "SolverError: boom"}
+        if (seed, u) in died:
+            return {"status": "ok", "error": "", "summary": {
+                "converged": False, "flux_kg_per_m_s": 0.015,
+                "reason": "transport died out: the flux of the last 1 s is below 1 %"}}
         return {"status": "ok", "error": "", "summary": {"converged": True,
                                                          "flux_kg_per_m_s": u / 10}}
     return run_point
+
+
+def test_a_chain_whose_transport_died_stops_there(tmp_path, monkeypatch):
+    """Seed 2's transport dies at u* = 0.5: its 0.4 is skipped, not run from a dead bed
+    (a lower wind cannot restart it); seed 1 goes on."""
+    calls = []
+    monkeypatch.setattr(fl, "run_point", _fake_run(set(), {(2, 0.5)}, calls))
+    rec = fl.fluxlaw("quick", tmp_path / "f", "0.6:0.4:0.1", "1,2", TINY, quiet=True)
+    status = {(p["seed"], p["u_star_m_per_s"]): p["status"] for p in rec["points"]}
+    assert status[(2, 0.5)] == "ok" and status[(2, 0.4)] == "skipped"
+    assert status[(1, 0.4)] == "ok" and (2, 0.4) not in calls
+    skipped = next(p for p in rec["points"] if (p["seed"], p["u_star_m_per_s"]) == (2, 0.4))
+    assert "transport died out at u* = 0.5" in skipped["error"]
+    assert "died out" in next(c for c in rec["chains"] if c["seed"] == 2)["ended"]
 
 
 def test_a_failed_point_ends_its_chain_only(tmp_path, monkeypatch):
