@@ -148,7 +148,8 @@ def test_vtk_files_match_the_profiles(run, summary):
     assert not flying.any() or np.mean(cc[flying]) < 0.2 * np.mean(cc[deep])
     # every file reads back, with the fields it promises and finite values
     files = sorted(vtk.glob("*.vtu"))
-    assert {p.name for p in files} == {e.get("file") for e in entries + grains}
+    assert {p.name for p in files} == {e.get("file") for e in entries + grains} \
+        | {"wind_result.vtu"}
     for p in files:
         m = meshio.read(p)
         data = m.cell_data if p.name.startswith("wind") else m.point_data

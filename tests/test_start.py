@@ -164,6 +164,7 @@ def test_from_is_refused_for_a_backend_that_cannot_load(run_a, tmp_path, monkeyp
 
     class NoLoad:
         name = "noload"
+        loads_state = False    # the grain interface's flag: no load()
 
         def versions(self):
             return {}
