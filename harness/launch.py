@@ -26,7 +26,9 @@ from .errors import CommandFailed, SolverError
 
 #: Debian's OpenFOAM v1912 needs only this variable (see docs/openfoam.md).
 OPENFOAM_PROJECT_DIR = Path("/usr/share/openfoam")
-DEFAULT_MPI_LAUNCHER: tuple[str, ...] = ("mpirun", "--allow-run-as-root")
+#: no --allow-run-as-root: MPICH's and Slurm's launchers reject it, and Open MPI, which needs
+#: it as root, reads OMPI_ALLOW_RUN_AS_ROOT(_CONFIRM) from openfoam_environment instead
+DEFAULT_MPI_LAUNCHER: tuple[str, ...] = ("mpirun",)
 LOG_TAIL_LINES = 40
 
 

@@ -45,8 +45,7 @@ class Launcher:
 class Machine:
     name: str = "local"
     np: int = 1
-    openfoam: Launcher = field(default_factory=lambda: Launcher(("mpirun",
-                                                                 "--allow-run-as-root")))
+    openfoam: Launcher = field(default_factory=lambda: Launcher(("mpirun",)))
     lammps: Launcher = field(default_factory=lambda: Launcher(("mpirun",)))
     source: str = "built in"
 

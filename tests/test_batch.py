@@ -103,7 +103,8 @@ def test_openfoam_two_ranks_recorded_and_rerunnable_by_hand(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     par = summary["parallel"]
     assert par["np"] == 2 and par["applies_to"] == ["openfoam"]
-    assert par["openfoam_launcher"] == ["mpirun", "--allow-run-as-root", "-np"]
+    # no --allow-run-as-root: other launchers reject it; Open MPI reads OMPI_ALLOW_RUN_AS_ROOT
+    assert par["openfoam_launcher"] == ["mpirun", "-np"]
     assert json.loads((out / "stages" / "machine.json").read_text()) == par
     # a 2-rank solve of a small column is slower than serial: the run says so
     assert "cells per rank OpenFOAM's parallel solve costs more" in (

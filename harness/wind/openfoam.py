@@ -223,7 +223,7 @@ def _stalled(changes: list) -> bool:
 
 
 class OpenFOAMWind(WindSolver):
-    """``OpenFOAMWind(scene, np=1, launcher=('mpirun', '--allow-run-as-root'), np_flag='-np')``
+    """``OpenFOAMWind(scene, np=1, launcher=('mpirun',), np_flag='-np')``
     (launcher and np_flag: the machine profile's [openfoam], harness/machine.py)."""
     name = "openfoam"
     concurrent_refusal = ("a transient OpenFOAM case per exchange (a case written, run "
