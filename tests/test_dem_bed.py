@@ -141,3 +141,19 @@ def test_resort_keeps_the_state(settled):
     b.step(100)
     c.step(100)
     assert np.array_equal(b.get_state().x_m, c.get_state().x_m)
+
+
+def test_snapshots_span_the_whole_stage(settled):
+    """A stage of three check intervals keeps a snapshot every output.snapshot_interval
+    over all of it (its last MAX_SNAPSHOTS), not only the last interval's."""
+    from harness.grains.native.solver import MAX_SNAPSHOTS
+    scene, _, st0 = settled
+    scene = load(REFERENCE_SCENE, SHORT)        # 3 intervals of 0.02 s, a snapshot per 0.01 s
+    col = column(scene)
+    dem = NativeDEM(scene, col)
+    dem.load(st0)
+    res = dem.run_stage(log_law_wind(scene, col, dem.settled_surface_m()))
+    t = np.array([g.time_s for g in res.snapshots]) - st0.time_s
+    assert len(res.intervals) == 3 and len(t) == min(6, MAX_SNAPSHOTS)
+    assert t[0] < 0.02 and t[-1] > 0.04                 # from the first interval to the last
+    np.testing.assert_allclose(np.diff(t), 0.01, rtol=0.05)

@@ -218,23 +218,21 @@ class LammpsDEM(GrainSolver):
         onsets = OnsetCounter(self.scene.bed.width, depth)
         onsets.update(s.state)
         stage_log = StageLog(dem.tolerance, dem.min_intervals, dem.max_time)
-        snapshots = []
+        snapshots, next_snap = [], 0.0    # every snapshot_interval on the stage's clock
         for k in range(max_intervals):
             acc = Accumulator(self.geom)
             samples = s.run(chunks * every, sample_every=every)
-            snaps, next_snap = [], 0.0
             for c, smp in enumerate(samples):
                 st = smp.state
                 acc.add_sample(st.y_m - depth, st.vx_m_per_s, st.diameter_m,
                                smp.drag_c_kg_per_s)
                 heights, nfloor = onsets.update(st)
                 acc.add_onsets(heights, floor=nfloor)
-                if (c + 1) * every * dt >= next_snap - 1e-12 and len(snaps) < MAX_SNAPSHOTS:
-                    snaps.append(st)
+                if k * interval_s + (c + 1) * every * dt >= next_snap - 1e-12:
+                    snapshots = (snapshots + [st])[-MAX_SNAPSHOTS:]    # the stage's last ones
                     next_snap += snap_dt
             acc.add_time(chunks * every * dt)
             tnow = s.state.time_s - t0
-            snapshots = snaps
             converged, _, _ = stage_log.add(acc, tnow, interval_s)
             if progress is not None:
                 progress(tnow, max_intervals * interval_s, stage_log.message(" (LAMMPS)"))

@@ -142,21 +142,20 @@ class NativeDEM(GrainSolver):
         run0, awake0 = e.n * e.steps_run, e.awake_grain_steps
         log = StageLog(dem.tolerance, dem.min_intervals, dem.max_time)
         snapshots: list[GrainState] = []
+        next_snap = 0.0          # every snapshot_interval on the stage's clock
         for k in range(max_intervals):
             acc = Accumulator(self.geom)
             e.coll[:] = 0.0
             floor0 = e.floor_onsets
-            snaps, next_snap = [], 0.0
             for c in range(chunks):
                 e.step(every, count=True)
                 acc.add_sample(e.y - depth, e.vx, 2.0 * e.rad, e.drag_c)
-                t_in = (c + 1) * every * dt
-                if t_in >= next_snap - 1e-12 and len(snaps) < MAX_SNAPSHOTS:
-                    snaps.append(e.get_state())
+                t_in = k * chunks * every * dt + (c + 1) * every * dt
+                if t_in >= next_snap - 1e-12:
+                    snapshots = (snapshots + [e.get_state()])[-MAX_SNAPSHOTS:]  # the last ones
                     next_snap += snap_dt
             acc.add_onset_counts(e.coll.copy(), floor=e.floor_onsets - floor0)
             acc.add_time(chunks * every * dt)
-            snapshots = snaps
             converged, _, _ = log.add(acc, e.time_s - t0, interval_s)
             if progress is not None:
                 progress(e.time_s - t0, max_intervals * interval_s,
