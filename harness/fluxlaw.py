@@ -375,12 +375,16 @@ def _start_of(run_dir: Path) -> str | None:
 
 
 # ---------------------------------------------------------------------- the command
+def _died(summary: dict) -> bool:
+    """The run's transport died out (both couplers' reason starts so)."""
+    return str(summary.get("reason", "")).startswith("transport died out")
+
+
 def _end_if_died(ch: "Chain", p: FluxPoint) -> bool:
     """End the chain after a descending point whose transport died out: a lower wind
     cannot restart a dead bed (it is below the fluid threshold that lifted it from rest),
     so the points after it are skipped, not run from a dead state. True if it ended."""
-    if p.branch != "down" or not str(p.summary.get("reason", "")).startswith(
-            "transport died out"):
+    if p.branch != "down" or not _died(p.summary):
         return False
     ch.ended = f"transport died out at {p.name}"
     for q in ch.points[ch.i:]:
@@ -447,12 +451,11 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
             p.derived = point_quantities(p.dir, p.summary, scene)
             ch.previous, ch.i = p.dir, ch.i + 1
             n = p.derived.get("grains_in_flight", math.nan)
-            died = str(p.summary.get("reason", "")).startswith("transport died out")
             say(f"  [{count[0]}] seed {p.seed}, u* {p.u_star:g} m/s ({p.branch}): flux "
                 f"{p.derived['flux_kg_per_m_s']:.4g} kg/(m s), {n:.3g} grains in flight, "
                 + ("sustained" if sustained(p.summary, p.derived) else
                    "converged, not sustained" if p.summary.get("converged") else
-                   "transport died out" if died else
+                   "transport died out" if _died(p.summary) else
                    "not converged") + f" ({p.summary.get('wall_time_s', math.nan):.1f} s)")
             if _end_if_died(ch, p):
                 say(f"      chain {p.seed} ends: its transport died out at u* {p.u_star:g} m/s")

@@ -49,6 +49,12 @@ def _fmt_err(exc: Exception) -> str:
     return str(exc).splitlines()[0]
 
 
+def _outcome(summary: dict) -> str:
+    """How a coupled run ended, from its summary."""
+    return "converged" if summary["converged"] else (
+        "collapsed" if "died out" in summary["reason"] else "not converged")
+
+
 # ---------------------------------------------------------------- DEM ---------------------
 def _backends(scene, col):
     from harness.grains.native import NativeDEM
@@ -195,8 +201,7 @@ def coupling_map(relaxations=RELAXATIONS) -> dict:
             try:
                 s = run_scene("quick", td, overrides=CHEAP + [f"coupling.relaxation={w}"],
                               force=True, quiet=True)
-                outcome = "converged" if s["converged"] else (
-                    "collapsed" if "died out" in s["reason"] else "not converged")
+                outcome = _outcome(s)
                 reason, exit_code = s["reason"], 0
             except SandflowError as exc:
                 reason, exit_code = _fmt_err(exc), exc.exit_code
@@ -373,8 +378,7 @@ def exchange_point(x: float, keep: Path | None) -> dict:
     try:
         s = run_scene("quick", run_dir, overrides=over, force=keep is None,
                       resume=keep is not None and run_dir.exists(), quiet=True)
-        outcome = "converged" if s["converged"] else (
-            "collapsed" if "died out" in s["reason"] else "not converged")
+        outcome = _outcome(s)
         reason, exit_code = s["reason"], 0
     except SandflowError as exc:
         reason, exit_code = _fmt_err(exc), exc.exit_code

@@ -21,15 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from harness.analysis import timeseries as ts
+from harness.scene import load
 
 
 def series(run: Path) -> tuple[np.ndarray, float]:
     """The run's block fluxes in its averaging window (kg/(m s)) and the block length, s."""
-    scene = (run / "scene.toml").read_text()
-    spin = 1.5
-    for line in scene.splitlines():
-        if line.strip().startswith("spin_up"):
-            spin = float(line.split("=")[1].split("#")[0])
+    spin = load(run / "scene.toml").coupling.spin_up
     rows = list(csv.DictReader(open(run / "history.csv")))[1:]
     t = np.array([float(r["time_s"]) for r in rows])
     q = np.array([float(r["flux_kg_per_m_s"]) for r in rows])

@@ -62,7 +62,6 @@ from ..errors import SceneError, SolverError
 from ..grains.base import GrainSolver, GrainStageResult, GrainState, asleep_text
 from ..grains.stats import Accumulator, Geometry
 from ..physics import flux as pf
-from ..physics.drag import terminal_velocity_m_per_s
 from ..scene.model import Scene
 from ..wind.base import GrainSources, WindProfile, WindSolver
 from .coupler import CouplingResult, _stage_warning
@@ -138,10 +137,9 @@ class ConcurrentCoupler:
         self.resumed_blocks = 0
         self.uncertainty: dict = {}
         sand, air = scene.sand, scene.air
-        ws = terminal_velocity_m_per_s(sand.diameter, sand.density, air.density,
-                                       air.kinematic_viscosity)
-        self._law_flux = pf.owen_flux(scene.wind.u_star, pf.bagnold_threshold_u_star(
-            sand.diameter, sand.density, air.density), air.density, ws)   # kg/(m s)
+        self._law_flux = pf.classic_fluxes(   # Owen's at the scene's u*, kg/(m s)
+            scene.wind.u_star, sand.diameter, sand.density, air.density,
+            air.kinematic_viscosity)["owen_1964"]
 
     # ------------------------------------------------------------------ helpers
     def _say(self, text: str) -> None:

@@ -194,8 +194,8 @@ class VtkWriter:
     def grains(self, snapshots, winds) -> None:
         """The snapshots, each with the drag of its own wind (``winds``: one profile per
         snapshot, or one for all)."""
-        if not isinstance(winds, (list, tuple)) or not winds:
-            winds = [winds if not isinstance(winds, (list, tuple)) else None] * len(snapshots)
+        if not isinstance(winds, (list, tuple)):
+            winds = [winds] * len(snapshots)
         entries = []
         for k, (state, wind) in enumerate(zip(snapshots, winds)):
             name = f"grains_{k:04d}.vtu"
