@@ -65,3 +65,34 @@ def test_each_snapshot_gets_the_drag_of_its_own_wind(setup):
     assert a.field_data["time_s"][0] == 1.0 and b.field_data["time_s"][0] == 1.1
     assert _series(rd.file("vtk/grains.pvd")) == [(1.0, "grains_0000.vtu"),
                                                   (1.1, "grains_0001.vtu")]
+
+
+def test_every_array_carries_its_unit_for_vtk_and_meshio_still_reads_it(setup):
+    """The units are in the files (VTK's UNITS_LABEL key, issue 19 point 3): VTK reads
+    them back for every data array and field, and meshio, which `sandflow view` uses,
+    still reads the same files."""
+    pv = pytest.importorskip("pyvista")
+    from vtkmodules.vtkCommonCore import vtkDataArray
+    scene, wind, rd = setup
+    v = VtkWriter(rd, scene)
+    v.wind(1, wind, None, time_s=0.3)
+    d = scene.sand.diameter
+    one = GrainState(x_m=np.array([1e-3]), y_m=np.array([scene.bed.depth + 20 * d]),
+                     vx_m_per_s=np.ones(1), vy_m_per_s=np.zeros(1),
+                     omega_rad_per_s=np.zeros(1), diameter_m=np.array([d]), time_s=1.0)
+    v.grains([one], wind)
+
+    def label(arr):
+        return arr.GetInformation().Get(vtkDataArray.UNITS_LABEL())
+
+    for name, part, attrs in (("wind_iter_01.vtu", "wind_cell_data", "GetCellData"),
+                              ("grains_0000.vtu", "grain_point_data", "GetPointData")):
+        grid = pv.read(rd.file(f"vtk/{name}"))
+        data = getattr(grid, attrs)()
+        for array, unit in UNITS[part].items():
+            assert label(data.GetArray(array)) == unit.split(" ")[0], (name, array)
+        assert label(grid.GetFieldData().GetArray("time_s")) == "s"
+        assert label(grid.GetPoints().GetData()) == "m"
+        m = meshio.read(rd.file(f"vtk/{name}"))
+        assert m.field_data["time_s"][0] in (0.3, 1.0)
+    assert meshio.read(rd.file("vtk/grains_0000.vtu")).point_data["speed"][0] == 1.0

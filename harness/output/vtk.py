@@ -15,7 +15,13 @@ vtk/grains_NNNN.vtu    grain snapshots of the averaging window as vertex cells w
                        data radius, velocity, spin, speed, contact_count, drag_force (the
                        drag of the wind that snapshot's grains felt);
 vtk/grains.pvd         the snapshots as a time series (ParaView plays it as an animation);
-vtk/units.json         the unit of every array and field (VTK files carry none).
+vtk/units.json         the unit of every array and field, with what it means.
+
+Every data array also carries its unit in the file, as VTK's own string key UNITS_LABEL
+(`vtkDataArray.UNITS_LABEL()`; VTK >= 9 and ParaView read it, meshio skips it):
+pyvista's `mesh.point_data.GetArray("speed").GetInformation().Get(vtkDataArray.UNITS_LABEL())`
+gives "m/s". A string FieldData array would carry them too, but meshio refuses to read
+such a file, and `sandflow view` reads with meshio.
 
 Every file carries field data time_s (s); the wind files also coupling_iteration (the
 coupling iteration, or statistics block, after which that wind was solved). Heights are from the initial
@@ -24,7 +30,9 @@ bed surface (m); z = 0.
 from __future__ import annotations
 
 import json
+import re
 import xml.etree.ElementTree as ET
+from xml.sax.saxutils import escape
 from pathlib import Path
 
 import numpy as np
@@ -41,20 +49,36 @@ def _meshio():
     return meshio
 
 
+_ARRAY = re.compile(r'(<DataArray\b[^>]*\bName="([^"]+)"[^>]*>)(.*?)(</DataArray>)', re.S)
+
+
+def _unit_labels(text: str) -> str:
+    """Every DataArray whose name has a unit (UNIT_LABELS) gets VTK's UNITS_LABEL key,
+    after its data, where VTK's own writer puts it (and meshio's reader skips it)."""
+    def one(m):
+        unit = UNIT_LABELS.get(m.group(2))
+        if unit is None:
+            return m.group(0)
+        key = f'<InformationKey name="UNITS_LABEL" location="vtkDataArray">{escape(unit)}</InformationKey>\n'
+        return m.group(1) + m.group(3) + key + m.group(4)
+    return _ARRAY.sub(one, text)
+
+
 def _write(path: Path, mesh, fields: dict | None = None) -> None:
     """The mesh as VTU; ``fields``: {name: number} written as the grid's FieldData (one
-    tuple each, ascii), which meshio's writer leaves out."""
+    tuple each, ascii), which meshio's writer leaves out; every array with its unit."""
     tmp = path.with_name(f".{path.name}.tmp.vtu")
     _meshio().write(tmp, mesh, file_format="vtu", binary=True, compression="zlib")
+    text = tmp.read_text()
     if fields:
         arrays = "".join(
             f'<DataArray type="{"Int64" if isinstance(v, int) else "Float64"}" Name="{k}" '
             f'NumberOfTuples="1" format="ascii">{v if isinstance(v, int) else repr(float(v))}'
             "</DataArray>\n" for k, v in fields.items())
-        text = tmp.read_text()
         tag = "<UnstructuredGrid>\n"
         assert tag in text, "meshio's VTU layout changed"
-        tmp.write_text(text.replace(tag, f"{tag}<FieldData>\n{arrays}</FieldData>\n", 1))
+        text = text.replace(tag, f"{tag}<FieldData>\n{arrays}</FieldData>\n", 1)
+    tmp.write_text(_unit_labels(text))
     tmp.replace(path)
 
 
@@ -69,6 +93,12 @@ UNITS = {
     "grain_point_data": {"radius": "m", "velocity": "m/s", "spin": "rad/s", "speed": "m/s",
                          "contact_count": "1", "drag_force": "N (on the grain, a sphere of its diameter)"},
 }
+
+
+# the unit alone (UNITS' first word), as the files carry it; "1" for a pure number
+UNIT_LABELS = {"Points": "m", **{name: unit.split(" ")[0]
+                                 for part in ("field_data", "wind_cell_data", "grain_point_data")
+                                 for name, unit in UNITS[part].items()}}
 
 
 def _fields(time_s: float, iteration: int | None = None) -> dict:
