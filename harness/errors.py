@@ -3,6 +3,7 @@
 SceneError  -> exit 2: bad input (names the field, the value and the rule).
 SolverError -> exit 3: a solver failed or diverged (names what, where, and the run dir).
   CommandFailed: an external command (OpenFOAM, LAMMPS) exited non-zero;
+  TimedOut: an external command ran past its time limit and was killed;
   Runaway: a solve ran away (OpenFOAM's k beyond its bound) without the command failing.
 """
 from __future__ import annotations
@@ -47,6 +48,20 @@ class CommandFailed(SolverError):
 
     def __init__(self, message: str, *, command, returncode: int, log, **kw):
         self.command, self.returncode, self.log = list(command), int(returncode), log
+        super().__init__(message, **kw)
+
+    @property
+    def signal(self) -> int | None:
+        """The signal that killed the command, or None if it exited by itself."""
+        return -self.returncode if self.returncode < 0 else None
+
+
+class TimedOut(SolverError):
+    """An external command ran past its time limit (``timeout_s``, s) and was killed.
+    ``command`` the argument list, ``log`` its log file."""
+
+    def __init__(self, message: str, *, command, timeout_s: float, log, **kw):
+        self.command, self.timeout_s, self.log = list(command), float(timeout_s), log
         super().__init__(message, **kw)
 
 

@@ -22,7 +22,7 @@ import subprocess
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from .errors import CommandFailed, SolverError
+from .errors import CommandFailed, SolverError, TimedOut
 
 #: Debian's OpenFOAM v1912 needs only this variable (see docs/openfoam.md).
 OPENFOAM_PROJECT_DIR = Path("/usr/share/openfoam")
@@ -147,25 +147,31 @@ def run(args: Sequence[str], *, cwd: Path, env: Mapping[str, str], solver: str,
         log_name: str | None = None, nprocs: int = 1,
         launcher: Sequence[str] = DEFAULT_MPI_LAUNCHER, parallel_flag: str | None = None,
         timeout_s: float | None = None, np_flag: str = "-np", note: str = "",
-        preamble: str = "", append: bool = False) -> Path:
-    """Run one command in cwd, its output in ``cwd/log.<log_name or args[0]>``.
+        preamble: str = "", append: bool = False, log_file: str | None = None,
+        launcher_dir: Path | None = None, tail_log: Path | None = None) -> Path:
+    """Run one command in cwd, its output in ``cwd/log.<log_name or args[0]>`` (or
+    ``cwd/<log_file>``).
 
     nprocs > 1 wraps the command as ``launcher... NP_FLAG N exe args... [parallel_flag]``
     (launcher and np_flag from the machine profile, harness/machine.py);
-    the launcher is looked up next to the executable first (so a virtualenv's MPICH
-    ``mpirun`` never shadows the MPI the code was built with). Returns the log path.
+    the launcher is looked up in ``launcher_dir`` first (default: the executable's
+    directory), so a virtualenv's MPICH ``mpirun`` never shadows the MPI the code was
+    built with, and then on PATH. A failure raises CommandFailed (non-zero exit, or killed
+    by a signal) or TimedOut, with the tail of ``tail_log`` (default: the command's log,
+    for codes that write their own). Returns the log path.
     """
     args = [str(a) for a in args]
     cwd = Path(cwd)
     name = log_name or Path(args[0]).name
-    log = cwd / f"log.{name}"
+    log = cwd / (log_file or f"log.{name}")
+    tail_log = log if tail_log is None else Path(tail_log)
     exe = find_executable(args[0])
     if exe is None:
         raise SolverError(f"executable '{args[0]}' not found on PATH", solver=solver,
                           where=" ".join(args), directory=cwd)
     cmd = [exe, *args[1:]]
     if nprocs > 1:
-        mpi = find_executable(launcher[0], prefer_dir=Path(exe).parent)
+        mpi = find_executable(launcher[0], prefer_dir=launcher_dir or Path(exe).parent)
         if mpi is None:
             raise SolverError(f"MPI launcher '{launcher[0]}' not found", solver=solver,
                               where=" ".join(args), directory=cwd)
@@ -183,11 +189,13 @@ def run(args: Sequence[str], *, cwd: Path, env: Mapping[str, str], solver: str,
                                   stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                   timeout=timeout_s, check=False)
         except subprocess.TimeoutExpired:
-            raise SolverError(f"timed out after {timeout_s} s", solver=solver,
-                              where=" ".join(cmd), directory=cwd,
-                              log_tail=log_tail(log)) from None
+            raise TimedOut(f"timed out after {timeout_s} s", command=cmd, timeout_s=timeout_s,
+                           log=log, solver=solver, where=" ".join(cmd), directory=cwd,
+                           log_tail=log_tail(tail_log) or log_tail(log)) from None
     if proc.returncode != 0:
-        raise CommandFailed(f"command failed with exit status {proc.returncode}",
-                            command=cmd, returncode=proc.returncode, log=log, solver=solver,
-                            where=" ".join(cmd), directory=cwd, log_tail=log_tail(log))
+        how = (f"was killed by signal {-proc.returncode}" if proc.returncode < 0
+               else f"failed with exit status {proc.returncode}")
+        raise CommandFailed(f"command {how}", command=cmd, returncode=proc.returncode,
+                            log=log, solver=solver, where=" ".join(cmd), directory=cwd,
+                            log_tail=log_tail(tail_log) or log_tail(log))
     return log

@@ -6,7 +6,7 @@ import sys
 import pytest
 
 from harness import launch
-from harness.errors import CommandFailed, SolverError
+from harness.errors import CommandFailed, SolverError, TimedOut
 
 
 def test_command_output_goes_to_its_log(tmp_path):
@@ -36,6 +36,33 @@ def test_failure_names_command_status_directory_and_log_tail(tmp_path):
     assert (tmp_path / "log.demo").is_file()
 
 
+def test_a_killed_command_names_its_signal_and_a_timeout_is_its_own_error(tmp_path):
+    """The three ways an external command fails are three exception classes callers can
+    act on (issue 21): exit status, killed by a signal, past its time limit."""
+    with pytest.raises(CommandFailed) as info:
+        launch.run(["sh", "-c", "exit 3"], cwd=tmp_path, env={}, solver="x", log_name="a")
+    assert info.value.returncode == 3 and info.value.signal is None
+    with pytest.raises(CommandFailed) as info:
+        launch.run(["sh", "-c", "kill -9 $$"], cwd=tmp_path, env={}, solver="x", log_name="b")
+    assert info.value.signal == 9 and "killed by signal 9" in str(info.value)
+    with pytest.raises(TimedOut) as info:
+        launch.run(["sleep", "30"], cwd=tmp_path, env={}, solver="x", log_name="c",
+                   timeout_s=0.3)
+    assert info.value.timeout_s == 0.3 and isinstance(info.value, SolverError)
+    assert info.value.exit_code == 3 and info.value.command[-1] == "30"
+
+
+def test_a_code_with_its_own_log_shows_that_log_on_failure(tmp_path):
+    """LAMMPS writes its own log (-log FILE) and its stdout goes elsewhere: the error
+    shows the code's log, the stdout file is named as asked."""
+    (tmp_path / "own.log").write_text("ERROR: the real reason\n")
+    with pytest.raises(CommandFailed) as info:
+        launch.run(["sh", "-c", "echo noise; exit 1"], cwd=tmp_path, env={}, solver="x",
+                   log_file="stdout.0001.txt", tail_log=tmp_path / "own.log")
+    assert "the real reason" in str(info.value)
+    assert "noise" in (tmp_path / "stdout.0001.txt").read_text()
+
+
 def test_missing_executable_is_a_solver_error(tmp_path):
     with pytest.raises(SolverError, match="not found"):
         launch.run(["no-such-code-anywhere"], cwd=tmp_path, env={}, solver="x")
@@ -50,6 +77,14 @@ def test_parallel_wraps_in_the_launcher(tmp_path):
                      log_name="par")
     out = log.read_text()
     assert "launched --flag -np 3" in out and out.rstrip().endswith("-parallel")
+    # a plain launcher name is looked up in launcher_dir first (LAMMPS: the mpich wheel's)
+    (tmp_path / "bin").mkdir()
+    (tmp_path / "bin" / "mympirun").write_text("#!/bin/sh\necho from-bin \"$@\"\n")
+    (tmp_path / "bin" / "mympirun").chmod(0o755)
+    log = launch.run([sys.executable, "-c", "pass"], cwd=tmp_path, env={}, solver="x",
+                     nprocs=2, launcher=("mympirun",), np_flag="-n",
+                     launcher_dir=tmp_path / "bin", log_name="bin")
+    assert "from-bin -n 2" in log.read_text()
 
 
 def test_a_runaway_under_a_sink_is_retried_with_halved_relaxation(tmp_path, monkeypatch):

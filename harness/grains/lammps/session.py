@@ -20,7 +20,6 @@ from __future__ import annotations
 import shutil
 
 import re
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +27,6 @@ import numpy as np
 
 from ...errors import SceneError, SolverError
 from ... import launch
-from ...launch import find_executable, record_command
 from ...physics.drag import drag_linear_coefficient
 from ...scene.model import Scene
 from ...wind.grid import Column
@@ -320,21 +318,30 @@ class StandaloneSession(_Base):
         n = f"{self.interval:04d}"
         return f"input.{n}.lammps", f"log.{n}.lammps", f"stdout.{n}.lammps"
 
-    def command_line(self) -> list[str]:
+    def _launch(self, out_name: str) -> None:
+        """One lmp run of this interval through harness.launch (the one place that starts
+        external codes): ``lmp -in input.NNNN.lammps -log log.NNNN.lammps``, under the
+        machine profile's launcher on np > 1 ranks, its stdout in stdout.NNNN.lammps and
+        the command in commands.sh."""
         inp, log, _ = self._names()
-        exe = [str(lammps_env.lmp_executable()), "-in", inp, "-log", log,
-               "-screen", "none", "-nocite", "-var", "statedir", "."]
-        if self.np > 1:
-            name = self.launcher[0]
+        args = [str(lammps_env.lmp_executable()), "-in", inp, "-log", log,
+                "-screen", "none", "-nocite", "-var", "statedir", "."]
+        launcher_dir = None
+        if self.np > 1 and self.launcher[0] == "mpirun":
             # plain mpirun: the mpich wheel's (liblammps' MPI), never the system Open MPI
-            mpi = (str(lammps_env.mpirun_executable()) if name == "mpirun"
-                   else find_executable(name))
-            if mpi is None:
-                raise SolverError(f"MPI launcher '{name}' not found (machine profile "
-                                  "[lammps] launcher)", solver=SOLVER, where="lmp",
-                                  directory=self.workdir)
-            return [mpi, *self.launcher[1:], self.np_flag, str(self.np), *exe]
-        return exe
+            try:
+                launcher_dir = lammps_env.mpirun_executable().parent
+            except ImportError as exc:
+                raise SolverError(str(exc), solver=SOLVER, where="lmp",
+                                  directory=self.workdir) from None
+        launch.run(args, cwd=self.workdir, env=lammps_env.subprocess_environment(),
+                   solver=SOLVER, nprocs=self.np, launcher=self.launcher, np_flag=self.np_flag,
+                   launcher_dir=launcher_dir, timeout_s=self.timeout_s, log_file=out_name,
+                   tail_log=self.log, note=(
+                       "lmp ran once per DEM check interval, each run continuing from the "
+                       "restart and\nstate files the previous one left here; each interval's "
+                       "input, log and stdout\nare numbered (input.0001.lammps, ...), so the "
+                       "lines below replay the session."))
 
     def run(self, steps: int, sample_every: int = 0) -> list[Sample]:
         st0 = self._state
@@ -352,26 +359,11 @@ class StandaloneSession(_Base):
         (self.workdir / inp).write_text(text)
         for name in ("samples.dump", "final.dump"):
             (self.workdir / name).unlink(missing_ok=True)
-        cmd = self.command_line()
-        env = lammps_env.subprocess_environment()
-        record_command(self.workdir, cmd, env, self.workdir / out_name, note=(
-            "lmp ran once per DEM check interval, each run continuing from the restart and\n"
-            "state files the previous one left here; each interval's input, log and stdout\n"
-            "are numbered (input.0001.lammps, ...), so the lines below replay the session."))
-        try:
-            proc = subprocess.run(cmd, cwd=self.workdir, env=env,
-                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                  stdin=subprocess.DEVNULL, timeout=self.timeout_s, check=False)
-        except subprocess.TimeoutExpired:
-            raise SolverError(f"timed out after {self.timeout_s} s", solver=SOLVER,
-                              where=" ".join(cmd), directory=self.workdir,
-                              log_tail=log_tail(self.log)) from None
-        (self.workdir / out_name).write_bytes(proc.stdout or b"")
-        final = self.workdir / "final.dump"
-        if proc.returncode != 0 or not final.exists():
-            tail = log_tail(self.log) or (proc.stdout or b"").decode(errors="replace")[-3000:]
-            raise SolverError(f"lmp failed with exit status {proc.returncode}", solver=SOLVER,
-                              where=" ".join(cmd), directory=self.workdir, log_tail=tail)
+        self._launch(out_name)
+        if not (self.workdir / "final.dump").exists():
+            raise SolverError("lmp exited without writing final.dump", solver=SOLVER,
+                              where=f"lmp -in {inp}", directory=self.workdir,
+                              log_tail=log_tail(self.log))
         if self.restart_given and self.pair_history_restored is None:
             log = log_tail(self.log, 100000)
             self.pair_history_restored = not re.search(
@@ -387,7 +379,7 @@ class StandaloneSession(_Base):
                                                  time_s=t0 + (fr.step - s0) * self.dt)
                 st.x_m = state_io.wrap_x(st.x_m, self.scene.bed.width)
                 samples.append(Sample(st, self.drag_c(st)))
-        fr = state_io.read_dump(final)[-1]
+        fr = state_io.read_dump(self.workdir / "final.dump")[-1]
         st = state_io.state_from_columns(fr.columns, step=fr.step,
                                          time_s=t0 + (fr.step - s0) * self.dt)
         st.x_m = state_io.wrap_x(st.x_m, self.scene.bed.width)
