@@ -1,48 +1,118 @@
-"""Which backend names exist and how to build them. The coupler never imports a backend;
-the command line picks them here. Each import is lazy: an absent optional dependency
-becomes a clear error with an install hint, not an ImportError traceback."""
+"""The backend registry: the only place that knows which backends exist.
+
+Each backend declares itself here: its role (a wind solver, ``fluid``, or a grain solver,
+``dem``), its name, where its class lives, how to install it, its options, the machine
+profile's launcher table it runs under MPI with (None: serial only) and what it supports
+(``restart``: it loads a saved state, for ``--from``, a seeded start and ``--resume`` of a
+concurrent run; ``mpi``: ``--np`` applies to it; ``concurrent``: coupling.mode =
+"concurrent", in at least one of its modes). Its versions come from the instance
+(``versions()``). The command line, the runner, the machine profiles, the sweeps and the
+coupled cross-check ask this module; the coupler never imports a backend.
+
+Imports are lazy: an absent optional dependency becomes a clear error with the install
+line, not an ImportError traceback. tests/test_backend_contract.py checks every entry
+against its class (what it declares is what it does) and runs the shared contract.
+"""
 from __future__ import annotations
 
 import importlib
+from dataclasses import dataclass
 
 from .errors import SceneError
 
-FLUID = {
-    "native": ("harness.wind.native", "NativeWind", "built in"),
-    "openfoam": ("harness.wind.openfoam", "OpenFOAMWind",
-                 ('pip install "sandflow[openfoam]" and apt-get install -y openfoam '
-                  "(Debian package, OpenFOAM v1912)")),
-}
-DEM = {
-    "native": ("harness.grains.native", "NativeDEM", "built in"),
-    "lammps": ("harness.grains.lammps", "LammpsDEM", 'pip install "sandflow[lammps]"'),
-}
+ROLES = ("fluid", "dem")
+SUPPORTS = ("restart", "mpi", "concurrent")
+
+
+@dataclass(frozen=True)
+class Backend:
+    role: str                      # "fluid" (a wind.base.WindSolver) or "dem" (a grains.base.GrainSolver)
+    name: str                      # --fluid NAME / --dem NAME
+    module: str
+    cls: str
+    install: str                   # the install line, "built in" for the native ones
+    launcher: str | None = None    # the machine profile's [TABLE] for its MPI launcher
+    supports: tuple[str, ...] = ()
+    options: str = ""              # what its constructor takes beyond (scene[, column])
+
+    def load(self):
+        """The backend's class; SceneError (exit 2) with the install line if absent."""
+        try:
+            return getattr(importlib.import_module(self.module), self.cls)
+        except (ImportError, AttributeError) as exc:
+            raise SceneError(f"--{self.role} {self.name}: this backend is not available "
+                             f"here ({exc}); install: {self.install}",
+                             f"--{self.role}", self.name) from None
+
+
+REGISTRY: tuple[Backend, ...] = (
+    Backend("fluid", "native", "harness.wind.native", "NativeWind", "built in",
+            supports=("concurrent",)),
+    Backend("fluid", "openfoam", "harness.wind.openfoam", "OpenFOAMWind",
+            'pip install "sandflow[openfoam]" and apt-get install -y openfoam '
+            "(Debian package, OpenFOAM v1912)",
+            launcher="openfoam", supports=("mpi",),
+            options="ranks (decomposePar + parallel simpleFoam), launcher, np_flag, timeout_s"),
+    Backend("dem", "native", "harness.grains.native", "NativeDEM", "built in",
+            supports=("restart", "concurrent"), options="threads"),
+    Backend("dem", "lammps", "harness.grains.lammps", "LammpsDEM",
+            'pip install "sandflow[lammps]"',
+            launcher="lammps", supports=("restart", "mpi", "concurrent"),
+            options="mode = library (one rank, concurrent) | standalone (lmp, MPI ranks), "
+                    "ranks, launcher, np_flag"),
+)
+
+
+def names(role: str) -> tuple[str, ...]:
+    return tuple(b.name for b in REGISTRY if b.role == role)
+
+
+#: the names of each role, in registry order (for choices and error messages)
+FLUID = names("fluid")
+DEM = names("dem")
+
+
+def backend(role: str, name: str) -> Backend:
+    for b in REGISTRY:
+        if b.role == role and b.name == name:
+            return b
+    raise SceneError(f"--{role} {name}: unknown backend; choose one of "
+                     f"{', '.join(names(role))}", f"--{role}", name)
+
+
+def launcher_keys() -> tuple[str, ...]:
+    """The machine-profile tables the registered backends launch with, in order."""
+    return tuple(dict.fromkeys(b.launcher for b in REGISTRY if b.launcher))
 
 
 def check_names(fluid: str, dem: str) -> None:
     """Both backend names exist (a grain backend is named even when a scene has no grains:
     a typo is bad input either way)."""
-    for table, kind, name in ((FLUID, "fluid", fluid), (DEM, "dem", dem)):
-        if name not in table:
-            raise SceneError(f"--{kind} {name}: unknown backend; choose one of "
-                             f"{', '.join(table)}", f"--{kind}", name)
+    backend("fluid", fluid)
+    backend("dem", dem)
 
 
-def _load(table: dict, kind: str, name: str):
-    if name not in table:
-        raise SceneError(f"--{kind} {name}: unknown backend; choose one of {', '.join(table)}",
-                         f"--{kind}", name)
-    module, cls, hint = table[name]
-    try:
-        return getattr(importlib.import_module(module), cls)
-    except (ImportError, AttributeError) as exc:
-        raise SceneError(f"--{kind} {name}: this backend is not available here ({exc}); "
-                         f"install: {hint}", f"--{kind}", name) from None
+def parallel_options(fluid: str, dem: str, ranks: int, machine, *, grains: bool = True
+                     ) -> tuple[dict, dict, list]:
+    """Constructor keywords of the two backends for ``ranks`` MPI ranks on ``machine``
+    (harness.machine.Machine), each from its class's ``parallel_options``, and the launcher
+    tables the ranks apply to (the native solvers are serial). ``grains`` False: the scene
+    has none, so the grain backend's class is not imported."""
+    kws, applies = [], []
+    for role, name in (("fluid", fluid), ("dem", dem)):
+        b = backend(role, name)
+        if b.launcher is None:
+            kws.append({})
+            continue
+        applies.append(b.launcher)
+        kws.append(b.load().parallel_options(ranks, machine.launcher(b.launcher))
+                   if role == "fluid" or grains else {})
+    return kws[0], kws[1], applies
 
 
 def wind_solver(name: str, scene, **kwargs):
-    return _load(FLUID, "fluid", name)(scene, **kwargs)
+    return backend("fluid", name).load()(scene, **kwargs)
 
 
 def grain_solver(name: str, scene, column, **kwargs):
-    return _load(DEM, "dem", name)(scene, column, **kwargs)
+    return backend("dem", name).load()(scene, column, **kwargs)

@@ -310,11 +310,9 @@ def _grain_stat_part(scene, col, time_s: float, run_dir, log) -> tuple[list, dic
 
 
 def _plot(path: Path, title: str, foam: WindProfile, native: WindProfile) -> Path:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .output.figures import subplots
     y = native.column.centers_m
-    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 4.5), sharey=True)
+    fig, (a, b) = subplots(1, 2, figsize=(9, 4.5), sharey=True)
     for p, style, label in ((native, "-", "native"), (foam, "--", "OpenFOAM")):
         a.plot(p.U_m_per_s, p.column.centers_m, style, label=label)
         b.plot(p.reynolds_stress_m2_per_s2, p.column.centers_m, style, label=label)
@@ -328,7 +326,6 @@ def _plot(path: Path, title: str, foam: WindProfile, native: WindProfile) -> Pat
     fig.tight_layout()
     from .output.figures import save_png
     save_png(fig, path, dpi=90)
-    plt.close(fig)
     return path
 
 

@@ -443,11 +443,9 @@ def _k_sd(sc):
 
 def plot_coupled(path: Path, a: RunData, b: RunData, sc: Scatter | None) -> Path:
     """U(y), u_p(y) and f_B(y) of A and B over the seeds' mean +- k sd band."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .output.figures import subplots
     k = _k_sd(sc)
-    fig, axes = plt.subplots(1, 4, figsize=(17, 4.8))
+    fig, axes = subplots(1, 4, figsize=(17, 4.8))
     panels = list(PROFILES) + [("U - seeds mean", "wind", "U", "m/s")]
     for ax, (name, part, col, unit) in zip(axes, panels):
         relative = name.endswith("seeds mean")
@@ -480,7 +478,6 @@ def plot_coupled(path: Path, a: RunData, b: RunData, sc: Scatter | None) -> Path
     fig.tight_layout()
     from .output.figures import save_png
     save_png(fig, path, dpi=90)
-    plt.close(fig)
     return path
 
 

@@ -15,6 +15,8 @@ environment variable SANDFLOW_MACHINE); without one the local profile below is u
     launcher = ["srun", "--mpi=pmi2"]
     np_flag = "-n"
 
+The tables are the registered backends' launcher keys (harness/backends.py, one per
+backend that runs under MPI); a backend added there gets its table here without a change.
 The two codes have separate launchers because they are built against different MPIs:
 Debian's OpenFOAM against Open MPI, the PyPI LAMMPS wheel against MPICH. A launcher
 named plain ``mpirun`` is resolved next to the code's executable first (OpenFOAM:
@@ -26,6 +28,7 @@ import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from .backends import launcher_keys
 from .errors import SceneError
 
 ENV_VAR = "SANDFLOW_MACHINE"
@@ -35,26 +38,30 @@ ENV_VAR = "SANDFLOW_MACHINE"
 class Launcher:
     command: tuple[str, ...]          # the launcher and its fixed arguments
     np_flag: str = "-np"              # the flag that takes the rank count
+    # harness.launch.run puts them in front of the command: command... np_flag N exe args
 
-    def wrap(self, np: int, executable_and_args: list[str], resolved: str) -> list[str]:
-        """``resolved`` is the launcher executable's path (command[0] looked up)."""
-        return [resolved, *self.command[1:], self.np_flag, str(int(np)), *executable_and_args]
+
+def _default_launchers() -> dict:
+    return {key: Launcher(("mpirun",)) for key in launcher_keys()}
 
 
 @dataclass(frozen=True)
 class Machine:
     name: str = "local"
-    np: int = 1
-    openfoam: Launcher = field(default_factory=lambda: Launcher(("mpirun",)))
-    lammps: Launcher = field(default_factory=lambda: Launcher(("mpirun",)))
+    np: int = 1                       # the profile's key: MPI ranks (--np overrides)
+    launchers: dict = field(default_factory=_default_launchers)   # {table: Launcher}
     source: str = "built in"
 
-    def record(self, np: int, applies_to: list[str]) -> dict:
+    def launcher(self, key: str) -> Launcher:
+        """The launcher of the backend whose registry entry names table ``key``."""
+        return self.launchers[key]
+
+    def record(self, ranks: int, applies_to: list[str]) -> dict:
         """What the run directory keeps about the parallel setup."""
-        return {"machine": self.name, "profile": self.source, "np": int(np),
+        return {"machine": self.name, "profile": self.source, "np": int(ranks),
                 "applies_to": applies_to,
-                "openfoam_launcher": list(self.openfoam.command) + [self.openfoam.np_flag],
-                "lammps_launcher": list(self.lammps.command) + [self.lammps.np_flag]}
+                **{f"{key}_launcher": list(la.command) + [la.np_flag]
+                   for key, la in self.launchers.items()}}
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -90,19 +97,21 @@ def load_machine(path: str | os.PathLike | None = None) -> Machine:
     p = Path(path).expanduser()
     from .scene.loader import read_toml
     raw = read_toml(p, f"--machine {path}", "--machine")
-    unknown = set(raw) - {"name", "np", "openfoam", "lammps"}
+    tables = launcher_keys()
+    unknown = set(raw) - {"name", "np", *tables}
     if unknown:
         raise SceneError(f"machine profile {p}: unknown key(s) {sorted(unknown)} (known: "
-                         "name, np, [openfoam], [lammps])", sorted(unknown)[0], None)
+                         f"name, np, {', '.join(f'[{t}]' for t in tables)})",
+                         sorted(unknown)[0], None)
     base = Machine()
-    np = raw.get("np", 1)
-    if not isinstance(np, int) or isinstance(np, bool) or np < 1:
-        raise SceneError(f"machine profile {p}: np = {np!r}: must be an integer >= 1", "np", np)
+    ranks = raw.get("np", 1)
+    if not isinstance(ranks, int) or isinstance(ranks, bool) or ranks < 1:
+        raise SceneError(f"machine profile {p}: np = {ranks!r}: must be an integer >= 1",
+                         "np", ranks)
     name = raw.get("name", p.stem)
     if not isinstance(name, str) or not name:
         raise SceneError(f"machine profile {p}: name = {name!r}: must be a non-empty string",
                          "name", name)
-    return Machine(name=name, np=np,
-                   openfoam=_launcher(raw.get("openfoam"), "openfoam", base.openfoam),
-                   lammps=_launcher(raw.get("lammps"), "lammps", base.lammps),
+    return Machine(name=name, np=ranks,
+                   launchers={t: _launcher(raw.get(t), t, base.launcher(t)) for t in tables},
                    source=str(p.resolve()))

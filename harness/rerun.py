@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .backends import grain_solver, wind_solver
+from .backends import grain_solver, parallel_options, wind_solver
 from .coupling.coupler import coupling_step, load_checkpoint
 from .errors import SceneError
 from .machine import load_machine
@@ -56,7 +56,7 @@ def _first_start(run: Path, scene, col, grains):
 
 def rerun_iteration(run_dir, iteration: int, out=None, *, force: bool = False,
                     ranks: int | None = None, machine=None, quiet: bool = False) -> dict:
-    from .runner import BACKENDS_FILE, backend_options
+    from .runner import BACKENDS_FILE
     run = Path(run_dir).expanduser().resolve()
     if not (run / "scene.toml").is_file():
         raise SceneError(f"{run_dir}: not a sandflow run directory (no scene.toml)",
@@ -90,7 +90,7 @@ def rerun_iteration(run_dir, iteration: int, out=None, *, force: bool = False,
     recorded = load_checkpoint(run / "stages" / f"iter_{it:02d}", it, identity)
     machine = load_machine(machine)
     ranks = machine.np if ranks is None else int(ranks)
-    wind_kw, dem_kw, _ = backend_options(backends["fluid"], backends["dem"], ranks, machine)
+    wind_kw, dem_kw, _ = parallel_options(backends["fluid"], backends["dem"], ranks, machine)
     wind = wind_solver(backends["fluid"], scene, **wind_kw)
     grains = grain_solver(backends["dem"], scene, col, **dem_kw)
     if previous is not None and not grains.loads_state:

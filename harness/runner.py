@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .backends import check_names, grain_solver, wind_solver
+from .backends import check_names, grain_solver, parallel_options, wind_solver
 from .coupling import Coupler
 from .coupling.start import (LAUNCH_ANGLE_DEG, START_COPY_DIR, START_RECORD, load_start,
                              save_final_state, save_start_copy)
@@ -176,24 +176,6 @@ RERUN_FILE = "rerun.sh"
 RUN_LOG = "logs/run.log"   # the run's own progress lines (appended to on --resume)
 
 
-def backend_options(fluid: str, dem: str, ranks: int, machine: Machine
-                    ) -> tuple[dict, dict, list]:
-    """Constructor keywords of the two backends for ``ranks`` MPI ranks on ``machine``, and
-    the names of the codes the ranks apply to (the native solvers are serial)."""
-    wind_kw, dem_kw, applies = {}, {}, []
-    if fluid == "openfoam":
-        wind_kw = dict(np=ranks, launcher=machine.openfoam.command,
-                       np_flag=machine.openfoam.np_flag)
-        applies.append("openfoam")
-    if dem == "lammps":
-        # the library mode is one rank (no mpi4py in the wheel); MPI means standalone lmp
-        dem_kw = dict(mode="standalone" if ranks > 1 else "library", np=ranks)
-        if ranks > 1:
-            dem_kw.update(launcher=machine.lammps.command, np_flag=machine.lammps.np_flag)
-        applies.append("lammps")
-    return wind_kw, dem_kw, applies
-
-
 def _write_rerun_script(folder: Path, it: int) -> None:
     """stages/iter_NN/rerun.sh: this iteration again, by hand, from the one before."""
     import shlex
@@ -244,7 +226,8 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     ranks = machine.np if ranks is None else int(ranks)
     if ranks < 1:
         raise SceneError(f"--np {ranks}: must be at least 1", "--np", ranks)
-    wind_kw, dem_kw, parallel_codes = backend_options(fluid, dem, ranks, machine)
+    wind_kw, dem_kw, parallel_codes = parallel_options(fluid, dem, ranks, machine,
+                                                       grains=scene.has_grains)
     if resume:
         finished = _resume_check(out, scene, fluid, dem, force)
         if finished is not None:

@@ -41,7 +41,7 @@ def rate(fn, n_grains: int, steps: int) -> float:
 def lammps_grain_steps_per_s(scene, col, state, wind, steps: int, mode: str = "library",
                              np_: int = 1) -> float:
     from harness.grains.lammps import LammpsDEM
-    dem = LammpsDEM(scene, col, mode=mode, np=np_)
+    dem = LammpsDEM(scene, col, mode=mode, ranks=np_)
     return rate(lambda: dem.advance(state, wind, steps), state.n, steps)
 
 

@@ -11,6 +11,7 @@ import pytest
 
 from reference import REFERENCE_SCENE
 from harness import launch
+from harness.backends import launcher_keys, parallel_options
 from harness.cli import main
 from harness.errors import SceneError
 from harness.machine import Machine, load_machine
@@ -34,8 +35,14 @@ launcher = ["srun", "--mpi=pmi2"]
 np_flag = "-n"
 """))
     assert m.name == "cluster" and m.np == 4
-    assert m.openfoam.wrap(4, ["simpleFoam", "-parallel"], "/usr/bin/srun") == [
-        "/usr/bin/srun", "--mpi=pmix", "-n", "4", "simpleFoam", "-parallel"]
+    # each backend gets its own table's launcher, through its registry entry (what a run
+    # passes to the constructors; harness.launch.run wraps the command with them)
+    wind_kw, dem_kw, applies = parallel_options("openfoam", "lammps", 4, m)
+    assert wind_kw == dict(ranks=4, launcher=("srun", "--mpi=pmix"), np_flag="-n")
+    assert dem_kw == dict(mode="standalone", ranks=4, launcher=("srun", "--mpi=pmi2"),
+                          np_flag="-n")
+    assert applies == ["openfoam", "lammps"]
+    assert parallel_options("native", "native", 4, m) == ({}, {}, [])
     rec = m.record(4, ["openfoam"])
     assert rec["openfoam_launcher"] == ["srun", "--mpi=pmix", "-n"]
     assert rec["lammps_launcher"] == ["srun", "--mpi=pmi2", "-n"]
@@ -45,7 +52,8 @@ np_flag = "-n"
 def test_no_profile_is_local_mpirun(monkeypatch):
     monkeypatch.delenv("SANDFLOW_MACHINE", raising=False)
     m = load_machine(None)
-    assert m == Machine() and m.openfoam.command[0] == "mpirun" and m.np == 1
+    assert m == Machine() and m.launcher("openfoam").command[0] == "mpirun" and m.np == 1
+    assert set(m.launchers) == set(launcher_keys()) == {"openfoam", "lammps"}
 
 
 @pytest.mark.parametrize("text, field", [

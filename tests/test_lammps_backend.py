@@ -100,8 +100,8 @@ def test_standalone_mpi_two_ranks_equals_serial(scene, col):
     y = 0.6 * d + (np.arange(n) // 8) * 1.02 * d
     st0 = _state(scene, x, y, rng.normal(0, 0.05, n), rng.normal(0, 0.05, n), np.zeros(n))
     wind = _sheared_wind(col)
-    serial = LammpsDEM(scene, col, mode="standalone", np=1).advance(st0, wind, 2000)
-    mpi = LammpsDEM(scene, col, mode="standalone", np=2).advance(st0, wind, 2000)
+    serial = LammpsDEM(scene, col, mode="standalone", ranks=1).advance(st0, wind, 2000)
+    mpi = LammpsDEM(scene, col, mode="standalone", ranks=2).advance(st0, wind, 2000)
     _assert_same(serial, mpi, scene.bed.width, rel=1e-9)
 
 

@@ -75,7 +75,7 @@ def test_agrees_with_native_wind_only(wind_only, wind_only_scene):
 
 
 def test_serial_and_two_processes_agree(wind_only, wind_only_scene, tmp_path):
-    par = OpenFOAMWind(wind_only_scene, np=2).solve(None, workdir=tmp_path / "np2")
+    par = OpenFOAMWind(wind_only_scene, ranks=2).solve(None, workdir=tmp_path / "np2")
     assert (tmp_path / "np2" / "processor1").is_dir()
     assert (tmp_path / "np2" / "log.decomposePar").is_file()
     for a, b in ((par.U_m_per_s, wind_only.U_m_per_s), (par.k_m2_per_s2, wind_only.k_m2_per_s2),

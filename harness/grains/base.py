@@ -96,6 +96,13 @@ class GrainSolver(abc.ABC):
     @abc.abstractmethod
     def state(self) -> GrainState: ...
 
+    @classmethod
+    def parallel_options(cls, ranks: int, launcher) -> dict:
+        """Constructor keywords for ``ranks`` MPI ranks under ``launcher`` (the machine
+        profile's harness.machine.Launcher for this backend's registry table); a backend
+        that runs under MPI overrides this (and names its table in harness/backends.py)."""
+        return {}
+
     #: True when load() exists (--from, a seeded start, --resume of a concurrent run)
     loads_state: bool = False
 

@@ -12,11 +12,13 @@ from ..physics import flux as pf
 from ..wind.loglaw import log_law_U
 
 
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
+def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, constrained_layout=False, **kw):
+    """``pyplot.subplots`` without pyplot: a bare Figure needs no backend, so sandflow
+    never switches the caller's (a notebook's) matplotlib backend and keeps no figure
+    alive in pyplot's registry."""
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=figsize, constrained_layout=constrained_layout)
+    return fig, fig.subplots(nrows, ncols, **kw)
 
 
 def save_png(fig, path, dpi: int = 110) -> None:
@@ -33,7 +35,7 @@ def _save(fig, rd: RunDir, name: str) -> None:
     fig.clf()
 
 
-def fig1_wind(rd, scene, result, plt):
+def fig1_wind(rd, scene, result):
     d = scene.sand.diameter
     w, clear = result.wind, result.wind_clear
     y = w.column.centers_m
@@ -49,7 +51,7 @@ def fig1_wind(rd, scene, result, plt):
         {"y_over_d": "1", "U": "m/s", "U_clear_air": "m/s", "U_log_law": "m/s",
          "reynolds_stress": "m^2/s^2", "reynolds_stress_clear_air": "m^2/s^2",
          "linear_fit": "m^2/s^2"})
-    fig, ax = plt.subplots(1, 3, figsize=(13, 5.2))
+    fig, ax = subplots(1, 3, figsize=(13, 5.2))
     zoom = (y.min() / d, min(400.0, yd.max()))
     for a, lim, title in ((ax[0], (yd.min(), yd.max()), "whole column"),
                           (ax[1], zoom, "near the bed")):
@@ -99,7 +101,8 @@ def _zones(scene, y_m):
 SPEED_FLOOR_M_PER_S = 1e-5    # slower grains get the lowest colour of fig. 2
 
 
-def fig2_snapshot(rd, scene, result, plt):
+def fig2_snapshot(rd, scene, result):
+    import matplotlib
     from matplotlib.collections import PatchCollection
     from matplotlib.colors import LogNorm
     from matplotlib.patches import Circle
@@ -114,13 +117,13 @@ def fig2_snapshot(rd, scene, result, plt):
         "x_m": s.x_m, "y_m": y, "diameter_m": s.diameter_m, "speed": speed},
         {"x_m": "m", "y_m": "m", "diameter_m": "m", "speed": "m/s"})
     zones = _zones(scene, y)
-    fig, axes = plt.subplots(1, 5, figsize=(15, 5.5), constrained_layout=True,
+    fig, axes = subplots(1, 5, figsize=(15, 5.5), constrained_layout=True,
                              gridspec_kw=dict(width_ratios=[1.3, 1, 1, 1, 1]))
     # log colours: the packed bed rattles at ~1e-3 m/s, saltating grains fly at ~1 m/s
     vmax = max(float(np.max(speed)), 1e-3)
     vmin = min(max(float(np.percentile(speed, 5)), SPEED_FLOOR_M_PER_S), 0.1 * vmax)
     norm = LogNorm(vmin, vmax, clip=True)
-    cmap = plt.get_cmap("viridis")
+    cmap = matplotlib.colormaps["viridis"]
     a0 = axes[0]
     a0.scatter(s.x_m / d, y / d, s=2, c=speed, cmap=cmap, norm=norm)
     ylim = (-scene.bed.depth / d, max(np.max(y) / d * 1.05, 50))
@@ -156,19 +159,19 @@ def fig2_snapshot(rd, scene, result, plt):
         a.set_xlabel("x/d")
         a.set_ylabel("y/d")
         a.set_title(f"zone {name}, undistorted", fontsize=10)
-    sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+    sm = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
     fig.colorbar(sm, ax=axes, shrink=0.8, label="grain speed (m/s, log scale)")
     fig.suptitle(f"Grains at t = {s.time_s:.3f} s (final DEM stage)")
     _save(fig, rd, "fig2_snapshot")
 
 
-def _profile_fig(rd, scene, stats, plt, key, values, xlabel, title, name, unit, zoom10=False,
+def _profile_fig(rd, scene, stats, key, values, xlabel, title, name, unit, zoom10=False,
                  log_panel=False):
     d = scene.sand.diameter
     yd = stats.y_m / d
     rd.write_table(f"figures/{name}.csv", {"y_over_d": yd, key: values, "samples": stats.samples},
                    {"y_over_d": "1", key: unit, "samples": "1"})
-    fig, axes = plt.subplots(1, 2 if log_panel else 1, figsize=(11 if log_panel else 6, 6),
+    fig, axes = subplots(1, 2 if log_panel else 1, figsize=(11 if log_panel else 6, 6),
                              squeeze=False)
     occupied = stats.samples > 0
     top = yd[occupied].max() if occupied.any() else yd.max()
@@ -194,13 +197,13 @@ def _profile_fig(rd, scene, stats, plt, key, values, xlabel, title, name, unit, 
     _save(fig, rd, name)
 
 
-def fig_convergence(rd, scene, result, plt):
+def fig_convergence(rd, scene, result):
     h = result.history
     it = np.array([r["iteration"] for r in h])
     q = np.array([r["flux_kg_per_m_s"] for r in h])
     us = np.array([r["u_star_recovered_m_per_s"] for r in h])
     ut = np.array([r["U_top_m_per_s"] for r in h])
-    fig, ax = plt.subplots(1, 3, figsize=(12, 4))
+    fig, ax = subplots(1, 3, figsize=(12, 4))
     ax[0].plot(it[1:], q[1:], "ko-", label="counted from the grains")
     u_fin = result.wind.u_star_recovered_m_per_s
     if len(it) > 1 and np.isfinite(u_fin):
@@ -232,20 +235,17 @@ def fig_convergence(rd, scene, result, plt):
 
 
 def write_all(rd: RunDir, scene, result) -> None:
-    plt = _plt()
-    fig1_wind(rd, scene, result, plt)
-    fig_convergence(rd, scene, result, plt)
+    fig1_wind(rd, scene, result)
+    fig_convergence(rd, scene, result)
     if result.stage is None:
-        plt.close("all")
         return
     st = result.stage.stats
-    fig2_snapshot(rd, scene, result, plt)
-    _profile_fig(rd, scene, st, plt, "u_p", st.u_p_m_per_s, "mean grain velocity u_p (m/s)",
+    fig2_snapshot(rd, scene, result)
+    _profile_fig(rd, scene, st, "u_p", st.u_p_m_per_s, "mean grain velocity u_p (m/s)",
                  "Fig. 3: mean grain velocity", "fig3_grain_velocity", "m/s", zoom10=True)
-    _profile_fig(rd, scene, st, plt, "f_B", st.f_B_per_m, "grain existence probability "
+    _profile_fig(rd, scene, st, "f_B", st.f_B_per_m, "grain existence probability "
                  "density f_B (1/m)", "Fig. 4: grain existence probability density",
                  "fig4_existence", "1/m", log_panel=True)
-    _profile_fig(rd, scene, st, plt, "collision_rate", st.collision_rate_per_m3_s,
+    _profile_fig(rd, scene, st, "collision_rate", st.collision_rate_per_m3_s,
                  "collision frequency (1/(m^3 s))", "Fig. 5: grain-grain collision frequency",
                  "fig5_collisions", "1/(m^3 s)", log_panel=True)
-    plt.close("all")

@@ -13,9 +13,7 @@ from .rundir import atomic_write_bytes
 def flux_vs_u_star(path: Path, scene, summaries: list[dict]) -> Path:
     """Counted flux (kg/(m s)) at each point's recovered u* (m/s), with the Kawamura, Lettau,
     Bagnold and Owen laws for the scene's sand and air, and the Bagnold threshold u*t."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .figures import subplots
 
     d, sigma, rho = scene.sand.diameter, scene.sand.density, scene.air.density
     ut = pf.bagnold_threshold_u_star(d, sigma, rho)
@@ -23,7 +21,7 @@ def flux_vs_u_star(path: Path, scene, summaries: list[dict]) -> Path:
     q = np.array([s["flux_kg_per_m_s"] for s in summaries], dtype=float)
     hi = 1.1 * max(float(np.nanmax(u)) if u.size else 0.0, 1.5 * ut)
     grid = np.linspace(0.0, hi, 200)
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    fig, ax = subplots(figsize=(6.4, 4.8))
     ax.plot(grid, [pf.kawamura_flux(v, ut, rho) for v in grid], "r-", label="Kawamura (1951)")
     ax.plot(grid, [pf.lettau_flux(v, ut, rho, d) for v in grid], "g--",
             label="Lettau & Lettau (1978)")
@@ -45,6 +43,5 @@ def flux_vs_u_star(path: Path, scene, summaries: list[dict]) -> Path:
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
     atomic_write_bytes(Path(path), buf.getvalue())
     return Path(path)

@@ -27,8 +27,7 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
     run whose transport died out has a black cross; a ladder whose reference died out is
     left out (its errors measure nothing) and named in the title."""
     import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .figures import subplots
 
     dead_refs = {(r["pair"], r["knob"]) for r in table
                  if r["role"] == "reference" and r.get("transport_died")}
@@ -38,9 +37,9 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
               ("err_max", "max", f"largest error ({', '.join(metrics)})"))
     pairs = list(dict.fromkeys(r["pair"] for r in table))
     knobs = list(dict.fromkeys(r["knob"] for r in table))
-    colours = {k: plt.cm.tab10(i % 10) for i, k in enumerate(knobs)}
+    colours = {k: matplotlib.colormaps["tab10"](i % 10) for i, k in enumerate(knobs)}
     markers = dict(zip(pairs, "osD^v<>"))
-    fig, axes = plt.subplots(1, 2, figsize=(13, 6.5))
+    fig, axes = subplots(1, 2, figsize=(13, 6.5))
     for ax, (col, fkey, label) in zip(axes, panels):
         pos = [r[col] for r in lad if math.isfinite(r[col]) and r[col] > 0]
         fl = [v[fkey] for k, v in floors.items() if v.get(fkey) is not None
@@ -100,5 +99,4 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
     fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0.12, 1, 1))
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path

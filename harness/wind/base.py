@@ -96,6 +96,13 @@ class WindSolver(abc.ABC):
         return non-finite fields. ``progress`` (harness.output.progress.Progress or None)
         gets a line per unit of long work (OpenFOAM: each SIMPLE segment)."""
 
+    @classmethod
+    def parallel_options(cls, ranks: int, launcher) -> dict:
+        """Constructor keywords for ``ranks`` MPI ranks under ``launcher`` (the machine
+        profile's harness.machine.Launcher for this backend's registry table); a backend
+        that runs under MPI overrides this (and names its table in harness/backends.py)."""
+        return {}
+
     #: True when advance() integrates the column in time (coupling.mode = "concurrent")
     concurrent: bool = False
     #: why not, for the exit-2 message when concurrent is False

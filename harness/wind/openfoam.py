@@ -223,7 +223,7 @@ def _stalled(changes: list) -> bool:
 
 
 class OpenFOAMWind(WindSolver):
-    """``OpenFOAMWind(scene, np=1, launcher=('mpirun',), np_flag='-np')``
+    """``OpenFOAMWind(scene, ranks=1, launcher=('mpirun',), np_flag='-np')``
     (launcher and np_flag: the machine profile's [openfoam], harness/machine.py)."""
     name = "openfoam"
     concurrent_refusal = ("a transient OpenFOAM case per exchange (a case written, run "
@@ -231,12 +231,16 @@ class OpenFOAMWind(WindSolver):
                           "seconds per exchange against milliseconds for the native column; "
                           "use --fluid native with coupling.mode = 'concurrent'")
 
-    def __init__(self, scene: Scene, np: int = 1,
+    @classmethod
+    def parallel_options(cls, ranks: int, launcher) -> dict:
+        return dict(ranks=ranks, launcher=launcher.command, np_flag=launcher.np_flag)
+
+    def __init__(self, scene: Scene, ranks: int = 1,
                  launcher: tuple[str, ...] = launch.DEFAULT_MPI_LAUNCHER,
                  timeout_s: float | None = 600.0, np_flag: str = "-np",
                  extrapolate: bool = True):
-        if int(np) < 1:
-            raise ValueError("np must be >= 1")
+        if int(ranks) < 1:
+            raise ValueError("ranks must be >= 1")
         try:
             import PyFoam  # noqa: F401  (reads the fields back)
         except ImportError:
@@ -248,7 +252,7 @@ class OpenFOAMWind(WindSolver):
                              "--fluid", "openfoam")
         self.scene = scene
         self.column = build_column(scene)
-        self.nprocs = int(np)
+        self.nprocs = int(ranks)
         self.launcher = tuple(launcher)
         self.np_flag = np_flag
         self.timeout_s = timeout_s

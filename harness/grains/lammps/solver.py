@@ -56,17 +56,25 @@ class LammpsDEM(GrainSolver):
         """run_interval() in the library mode only (see concurrent_refusal)."""
         return self.mode == "library"
 
-    def __init__(self, scene: Scene, column: Column, mode: str = "library", np: int = 1,
+    @classmethod
+    def parallel_options(cls, ranks: int, launcher) -> dict:
+        """The library mode is one rank (no mpi4py in the wheel); MPI means standalone lmp."""
+        if ranks > 1:
+            return dict(mode="standalone", ranks=ranks, launcher=launcher.command,
+                        np_flag=launcher.np_flag)
+        return dict(mode="library", ranks=ranks)
+
+    def __init__(self, scene: Scene, column: Column, mode: str = "library", ranks: int = 1,
                  launcher: tuple[str, ...] = ("mpirun",), np_flag: str = "-np"):
-        """launcher, np_flag: how the standalone lmp is started on np > 1 ranks (the
+        """launcher, np_flag: how the standalone lmp is started on ranks > 1 (the
         machine profile's [lammps]; a plain 'mpirun' is the mpich wheel's, matching
         liblammps' MPI)."""
         if mode not in MODES:
             raise SceneError(f"--dem lammps: mode must be one of {MODES}, got {mode!r}",
                              "mode", mode)
-        if int(np) < 1 or (mode == "library" and int(np) != 1):
+        if int(ranks) < 1 or (mode == "library" and int(ranks) != 1):
             raise SceneError("--dem lammps: the library mode runs on one rank (the wheel "
-                             "has no mpi4py); use mode='standalone' for np > 1", "np", np)
+                             "has no mpi4py); use mode='standalone' for ranks > 1", "--np", ranks)
         from .. import lammps_env
         try:
             lammps_env.import_lammps()
@@ -74,7 +82,7 @@ class LammpsDEM(GrainSolver):
             raise SceneError(f"--dem lammps: LAMMPS is not available here ({exc}); "
                              'install: pip install "sandflow[lammps]"',
                              "--dem", "lammps") from None
-        self.scene, self.column, self.mode, self.np = scene, column, mode, int(np)
+        self.scene, self.column, self.mode, self.np = scene, column, mode, int(ranks)
         self.launcher, self.np_flag = tuple(launcher), np_flag
         self.cp = contact_parameters(scene)
         self.geom = Geometry.for_scene(scene, column)
