@@ -34,6 +34,9 @@ class Backend:
     launcher: str | None = None    # the machine profile's [TABLE] for its MPI launcher
     supports: tuple[str, ...] = ()
     options: str = ""              # what its constructor takes beyond (scene[, column])
+    #: a wind under MPI: below this many cells per rank --np costs more than it saves
+    #: (the run warns)
+    min_cells_per_rank: int | None = None
 
     def load(self):
         """The backend's class; SceneError (exit 2) with the install line if absent."""
@@ -52,7 +55,9 @@ REGISTRY: tuple[Backend, ...] = (
             'pip install "sandflow[openfoam]" and apt-get install -y openfoam '
             "(Debian package, OpenFOAM v1912)",
             launcher="openfoam", supports=("mpi",),
-            options="ranks (decomposePar + parallel simpleFoam), launcher, np_flag, timeout_s"),
+            options="ranks (decomposePar + parallel simpleFoam), launcher, np_flag, timeout_s",
+            # measured: an 80-cell column took 56 s on 2 ranks, 8.6 s serial (docs/openfoam.md)
+            min_cells_per_rank=2000),
     Backend("dem", "native", "harness.grains.native", "NativeDEM", "built in",
             supports=("restart", "concurrent"), options="threads"),
     Backend("dem", "lammps", "harness.grains.lammps", "LammpsDEM",

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .backends import check_names, grain_solver, parallel_options, wind_solver
+from .backends import backend, check_names, grain_solver, parallel_options, wind_solver
 from .coupling import Coupler
 from .coupling.start import (LAUNCH_ANGLE_DEG, START_COPY_DIR, START_RECORD, load_start,
                              save_final_state, save_start_copy)
@@ -269,11 +269,13 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         progress.say(f"note: --np {ranks} has no effect: the native backends run serially")
     from .scene.derived import fluid_cells
     cells = fluid_cells(scene)
-    if ranks > 1 and "openfoam" in parallel_codes and cells / ranks < MIN_CELLS_PER_RANK:
+    least = backend("fluid", fluid).min_cells_per_rank
+    if ranks > 1 and least and cells / ranks < least:
         progress.say(f"warning: --np {ranks} splits a column of {cells} cells into "
-                     f"{cells // ranks} per rank: below about {MIN_CELLS_PER_RANK} cells per "
-                     "rank OpenFOAM's parallel solve costs more than it saves (an 80-cell "
-                     "column on 2 ranks: 56 s against 8.6 s serial, docs/openfoam.md)")
+                     f"{cells // ranks} per rank: below about {least} cells per rank "
+                     f"the {fluid} wind's parallel solve costs more than it saves (OpenFOAM: "
+                     "an 80-cell column on 2 ranks took 56 s against 8.6 s serial, "
+                     "docs/openfoam.md)")
     vers = versions(wind, grains)
 
     segments = _Segments(rd, resume, t_start, cpu_start)
@@ -331,7 +333,6 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
 
 
 TRACEBACK_FILE = "logs/traceback.txt"
-MIN_CELLS_PER_RANK = 2000   # below this an OpenFOAM rank costs more than it saves (measured)
 
 
 def available_memory_bytes() -> float | None:

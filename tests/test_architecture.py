@@ -32,3 +32,35 @@ def test_ruff_passes():
     proc = subprocess.run([_tool("ruff"), "check", "harness", "tests", "scripts"], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+
+
+def _library_sources():
+    return sorted((ROOT / "harness").rglob("*.py"))
+
+
+def test_library_code_never_switches_the_matplotlib_backend_or_uses_pyplot():
+    """A notebook user's backend is theirs: figures are bare matplotlib Figures
+    (harness.output.figures.subplots), which need no backend and no pyplot registry."""
+    import re
+    bad = re.compile(r"matplotlib\.use\(|import matplotlib\.pyplot|from matplotlib import pyplot")
+    offenders = [str(p.relative_to(ROOT)) for p in _library_sources() if bad.search(p.read_text())]
+    assert offenders == []
+
+
+def test_only_harness_launch_starts_external_programs():
+    """One launcher (issue 21): subprocess is imported by harness/launch.py alone."""
+    import re
+    pat = re.compile(r"^\s*(import subprocess|from subprocess import)", re.M)
+    users = [str(p.relative_to(ROOT)) for p in _library_sources() if pat.search(p.read_text())]
+    assert users == ["harness/launch.py"]
+
+
+def test_no_backend_name_outside_the_registry_decides_what_runs():
+    """The runner, the machine profiles and the rerun ask harness/backends.py; none of
+    them branches on a backend's name."""
+    import re
+    pat = re.compile(r"""==\s*["'](openfoam|lammps)["']|["'](openfoam|lammps)["']\s*(==|in\b)""")
+    for name in ("runner.py", "machine.py", "rerun.py", "coupling/coupler.py",
+                 "coupling/concurrent.py"):
+        text = (ROOT / "harness" / name).read_text()
+        assert not pat.search(text), (name, pat.search(text).group(0))

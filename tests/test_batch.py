@@ -115,7 +115,7 @@ def test_openfoam_two_ranks_recorded_and_rerunnable_by_hand(tmp_path):
     assert par["openfoam_launcher"] == ["mpirun", "-np"]
     assert json.loads((out / "stages" / "machine.json").read_text()) == par
     # a 2-rank solve of a small column is slower than serial: the run says so
-    assert "cells per rank OpenFOAM's parallel solve costs more" in (
+    assert "cells per rank the openfoam wind's parallel solve costs more" in (
         out / "logs" / "run.log").read_text()
     case = out / "stages" / "iter_00" / "wind"
     assert (case / "processor0").is_dir() and (case / "processor1").is_dir()
