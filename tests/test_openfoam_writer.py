@@ -5,6 +5,7 @@ SANDFLOW_REGEN_FOAM_REFERENCE=1 and review the diff under tests/data/foam_refere
 """
 from __future__ import annotations
 
+import math
 import os
 import re
 from pathlib import Path
@@ -303,3 +304,41 @@ def test_a_constant_small_segment_change_is_a_stall():
     assert not _stalled([1e-3, 5e-4])          # contracting
     assert not _stalled([1e-14, 1e-14])        # round-off: a fixed point
     assert not _stalled([small])
+
+
+def test_the_continuation_controller_on_synthetic_segment_sequences():
+    """harness.wind.openfoam.Continuation, driven as _iterate_case drives it, without
+    OpenFOAM: a geometric decay is extrapolated and then accepted, a cycle is a stall, a
+    parallel case never jumps, and the jump count is bounded."""
+    from harness.wind.openfoam import (ITERATION_ERROR_TOLERANCE, MAX_EXTRAPOLATIONS,
+                                       U_CHANGE_TOLERANCE, Continuation)
+    c = Continuation()
+    # rho = 0.5: no verdict from one or two segments, a jump of rho/(1-rho) = 1 at three
+    assert c.segment(8e-2) == (False, math.inf) and c.jump() is None
+    still, remaining = c.segment(4e-2)
+    assert not still and remaining == pytest.approx(4e-2)        # d rho / (1 - rho)
+    assert c.jump() is None
+    c.segment(2e-2)
+    assert c.jump() == pytest.approx(1.0) and c.jumps == 1 and c.changes == []
+    # right after a jump the changes may rise: not a stall until three segments are in
+    c.segment(3e-2)
+    c.segment(3e-2)
+    assert not c.stalled()
+    c.segment(3e-2)
+    assert c.stalled()
+    # a contracting tail is accepted once its remaining error is below the tolerance
+    d = Continuation(extrapolate=False)
+    # rho = 0.5: the remaining error is the last change itself; 1e-2 * 0.5**7 = 7.8e-5
+    verdicts = [d.segment(1e-2 * 0.5 ** i)[0] for i in range(8)]
+    assert 1e-2 * 0.5 ** 6 > ITERATION_ERROR_TOLERANCE > 1e-2 * 0.5 ** 7
+    assert verdicts == [False] * 7 + [True]
+    assert d.jump() is None and d.jumps == 0                     # a parallel case: never
+    # a still U is accepted whatever came before
+    assert Continuation().segment(0.5 * U_CHANGE_TOLERANCE)[0]
+    # at most MAX_EXTRAPOLATIONS jumps
+    e = Continuation()
+    for _ in range(MAX_EXTRAPOLATIONS + 3):
+        for x in (8e-4, 4e-4, 2e-4):
+            e.segment(x)
+        e.jump()
+    assert e.jumps == MAX_EXTRAPOLATIONS

@@ -14,6 +14,7 @@ import math
 import re
 import shutil
 import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -222,6 +223,50 @@ def _stalled(changes: list) -> bool:
             and changes[-1] >= CONTRACTION_LIMIT * changes[-2])
 
 
+@dataclass
+class Continuation:
+    """The continuation controller of one OpenFOAM solve: pure (no files, no OpenFOAM),
+    fed one number per continuation segment, the largest change of U over it (of U_max).
+
+    SIMPLE's residualControl often never fires on this column (k/epsilon residuals bounce
+    where k is bounded), so the solve goes on in segments without it. After each segment
+    the controller says whether U is still (the change below U_CHANGE_TOLERANCE, or the
+    error left by the geometric contraction below ITERATION_ERROR_TOLERANCE), whether the
+    iteration cycles instead (a stall: the caller halves its relaxation ceiling), and when
+    the changes contract at a steady rate, by how much to jump ahead (at most
+    MAX_EXTRAPOLATIONS times, serial cases only). After a jump the modes it excited make
+    the changes non-monotone for a segment or two, so acceptance and stall detection start
+    afresh."""
+    extrapolate: bool = True
+    changes: list = field(default_factory=list)   # since the start or the last jump
+    jumps: int = 0
+
+    def segment(self, d_U: float) -> tuple[bool, float]:
+        """Record one segment's change; (U is still, the remaining error estimate)."""
+        remaining = _remaining_error(self.changes + [d_U])
+        self.changes.append(float(d_U))
+        return d_U < U_CHANGE_TOLERANCE or remaining < ITERATION_ERROR_TOLERANCE, remaining
+
+    def stalled(self) -> bool:
+        """The last segment changed U as much as the one before (not judged in the two
+        segments right after a jump)."""
+        return _stalled(self.changes if self.jumps == 0 or len(self.changes) >= 3 else [])
+
+    def jump(self) -> float | None:
+        """The extrapolation factor rho/(1-rho) to apply now, or None; a jump starts the
+        record afresh."""
+        if not self.extrapolate or self.jumps >= MAX_EXTRAPOLATIONS:
+            return None
+        factor = _extrapolation_factor(self.changes)
+        if factor is not None:
+            self.jumps += 1
+            self.changes.clear()
+        return factor
+
+    def last_change(self) -> float | None:
+        return self.changes[-1] if self.changes else None
+
+
 class OpenFOAMWind(WindSolver):
     """``OpenFOAMWind(scene, ranks=1, launcher=('mpirun',), np_flag='-np')``
     (launcher and np_flag: the machine profile's [openfoam], harness/machine.py)."""
@@ -380,22 +425,22 @@ class OpenFOAMWind(WindSolver):
     def _iterate_case(self, case: Path, sources, previous, rows, plan, ceiling
                       ) -> WindProfile:
         logs = [self.run_case(case)]
-        previous_U, changes, before, jumps = None, [], None, 0
+        control = Continuation(extrapolate=self.extrapolate and self.nprocs == 1)
+        previous_U, before = None, None
         while True:
             profile, problem = self.read_results(case, sources, previous, logs, previous_U,
-                                                 changes)
+                                                 control)
             if problem is None:
                 profile.extra.update(relax_k=plan.relax_k, relax_epsilon=plan.relax_epsilon,
-                                     k_sink_ratio=plan.sink_ratio, extrapolations=jumps)
+                                     k_sink_ratio=plan.sink_ratio,
+                                     extrapolations=control.jumps)
                 return profile
             # residualControl never fired (k/epsilon residuals bounce where k is bounded)
             # or fired too early: continue from the latest time without it
-            # right after a jump the modes it excited make U's change non-monotone for a
-            # segment or two: that is not a stall
-            plan, ceiling = self._replan(plan, ceiling, rows, profile,
-                                         changes if jumps == 0 or len(changes) >= 3 else [])
-            change = (f"U change {changes[-1]:.2g} of U_max over the last segment, "
-                      if changes else "")
+            plan, ceiling = self._replan(plan, ceiling, rows, profile, control.stalled())
+            last = control.last_change()
+            change = (f"U change {last:.2g} of U_max over the last segment, "
+                      if last is not None else "")
             self._say(case, f"{profile.iterations} SIMPLE iterations, {change}next "
                       f"{plan.segment_iterations} at alpha_k {plan.relax_k:.3g} (budget "
                       f"{plan.max_iterations})")
@@ -403,13 +448,10 @@ class OpenFOAMWind(WindSolver):
                 raise SolverError(problem, solver=self.name, where=logs[-1].name,
                                   directory=case, log_tail=launch.log_tail(logs[-1]))
             previous_U = profile.U_m_per_s
-            factor = _extrapolation_factor(changes)
-            if (self.extrapolate and self.nprocs == 1 and factor is not None
-                    and jumps < MAX_EXTRAPOLATIONS):
+            factor = control.jump()
+            if factor is not None:
                 previous_U = _write_extrapolation(case, self.scene, profile, before, factor)
-                jumps += 1
-                _keep_extrapolation(case, jumps)
-                changes.clear()   # acceptance needs fresh segments from the new start
+                _keep_extrapolation(case, control.jumps)
                 self._say(case, f"extrapolated the geometric decay (rho/(1-rho) = "
                           f"{factor:.3g})")
             before = profile
@@ -420,11 +462,11 @@ class OpenFOAMWind(WindSolver):
         if self._progress is not None:
             self._progress.say(f"    openfoam {case.name}: {text}")
 
-    def _replan(self, plan, ceiling, rows, profile, changes):
+    def _replan(self, plan, ceiling, rows, profile, stalled: bool):
         """The relaxation of the next continuation segment: the stability limit of the
         current fields (it rises as k dies away in the bed), never above a ceiling that
         halves each time a segment stalls (a cycle the limit did not foresee)."""
-        if _stalled(changes):
+        if stalled:
             ceiling = tuple(max(foam_case.RELAX_TURBULENCE_MIN, a / 2)
                             for a in (plan.relax_k, plan.relax_epsilon))
         now = foam_case.solve_plan(self.scene, self.column, rows, dict(
@@ -435,10 +477,11 @@ class OpenFOAMWind(WindSolver):
                                       plan), ceiling
 
     def read_results(self, case: Path, sources, previous, logs, previous_U=None,
-                     changes: list | None = None):
+                     control: Continuation | None = None):
         """(profile, problem): problem is None when the run is accepted, else why not
         (worth continuing). Raises SolverError for what no continuation can fix.
-        changes: the max |dU|/U of the earlier continuation segments (appended to)."""
+        control: the solve's Continuation, told this segment's change of U (a
+        continuation segment: previous_U given)."""
         scene, col = self.scene, self.column
         log = logs[-1]
         info = parse_log("\n".join(p.read_text(errors="replace") for p in logs))
@@ -506,10 +549,8 @@ class OpenFOAMWind(WindSolver):
             # and still-U checks, which stay.
             fell = finite and all(r[-1] < RESIDUAL_FALL * r.max() or r[-1] < RESIDUAL_FLOOR
                                   for r in (res_k, res_e))
-            changes = [] if changes is None else changes
-            remaining = _remaining_error(changes + [d_U])
-            changes.append(d_U)
-            still = d_U < U_CHANGE_TOLERANCE or remaining < ITERATION_ERROR_TOLERANCE
+            control = Continuation() if control is None else control
+            still, remaining = control.segment(d_U)
             ok = fell and mom_ok and still
             problem = None if ok else (f"not converged (max dU/U over the last segment "
                                        f"{d_U:.3g}, remaining error estimate "
