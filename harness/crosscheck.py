@@ -26,6 +26,7 @@ import numpy as np
 from .errors import SandflowError, SceneError
 from .grains.base import GrainState
 from .output.rundir import RunDir, atomic_write_json, atomic_write_text
+from .verification.metric import metric
 from .wind.base import GrainSources, WindProfile
 
 TOL_CLEAR_U = 0.005            # max |dU| / U_top, clear air
@@ -182,15 +183,6 @@ def wind_comparison(scene, foam: WindProfile, native: WindProfile) -> dict:
         "momentum_residual_openfoam": float(foam.momentum_residual),
         "momentum_residual_native": float(native.momentum_residual),
     }
-
-
-def metric(name: str, value, tolerance: float, reason: str = "", **extra) -> dict:
-    ok = value is not None and math.isfinite(value) and value <= tolerance
-    m = {"name": name, "value": value, "tolerance": tolerance, "pass": bool(ok)}
-    if reason:
-        m["reason"] = reason
-    m.update(extra)
-    return m
 
 
 def _failed(names_tols, reason: str) -> list[dict]:

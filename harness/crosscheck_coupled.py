@@ -41,6 +41,7 @@ import numpy as np
 
 from .backends import DEM, FLUID
 from .errors import SandflowError, SceneError
+from .verification.metric import metric
 from .verification.statcompare import allowed_failures   # the frozen-wind comparison's rule
 from .output.rundir import read_table
 
@@ -258,10 +259,9 @@ def _check_shapes(a: RunData, b: RunData, sc: Scatter | None) -> None:
 
 
 def compare(a: RunData, b: RunData, sc: Scatter | None, no_scatter_reason: str = "") -> list:
-    """The coupled metrics of A against B (the crosscheck.metric dicts). Without a
+    """The coupled metrics of A against B (harness.verification.metric dicts). Without a
     scatter, the flux and profile metrics fail as not judged (reason no_scatter_reason)
     and u* is judged against the floor alone."""
-    from .crosscheck import metric
     _check_shapes(a, b, sc)
     out = []
     for tag, r in (("A", a), ("B", b)):
@@ -421,7 +421,6 @@ def coupled_part(scene_ref, scene, overrides, out: Path, plan: Plan, quiet=False
         sc.runs += extra
         seconds["coupled seed runs"] = time.perf_counter() - t
     if failures:
-        from .crosscheck import metric
         metrics = [metric(f"coupled {s.split(':')[0]}: run", None, 0.0, f"run failed: {s}")
                    for s in failures]
         return metrics, [], seconds, markdown(plan, sides, sc, [], None)

@@ -5,20 +5,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-import test_dem_micro as T  # noqa: E402  (the tests' set-ups, reused)
-
-from harness.grains.native import kernel as K  # noqa: E402
-from harness.grains.native.engine import Engine  # noqa: E402
-from harness.physics import contact as pc  # noqa: E402
-from harness.physics.drag import terminal_velocity_m_per_s  # noqa: E402
-from harness.scene import contact_parameters, load  # noqa: E402
-from harness.wind.grid import column  # noqa: E402
+from harness.grains.native import kernel as K
+from harness.grains.native.engine import Engine
+from harness.physics import contact as pc
+from harness.physics.drag import terminal_velocity_m_per_s
+from harness.scene import contact_parameters, load
+from harness.verification import micro as T   # the micro-cases the tests assert on
+from harness.wind.grid import column
+from harness.wind.loglaw import log_law_wind
 
 
 def main() -> None:
@@ -48,7 +45,7 @@ def main() -> None:
     s6 = load("quick", ["domain.height=6.0"])
     cpt = dataclasses.replace(contact_parameters(s6), time_step_s=1.0e-4)
     col = column(s6)
-    still = dataclasses.replace(T.log_law_wind(s6, col), U_m_per_s=np.zeros(col.n))
+    still = dataclasses.replace(log_law_wind(s6, col), U_m_per_s=np.zeros(col.n))
     e = Engine(s6, cpt, T.state([1e-3], s6.bed.depth + 5.9))
     e.set_wind(still)
     e.step(20000)

@@ -1,13 +1,11 @@
 """Micro-checks of the native DEM against analytic results (contacts, drag, energy)."""
 import dataclasses
-import math
 
 import numpy as np
 import pytest
 
 from reference import REFERENCE_SCENE
 from harness.errors import SolverError
-from harness.grains.base import GrainState
 from harness.grains.native import NativeDEM
 from harness.grains.native import kernel as K
 from harness.grains.native.engine import INERTIA_FACTOR, Engine
@@ -16,42 +14,12 @@ from harness.physics import contact as pc
 from harness.physics.drag import terminal_velocity_m_per_s
 from harness.scene import contact_parameters, load
 from harness.wind.grid import column
-
-D = 3.0e-4
-
-
-def state(x, y, vx=0.0, vy=0.0, om=0.0, d=D):
-    n = len(x)
-    f = lambda v: np.broadcast_to(np.asarray(v, dtype=float), (n,)).copy()
-    return GrainState(x_m=f(x), y_m=f(y), vx_m_per_s=f(vx), vy_m_per_s=f(vy),
-                      omega_rad_per_s=f(om), diameter_m=f(d))
-
-
-def fine(cp, steps_per_contact=2000.0, **changes):
-    cp = dataclasses.replace(cp, **changes)
-    tc = pc.contact_time_s(cp.kn_n_per_m, cp.m_eff_kg, cp.gamma_n_per_s)
-    if math.isinf(tc):
-        tc = math.pi / math.sqrt(cp.kn_n_per_m / cp.m_eff_kg)
-    return dataclasses.replace(cp, time_step_s=tc / steps_per_contact)
-
+from harness.verification import micro
+from harness.verification.micro import D, coulomb_impulse_ratio, energy, fine, run_contact, state
 
 @pytest.fixture(scope="module")
 def quick():
     return load(REFERENCE_SCENE)
-
-
-def run_contact(e, touching, max_steps=200000):
-    """Step until a contact has started and ended; return the steps taken."""
-    started, n = False, 0
-    while n < max_steps:
-        e.step(1)
-        n += 1
-        t = touching(e)
-        if t:
-            started = True
-        elif started:
-            return n
-    raise AssertionError("contact did not end")
 
 
 def test_head_on_grain_grain_restitution(quick):
@@ -84,33 +52,10 @@ def test_head_on_floor_restitution(quick):
 
 
 def oblique(quick, ratio):
-    """Impulse ratio |dp_t| / dp_n of a disc hitting the floor at vt/vn = ratio, and the
-    spin check I dw = r m dvx."""
-    cp = fine(contact_parameters(quick), 1000.0)
-    vn = 1.0
-    e = Engine(quick, cp, state([1e-3], [0.5 * D + 2 * vn * cp.time_step_s], vx=ratio * vn,
-                                vy=-vn))
-    while not e.wtouch[0]:
-        vx0, vy0 = e.vx[0], e.vy[0]
-        e.step(1)
-    run_contact(e, lambda e: e.wtouch[0] > 0)
-    dvx, dvy = e.vx[0] - vx0, e.vy[0] - vy0
-    m, r = e.mass[0], e.rad[0]
-    inertia = INERTIA_FACTOR[cp.inertia] * m * r * r
-    assert inertia * e.om[0] == pytest.approx(r * m * dvx, rel=1e-9)
-    return abs(dvx) / dvy, cp
-
-
-def coulomb_impulse_ratio(cp):
-    """mu int |F_n| dt / int F_n dt over a head-on floor contact of the linear
-    spring-dashpot (F_n turns attractive near the end and LAMMPS caps |F_t| by mu |F_n|)."""
-    m, kn, gn = cp.mass_kg, cp.kn_n_per_m, cp.gamma_n_per_s
-    wd = math.sqrt(kn / m - 0.25 * gn * gn)
-    t = np.linspace(0.0, math.pi / wd, 200001)
-    delta = np.exp(-0.5 * gn * t) * np.sin(wd * t)
-    ddelta = np.exp(-0.5 * gn * t) * (wd * np.cos(wd * t) - 0.5 * gn * np.sin(wd * t))
-    fn = kn * delta + m * gn * ddelta
-    return cp.friction * np.trapezoid(np.abs(fn), t) / np.trapezoid(fn, t)
+    """The impulse ratio and contact parameters of micro.oblique, its spin check held."""
+    r, cp, spin_error = micro.oblique(quick, ratio)
+    assert spin_error < 1e-9                       # I dw = r m dvx
+    return r, cp
 
 
 def test_oblique_impact_stick_slip(quick):
@@ -143,19 +88,6 @@ def test_terminal_velocity_in_still_air():
     assert e.y[0] > 0.01
     assert abs(-e.vy[0] - w) / w < 1e-3
     assert abs(e.vx[0]) < 1e-12
-
-
-def energy(e):
-    """Kinetic + potential (buoyant weight) + normal spring energy, J (no friction)."""
-    kn = e.cp.kn_n_per_m
-    pot = float(np.sum(e.weight * e.y))
-    el = 0.5 * kn * float(np.sum(np.clip(e.rad - e.y, 0, None) ** 2))
-    dx = e.x[:, None] - e.x[None, :]
-    dx -= e.width_m * np.round(dx / e.width_m)
-    r = np.hypot(dx, e.y[:, None] - e.y[None, :])
-    ov = np.triu(np.clip(e.rad[:, None] + e.rad[None, :] - r, 0, None), 1)
-    el += 0.5 * kn * float(np.sum(ov ** 2))
-    return e.kinetic_energy_j() + pot + el
 
 
 def test_undamped_collisions_conserve_energy(quick):

@@ -1,19 +1,16 @@
-"""scripts/hops.py counts hops, rebounds and their momentum right (one grain, no wind)."""
+"""harness.analysis.hops (behind scripts/hops.py) counts hops, rebounds and their momentum right (one grain, no wind)."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from reference import REFERENCE_SCENE
+from harness.analysis import hops
 from harness.grains.base import GrainState
 from harness.grains.native.engine import Engine
 from harness.scene import contact_parameters, load
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-import hops  # noqa: E402
 
 D = 3.0e-4
 
