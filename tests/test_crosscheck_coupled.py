@@ -227,7 +227,6 @@ def test_pairs_and_seed_pours_are_run_into_the_output(tmp_path, monkeypatch):
     a = write_run(tmp_path / "a", overrides=["coupling.relaxation=0.4"])
     rc, rec, out = crosscheck(tmp_path, a, "openfoam/lammps",
                               extra=["--seeds", "4", "--set", "coupling.relaxation=0.4"])
-    assert rec is not None
     assert rc == (3 if rec["failed"] else 0), (rc, rec["failed"])   # the verdict is the code
     assert calls[0] == ("quick", ["coupling.relaxation=0.4"], "openfoam", "lammps",
                         "openfoam_lammps")

@@ -85,8 +85,13 @@ def test_counted_concentration_obeys_eq10_for_uniform_grains():
     assert np.max(np.abs(c10[m] - st.C[m]) / st.C[m]) < 1e-9
 
 
-def test_summary_reports_the_eq10_difference(summary):
-    assert summary["grains"]["eq10_max_relative_difference"] is not None
+def test_summary_reports_the_eq10_difference(run, summary):
+    """The summary's eq. 10 check is the one its grain profile shows: the largest
+    |C_eq10 - C| / C over the bins holding grains (C > 1e-6)."""
+    g = read_table(run / "grain_profile.csv")
+    m = g["C"] > 1e-6
+    expect = float(np.max(np.abs(g["C_eq10"][m] - g["C"][m]) / g["C"][m]))
+    assert summary["grains"]["eq10_max_relative_difference"] == pytest.approx(expect, rel=1e-6)
 
 
 def test_resolved_scene_reproduces_the_inputs(run):
