@@ -241,7 +241,8 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     wind = wind_solver(fluid, scene, **wind_kw)
     grains = grain_solver(dem, scene, col, **dem_kw) if scene.has_grains else None
     identity = run_identity(dumps(scene), fluid, dem)
-    concurrent = scene.coupling.mode == "concurrent"
+    # a wind-only run couples nothing: one steady solve, whatever the mode
+    concurrent = scene.coupling.mode == "concurrent" and scene.has_grains
     if concurrent:
         from .coupling.concurrent import refusal
         why = refusal(wind, grains)

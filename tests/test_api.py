@@ -30,7 +30,8 @@ def test_the_documented_session_runs(tmp_path, monkeypatch):
     assert "fig1_wind" in r.figures and r.figures["fig1_wind"].is_file()
     # a second call with the same keys is the same run (the API is the command line)
     again = harness.run("quick", out="runs/api_quick", force=True,
-                        **{"coupling.max_iterations": 2, "bed.seed": 3})
+                        **{"coupling.mode": "alternating", "coupling.max_iterations": 2,
+                           "bed.seed": 3})
     assert again.flux_kg_per_m_s == r.flux_kg_per_m_s
 
 

@@ -136,7 +136,8 @@ def test_openfoam_two_ranks_recorded_and_rerunnable_by_hand(tmp_path):
 def test_lammps_two_ranks_recorded_and_commands_kept(tmp_path):
     """--dem lammps --np 2: the standalone lmp under the profile's launcher (the mpich
     wheel's mpirun), recorded in summary.json and in the stage's commands.sh."""
-    sets = [a for s in ["bed.grains=120", "dem.settle_time=0.02", "dem.check_interval=0.005",
+    sets = [a for s in ["coupling.mode=alternating", "bed.grains=120", "dem.settle_time=0.02",
+                        "dem.check_interval=0.005",
                         "dem.max_time=0.01", "coupling.max_iterations=1", "coupling.window=1"]
             for a in ("--set", s)]
     out = tmp_path / "run"

@@ -240,7 +240,8 @@ def test_cli_resume_of_a_lammps_run_repeats_the_uninterrupted_one(tmp_path):
     import shutil
     import subprocess
     repo = Path(__file__).resolve().parents[1]
-    sets = [a for s in RESUME_SETS + ["coupling.max_iterations=3", "coupling.window=1",
+    sets = [a for s in RESUME_SETS + ["coupling.mode=alternating", "coupling.max_iterations=3",
+                                      "coupling.window=1",
                                       "coupling.wind_tolerance=1e-9",
                                       "coupling.grain_tolerance=1e-9"] for a in ("--set", s)]
     straight, cut = tmp_path / "straight", tmp_path / "cut"

@@ -112,6 +112,7 @@ def test_a_path_lammps_would_misread_is_refused(tmp_path, capsys):
     from harness.cli import main
     out = tmp_path / "a#b$c"
     rc = main(["run", "quick", "--out", str(out), "--dem", "lammps", "--quiet",
+               "--set", "coupling.mode=alternating",
                "--set", "bed.grains=60", "--set", "dem.settle_time=0.02",
                "--set", "coupling.max_iterations=2", "--set", "coupling.window=1",
                "--set", "output.figures=false"])

@@ -88,7 +88,8 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     assert summary["versions"]["openfoam"].startswith("v"), summary["versions"]
 
     # a short coupled LAMMPS run, from the input template inside the wheel
-    r = _run([str(exe), "run", "quick", "--dem", "lammps", "--set", "coupling.max_iterations=1",
+    r = _run([str(exe), "run", "quick", "--dem", "lammps", "--set", "coupling.mode=alternating",
+              "--set", "coupling.max_iterations=1",
               "--set", "dem.settle_time=0.02", "--set", "dem.max_time=0.01", "--out", "lammps_short",
               "--quiet"], cwd=elsewhere, env=env)
     assert r.returncode == 0, r.stderr[-3000:]

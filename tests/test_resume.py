@@ -16,7 +16,8 @@ from harness.cli import main
 
 pytestmark = pytest.mark.slow
 
-SETS = ["--set", "coupling.max_iterations=6", "--set", "coupling.window=2"]
+SETS = ["--set", "coupling.mode=alternating", "--set", "coupling.max_iterations=6",
+        "--set", "coupling.window=2"]
 KILL_AFTER = 3          # kill while iteration KILL_AFTER + 1 runs its DEM stage
 REPO = Path(__file__).resolve().parents[1]
 

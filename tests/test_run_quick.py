@@ -21,7 +21,9 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("quick") / "run"
-    rc = main(["run", "quick", "--out", str(out), "--quiet"])
+    # the alternating coupler's whole output (stages, rerun scripts, the iteration history);
+    # quick's default, the concurrent mode, is tests/test_concurrent.py's
+    rc = main(["run", "quick", "--set", "coupling.mode=alternating", "--out", str(out), "--quiet"])
     assert rc == 0
     return out
 

@@ -19,8 +19,11 @@ from harness.wind.base import GrainSources
 from harness.wind.grid import column
 
 D = 3.0e-4
-CHEAP_DEM = ["bed.grains=300", "dem.settle_time=0.05", "output.figures=false"]
-CHEAP_COUPLING = ["bed.grains=300", "dem.max_time=0.05", "dem.check_interval=0.025",
+# the alternating coupler's failure modes (quick itself runs concurrent)
+CHEAP_DEM = ["coupling.mode=alternating", "bed.grains=300", "dem.settle_time=0.05",
+             "output.figures=false"]
+CHEAP_COUPLING = ["coupling.mode=alternating", "bed.grains=300", "dem.max_time=0.05",
+                  "dem.check_interval=0.025",
                   "dem.settle_time=0.1", "coupling.window=2", "coupling.max_iterations=10",
                   "output.figures=false"]
 
@@ -103,7 +106,8 @@ def test_grains_at_the_top_are_counted_and_warned(capsys, tmp_path):
     reflections and the samples in the top bin, the run warns and the summary says so."""
     out = tmp_path / "low"
     code, err = _cli(capsys, "run", "quick", "--out", out, "--quiet",
-                     *_sets(["domain.height=0.012", "fluid.cells=10", "bed.grains=300",
+                     *_sets(["coupling.mode=alternating", "domain.height=0.012",
+                             "fluid.cells=10", "bed.grains=300",
                              "dem.settle_time=0.05", "dem.max_time=0.05",
                              "dem.check_interval=0.025", "coupling.max_iterations=2",
                              "coupling.window=1", "wind.u_star=1.2", "output.figures=false"]))

@@ -23,7 +23,8 @@ from harness.scene import load
 from harness.wind.grid import column
 from harness.wind.native import NativeWind
 
-TINY = {"bed.grains": 60, "fluid.cells": 20, "coupling.max_iterations": 3,
+TINY = {"coupling.mode": "alternating", "bed.grains": 60, "fluid.cells": 20,
+        "coupling.max_iterations": 3,
         "dem.max_time": 0.02, "dem.check_interval": 0.01, "dem.settle_time": 0.05,
         "output.figures": "false", "bed.launch_grains": 8}
 SETS = [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
