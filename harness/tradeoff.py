@@ -52,6 +52,7 @@ class Knob:
     ladder: tuple[float, ...]      # default multipliers of the scene's values
     doc: str
     reference: str = "largest"     # largest | smallest | scene (multiplier 1)
+    modes: tuple[str, ...] = ("alternating", "concurrent")   # the coupling modes it acts in
 
 
 KNOBS: dict[str, Knob] = {
@@ -62,17 +63,16 @@ KNOBS: dict[str, Knob] = {
                               "DEM steps per contact time of the smallest pair"),
     "cells": Knob(("fluid.cells",), (0.5, 1.0, 2.0), "fluid cells above the bed"),
     "averaging": Knob(("dem.max_time",), (0.5, 1.0, 2.0),
-                      "simulated time of each DEM stage; the result averages the last "
-                      "coupling.window stages"),
+                      "alternating mode: simulated time of each DEM stage; the result "
+                      "averages the last coupling.window stages", modes=("alternating",)),
     "bed": Knob(("bed.grains", "bed.depth"), (0.5, 1.0, 2.0),
                 "bed depth at the same slab width: grain count and depth scaled together"),
     "relaxation": Knob(("coupling.relaxation",), (0.5, 1.0, 2.0),
-                       "under-relaxation of the drag sources between coupling iterations",
-                       reference="scene"),
+                       "alternating mode: under-relaxation of the drag sources between "
+                       "coupling iterations", reference="scene", modes=("alternating",)),
     "exchange": Knob(("coupling.exchange_interval",), (0.5, 1.0, 2.0, 4.0),
-                     "concurrent mode: simulated time between exchanges of wind and drag "
-                     "(--set coupling.mode=concurrent; no effect on an alternating run)",
-                     reference="smallest"),
+                     "concurrent mode: simulated time between exchanges of wind and drag",
+                     reference="smallest", modes=("concurrent",)),
     "sleep": Knob(("dem.sleep_speed", "dem.sleep_distance", "dem.wake_speed"),
                   (0.01, 0.1, 1.0, 3.0),
                   "native DEM: the speeds and distance under which grains count as at rest "
@@ -80,8 +80,19 @@ KNOBS: dict[str, Knob] = {
                   "integrating every grain (x0.01: a wake speed of 1e-4 m/s saves almost "
                   "nothing, docs/dem.md)", reference="smallest"),
 }
-#: the knobs a ladder runs by default (each applies to the alternating default mode)
-DEFAULT_KNOBS = tuple(k for k in KNOBS if k != "exchange")
+def default_knobs(mode: str) -> tuple[str, ...]:
+    """The knobs a ladder runs by default: every one that acts in the scene's coupling
+    mode (the alternating mode's stage time and relaxation mean nothing to a concurrent
+    run, the exchange interval nothing to an alternating one)."""
+    return tuple(k for k, kn in KNOBS.items() if mode in kn.modes)
+
+
+def check_knobs(knobs, mode: str) -> None:
+    for k in knobs:
+        if k in KNOBS and mode not in KNOBS[k].modes:
+            raise SceneError(f"--knobs {k}: acts in the {' and '.join(KNOBS[k].modes)} mode, "
+                             f"and this scene runs coupling.mode = {mode!r} (the knobs of "
+                             f"that mode: {', '.join(default_knobs(mode))})", "--knobs", k)
 
 
 @dataclass
@@ -429,11 +440,12 @@ def _check_out(out: Path) -> None:
 
 
 def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
-             knobs=DEFAULT_KNOBS, ladders=(), tolerance: float = 0.1, metrics=METRICS,
+             knobs=None, ladders=(), tolerance: float = 0.1, metrics=METRICS,
              noise_seeds: int = 1, workers: int = 2, cap_iterations: int = 20,
              min_samples: float = 1000.0, cost: str = "cpu", quiet: bool = False) -> dict:
     """Run the ladders into ``out`` and write its tables, chart and recommendation; return
-    the record written to tradeoff.json. SceneError only if the tradeoff cannot start."""
+    the record written to tradeoff.json. SceneError only if the tradeoff cannot start.
+    ``knobs`` None: every knob of the scene's coupling mode (default_knobs)."""
     t0 = time.monotonic()
     say = (lambda *_: None) if quiet else (lambda msg: print(msg, flush=True))
     if not (math.isfinite(tolerance) and tolerance > 0):
@@ -449,7 +461,6 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
         raise SceneError(f"--metrics {','.join(metrics)}: choose from {', '.join(METRICS)}",
                          "--metrics", ",".join(metrics))
     pair_list = parse_pairs(pairs)
-    lad = parse_ladders(list(knobs), list(ladders))
     ref = str(scene_ref)
     if ref not in BUILTIN:
         ref = str(Path(ref).expanduser().resolve())
@@ -458,6 +469,10 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
                                         if cap_iterations else [])
     base_sets = fixed + list(sets)       # the user's --set come later and win
     scene = load(ref, base_sets)
+    mode = scene.coupling.mode
+    knobs = default_knobs(mode) if knobs is None else tuple(knobs)
+    lad = parse_ladders(list(knobs), list(ladders))
+    check_knobs(knobs, mode)
     if not scene.has_grains:
         raise SceneError("tradeoff: the scene has no grains (bed.grains = 0); the ladders "
                          "measure a coupled run", "bed.grains", 0)
@@ -527,8 +542,10 @@ def add_arguments(p) -> None:
     p.add_argument("--out", required=True, help="tradeoff directory (rerun into it to resume)")
     p.add_argument("--pairs", default="native/native", metavar="FLUID/DEM[,...]",
                    help="backend pairs, e.g. native/native,openfoam/lammps (default native/native)")
-    p.add_argument("--knobs", default=",".join(DEFAULT_KNOBS), metavar="KNOB[,...]",
-                   help=f"knobs to ladder (default all: {', '.join(DEFAULT_KNOBS)})")
+    p.add_argument("--knobs", default=None, metavar="KNOB[,...]",
+                   help="knobs to ladder (default: every knob of the scene's coupling mode; "
+                   f"alternating: {', '.join(default_knobs('alternating'))}; concurrent: "
+                   f"{', '.join(default_knobs('concurrent'))})")
     p.add_argument("--ladder", action="append", default=[], metavar="KNOB=M1,M2[,...]",
                    help="multipliers of the scene's value for one knob (repeatable)")
     p.add_argument("--tolerance", type=float, default=0.1, metavar="REL",
@@ -554,7 +571,8 @@ def main(args) -> int:
     import sys
     split = lambda s: [x.strip() for x in s.split(",") if x.strip()]  # noqa: E731
     rec = tradeoff(args.scene, args.out, args.overrides, pairs=args.pairs,
-                   knobs=split(args.knobs), ladders=args.ladder, tolerance=args.tolerance,
+                   knobs=None if args.knobs is None else split(args.knobs),
+                   ladders=args.ladder, tolerance=args.tolerance,
                    metrics=split(args.metrics), noise_seeds=args.noise_seeds,
                    workers=args.workers, cap_iterations=args.cap_iterations,
                    min_samples=args.min_samples, cost=args.cost, quiet=args.quiet)

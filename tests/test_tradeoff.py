@@ -194,3 +194,22 @@ def test_recommend_rules_on_a_synthetic_table():
     assert "died out" in b["none"] and "point" not in b        # a dead reference judges nothing
     assert c["point"] == "c_x1" and "exceeds the tolerance" in c["warning"]  # failed: skipped
     assert rec["combined_sets"] == ["k.a=0.5", "k.c=1.0"]
+
+
+def test_the_default_knobs_follow_the_coupling_mode(tmp_path, capsys):
+    """A concurrent run has no stages to lengthen and no relaxation; an alternating one no
+    exchange interval. The default ladders are the scene's mode's, and a knob of the other
+    mode is refused before anything runs."""
+    from harness.tradeoff import default_knobs
+    conc, alt = default_knobs("concurrent"), default_knobs("alternating")
+    assert "exchange" in conc and not {"averaging", "relaxation"} & set(conc)
+    assert {"averaging", "relaxation"} <= set(alt) and "exchange" not in alt
+    rc = main(["tradeoff", "quick", "--out", str(tmp_path / "x"), "--quiet", "--knobs",
+               "averaging"])                                  # quick runs concurrent
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "--knobs averaging" in err and "'concurrent'" in err and "exchange" in err
+    assert not (tmp_path / "x").exists()
+    rc = main(["tradeoff", "quick", "--out", str(tmp_path / "y"), "--quiet", "--knobs",
+               "exchange", "--set", "coupling.mode=alternating"])
+    assert rc == 2 and "'alternating'" in capsys.readouterr().err
