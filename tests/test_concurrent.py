@@ -233,7 +233,8 @@ def test_concurrent_scene_rules_are_checked(capsys):
                  "--set", "coupling.exchange_interval=0.1"]) == 2
     assert "coupling.exchange_interval = 0.1 s" in capsys.readouterr().err
     # the same values are fine for the alternating mode, which does not use them
-    assert main(["check", "quick", "--set", "coupling.max_time=1.0", "--json"]) == 0
+    assert main(["check", "quick", "--set", "coupling.mode=alternating",
+                 "--set", "coupling.max_time=1.0", "--json"]) == 0
 
 
 def test_sigterm_leaves_a_failed_summary_and_a_resumable_run(tmp_path):
