@@ -97,7 +97,7 @@ def test_summary_reports_the_eq10_difference(run, summary):
 
 
 def test_resolved_scene_reproduces_the_inputs(run):
-    assert load(run / "scene.toml") == load("quick")
+    assert load(run / "scene.toml") == load("quick", ["coupling.mode=alternating"])
 
 
 def test_figures_exist_with_their_data(run):
