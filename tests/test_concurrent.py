@@ -201,6 +201,17 @@ def test_concurrent_with_openfoam_is_refused(tmp_path, capsys):
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.openfoam
+def test_a_wind_only_run_never_refuses_a_mode(tmp_path):
+    """No grains, nothing to couple: quick (concurrent) without its bed is one steady
+    OpenFOAM solve, not a refusal."""
+    out = tmp_path / "w"
+    assert main(["run", "quick", "--out", str(out), "--fluid", "openfoam", "--quiet",
+                 "--set", "bed.grains=0", "--set", "fluid.cells=20"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["converged"] and summary["backends"]["fluid"] == "openfoam"
+
+
 @pytest.mark.lammps
 def test_concurrent_with_lammps_library_runs(tmp_path):
     """LAMMPS in library mode exchanges through fix external every interval."""
