@@ -193,7 +193,8 @@ def _failed(names_tols, reason: str) -> list[dict]:
 
 def _wind_part(scene, out: Path, src_arrays, log) -> tuple[list, list, dict]:
     from . import launch
-    from .wind.native import NativeWind
+    from . import backends
+    NativeWind = backends.backend("fluid", "native").load()
     metrics, plots, seconds = [], [], {}
     clear = [("wind clear air: max |dU|/U_top", TOL_CLEAR_U),
              ("wind clear air: |u*_native/u* - 1|", TOL_U_STAR),
@@ -208,8 +209,7 @@ def _wind_part(scene, out: Path, src_arrays, log) -> tuple[list, list, dict]:
     if not launch.openfoam_available():
         reason = "OpenFOAM not installed (simpleFoam not on PATH): apt-get install -y openfoam"
     else:
-        from .wind.openfoam import OpenFOAMWind
-        foam, reason = OpenFOAMWind(scene), ""
+        foam, reason = backends.wind_solver("openfoam", scene), ""
         try:
             t = time.perf_counter()
             f0 = foam.solve(None, workdir=out / "cases" / "clear_air")
@@ -252,13 +252,14 @@ def _wind_part(scene, out: Path, src_arrays, log) -> tuple[list, list, dict]:
 
 
 def _grain_part(scene, col) -> tuple[list, dict]:
-    from .grains.native import NativeDEM
+    from . import backends
+    NativeDEM = backends.backend("dem", "native").load()
     cases = micro_cases(scene, col)
     names = [(f"grains {c}: max rel diff", TOL_GRAINS) for c in cases]
     try:
         from .grains.lammps_env import import_lammps
         import_lammps()
-        from .grains.lammps import LammpsDEM
+        LammpsDEM = backends.backend("dem", "lammps").load()
     except ImportError as exc:
         return _failed(names, f'LAMMPS not available ({exc}); pip install "lammps[mpi]"'), {}
     metrics, seconds = [], {}
