@@ -80,6 +80,8 @@ KNOBS: dict[str, Knob] = {
                   "integrating every grain (x0.01: a wake speed of 1e-4 m/s saves almost "
                   "nothing, docs/dem.md)", reference="smallest"),
 }
+
+
 def default_knobs(mode: str) -> tuple[str, ...]:
     """The knobs a ladder runs by default: every one that acts in the scene's coupling
     mode (the alternating mode's stage time and relaxation mean nothing to a concurrent

@@ -27,6 +27,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from harness.analysis.hops import follow, last_state, summarise
+from harness.errors import SceneError
 from harness.grains.native.engine import Engine
 from harness.output.rundir import read_table
 from harness.output.tables import wind_faces_m
@@ -47,7 +48,10 @@ def main() -> None:
     run = a.run
     scene = load(str(run / "scene.toml"))
     summary = json.loads((run / "summary.json").read_text())
-    state, path = last_state(run)
+    try:
+        state, path = last_state(run)
+    except SceneError as exc:          # the script's message and exit, not a traceback
+        raise SystemExit(str(exc)) from None
     w = read_table(run / "wind_profile.csv")
     wind = SimpleNamespace(column=SimpleNamespace(centers_m=w["y_m"]), U_m_per_s=w["U"])
     e = Engine(scene, contact_parameters(scene), state)

@@ -118,7 +118,7 @@ def fig2_snapshot(rd, scene, result):
         {"x_m": "m", "y_m": "m", "diameter_m": "m", "speed": "m/s"})
     zones = _zones(scene, y)
     fig, axes = subplots(1, 5, figsize=(15, 5.5), constrained_layout=True,
-                             gridspec_kw=dict(width_ratios=[1.3, 1, 1, 1, 1]))
+                         gridspec_kw=dict(width_ratios=[1.3, 1, 1, 1, 1]))
     # log colours: the packed bed rattles at ~1e-3 m/s, saltating grains fly at ~1 m/s
     vmax = max(float(np.max(speed)), 1e-3)
     vmin = min(max(float(np.percentile(speed, 5)), SPEED_FLOOR_M_PER_S), 0.1 * vmax)
@@ -172,7 +172,7 @@ def _profile_fig(rd, scene, stats, key, values, xlabel, title, name, unit, zoom1
     rd.write_table(f"figures/{name}.csv", {"y_over_d": yd, key: values, "samples": stats.samples},
                    {"y_over_d": "1", key: unit, "samples": "1"})
     fig, axes = subplots(1, 2 if log_panel else 1, figsize=(11 if log_panel else 6, 6),
-                             squeeze=False)
+                         squeeze=False)
     occupied = stats.samples > 0
     top = yd[occupied].max() if occupied.any() else yd.max()
     for k, a in enumerate(axes[0]):
