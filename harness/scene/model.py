@@ -87,6 +87,14 @@ class Bed:
                                             "the burst is frozen into a whole stage (quick at "
                                             "0.6: 2 of 3 seeded pours unconverged at 40 "
                                             "iterations, docs/coupling.md)")
+    floor: str = spec("flat", "-", "what the bed rests on: 'flat' (a frictional plane at "
+                      "y = 0) or 'grains' (a row of fixed grains of diameter d, spaced "
+                      "width / floor(width / d), centres at d/2 on the plane: they count "
+                      "among bed.grains, are never integrated and act as of infinite mass)",
+                      rule="choice", choices=("flat", "grains"),
+                      source="flat: the first build; grains: what DEM sediment-transport "
+                             "models use, and what stops a uniform bed sliding as a plug "
+                             "(docs/creep.md)")
     launch_speed: float = spec(1.5, "m/s", "speed of the launched grains (bed.launch_grains)",
                                source="chosen by trying (quick): launched at 1.0 m/s the "
                                       "transport died out at u* = 0.30 and 0.35 m/s, at 1.5 "

@@ -27,6 +27,7 @@ from ...scene.derived import contact_parameters
 from ...scene.model import Scene
 from ...templates import read_template
 from ...wind.grid import Column
+from ..pour import floor_grains
 from .wind_table import table
 
 TEMPLATE = "grains.lammps"   # in dem_inputs/ (harness/templates.py)
@@ -113,6 +114,7 @@ def slot_values(scene: Scene, column: Column, wind_U_m_per_s, run: RunSpec) -> d
         "thermo_every": run.thermo_every, "start_step": run.start_step,
         "sample_every": run.sample_every, "steps": run.steps,
         "pour_damping_per_s": run.pour_damping_per_s, "quench": run.quench,
+        "floor_grains": floor_grains(scene),
     }
 
 

@@ -18,6 +18,7 @@ from ...scene.derived import ContactParameters
 from ...scene.model import Scene
 from ...wind.base import WindProfile
 from ..base import GrainState
+from ..pour import floor_grains
 from . import kernel as K
 from .neighbours import cell_grid, load_pairs, slots_per_grain, touching_pairs
 from . import threads
@@ -29,6 +30,10 @@ RESORT_EVERY = 1000          # steps
 #: fewer awake grains than this and every loop stays on one thread (starting the pool
 #: each step costs about what it saves: docs/dem.md, "Threads")
 PARALLEL_MIN_GRAINS = 2000
+#: the kernel mass of a fixed floor grain, in its own masses: a pair with it then has the
+#: effective mass of the moving grain (to within a unit in the last place), as LAMMPS's
+#: fix freeze gives; a fixed grain is never integrated, so nothing else sees this mass
+FIXED_MASS_FACTOR = 1e30
 
 _STATUS_TEXT = {
     K.BAD_OVERLAP: "grain-grain overlap beyond half a diameter",
@@ -49,6 +54,9 @@ class Engine:
         d = np.ascontiguousarray(state.diameter_m, dtype=float)
         n = len(d)
         self.n = n
+        #: fixed floor grains (bed.floor = "grains"): grain ids 0 .. n_fixed - 1, asleep for
+        #: good (never integrated, never woken), seen by the awake grains as sleepers are
+        self.n_fixed = min(floor_grains(scene), n)
         self.width_m = float(b.width)
         self.depth_m = float(b.depth)
         self.top_m = float(b.depth + scene.domain.height)
@@ -112,7 +120,7 @@ class Engine:
     # resort() keeps close to the cell traversal order, for memory locality on large beds.
     PER_GRAIN = ("x", "y", "vx", "vy", "om", "fx", "fy", "tq", "rad", "mass", "grain_mass",
                  "dtfm", "dtirot", "weight", "drag_a", "drag_b", "drag_c", "wtouch", "wsx",
-                 "wsy", "perm", "awake", "rest", "xref", "yref", "fdrag0")
+                 "wsy", "perm", "awake", "rest", "xref", "yref", "fdrag0", "fixed")
 
     def set_state(self, st: GrainState) -> None:
         if st.n != self.n:
@@ -128,7 +136,9 @@ class Engine:
         s, a, cp = self.scene.sand, self.scene.air, self.cp
         d = np.asarray(st.diameter_m, dtype=float)[perm]
         self.rad = 0.5 * d
+        self.fixed = (perm < self.n_fixed).astype(np.uint8)
         self.mass = pc.inertial_mass_kg(d, s.density, a.density)
+        self.mass[self.fixed == 1] *= FIXED_MASS_FACTOR
         self.grain_mass = pc.grain_mass_kg(d, s.density)
         dtf = 0.5 * cp.time_step_s
         self.dtfm = dtf / self.mass
@@ -139,6 +149,7 @@ class Engine:
         self.drag_c = np.zeros(n)
         take = lambda v, dtype=float: np.ascontiguousarray(np.asarray(v, dtype=dtype)[perm])
         self.x = take(st.x_m) % self.width_m
+        self.x[self.x >= self.width_m] = 0.0    # a tiny negative x rounds to the width
         self.y = take(st.y_m)
         self.vx, self.vy = take(st.vx_m_per_s), take(st.vy_m_per_s)
         self.om = take(st.omega_rad_per_s)
@@ -149,6 +160,7 @@ class Engine:
                    int(self.cnt[K.C_EV]), self.slot_j, self.slot_stamp, self.slot_sx,
                    self.slot_sy, h.get("pair_frozen"))
         self.awake = take(h.get("awake", np.ones(n)), np.uint8)
+        self.awake[self.fixed == 1] = 0
         self.rest = take(h.get("sleep_rest_checks", np.zeros(n)), np.int64)
         self.xref = take(h.get("sleep_ref_x", st.x_m)) % self.width_m
         self.yref = take(h.get("sleep_ref_y", st.y_m))
@@ -162,6 +174,10 @@ class Engine:
         self.cnt[K.C_NPEND] = pend.size
         self.wflag[:] = 0
         self.wflag[pend] = 1
+        self.wflag[self.fixed == 1] = 1     # flagged for good: never queued for a wake
+        if self.n_fixed:
+            for v in (self.vx, self.vy, self.om):
+                v[self.fixed == 1] = 0.0
         self._bin_sleepers()
         if not self.sleep_allowed:      # a state saved with sleepers, a scene without
             self.wake_all()
@@ -251,8 +267,8 @@ class Engine:
             self.wake_all()
 
     def wake_all(self) -> None:
-        """Every sleeper wakes at the next evaluation."""
-        self._ask_wake(np.flatnonzero(self.awake == 0))
+        """Every sleeper wakes at the next evaluation (the fixed floor grains never do)."""
+        self._ask_wake(np.flatnonzero((self.awake == 0) & (self.fixed == 0)))
 
     def _ask_wake(self, grains: np.ndarray) -> None:
         new = grains[self.wflag[grains] == 0]
@@ -292,11 +308,18 @@ class Engine:
 
     @property
     def sleeping_grains(self) -> int:
-        return self.n - int(self.cnt[K.C_NAWAKE])
+        """Grains asleep now (the fixed floor grains not counted)."""
+        return self.n - self.n_fixed - int(self.cnt[K.C_NAWAKE])
+
+    @property
+    def moving_grains(self) -> int:
+        """Grains that may move: all but the fixed floor grains."""
+        return self.n - self.n_fixed
 
     @property
     def awake_grain_steps(self) -> int:
-        """Grain-steps integrated since the engine was made (all grains: n per step)."""
+        """Grain-steps integrated since the engine was made (moving_grains per step with
+        no sleeper)."""
         return int(self.cnt[K.C_AWAKE_STEPS])
 
     @property

@@ -467,6 +467,8 @@ def _first_half(i, x, y, vx, vy, om, fx, fy, tq, rad, dtfm, dtirot, dt, width, y
         x[i] -= width
     elif x[i] < 0.0:
         x[i] += width
+        if x[i] >= width:     # a tiny negative x rounds to the width (LAMMPS remap too)
+            x[i] = 0.0
     bad = 0 if (y[i] > -rad[i] and y[i] <= ytop and x[i] >= 0.0 and x[i] < width) else 1
     return hit, bad
 

@@ -53,10 +53,13 @@ class NativeDEM(GrainSolver):
                 "kt_n_per_m": cp.kt_n_per_m, "gamma_n_per_s": cp.gamma_n_per_s,
                 "gamma_t_per_s": cp.gamma_t_per_s, "friction": cp.friction,
                 "inertia_factor": INERTIA_FACTOR[cp.inertia],
-                "settle_time_s": self.scene.dem.settle_time}
+                "settle_time_s": self.scene.dem.settle_time,
+                "floor_grains": pour.floor_grains(self.scene)}
 
     def _meta_matches(self, meta: dict) -> bool:
         mine = self._meta()
+        # beds saved before floors of grains existed have no floor_grains: flat (0)
+        meta = {"floor_grains": 0, **meta}
         return all(k in meta and np.isclose(float(meta[k]), float(v), rtol=1e-12, atol=0)
                    for k, v in mine.items())
 
@@ -75,7 +78,7 @@ class NativeDEM(GrainSolver):
     def _count(self, e: Engine) -> tuple[int, int]:
         """Add the engine's grain-steps since the last count; returns (grain-steps,
         integrated ones) of that span."""
-        total, awake = e.n * e.steps_run, e.awake_grain_steps
+        total, awake = e.moving_grains * e.steps_run, e.awake_grain_steps
         span = (total - self._counted[0], awake - self._counted[1])
         self._counted = (total, awake)
         self._steps[0] += span[0]
@@ -139,7 +142,7 @@ class NativeDEM(GrainSolver):
         depth = self.scene.bed.depth
         t0, top0, steps0 = e.time_s, e.top_hits, e.step_count
         self._count(e)
-        run0, awake0 = e.n * e.steps_run, e.awake_grain_steps
+        run0, awake0 = e.moving_grains * e.steps_run, e.awake_grain_steps
         log = StageLog(dem.tolerance, dem.min_intervals, dem.max_time)
         snapshots: list[GrainState] = []
         next_snap = 0.0          # every snapshot_interval on the stage's clock
@@ -159,7 +162,7 @@ class NativeDEM(GrainSolver):
             converged, _, _ = log.add(acc, e.time_s - t0, interval_s)
             if progress is not None:
                 progress(e.time_s - t0, max_intervals * interval_s,
-                         log.message() + asleep_text(e.n * e.steps_run - run0,
+                         log.message() + asleep_text(e.moving_grains * e.steps_run - run0,
                                                      e.awake_grain_steps - awake0))
             if converged:
                 break
@@ -167,7 +170,8 @@ class NativeDEM(GrainSolver):
         total, awake = self._count(e)
         extra = {"top_wall_hits": e.top_hits - top0, "steps": e.step_count - steps0,
                  "asleep_share": 1.0 - awake / total if total else 0.0,
-                 "time_step_s": dt, "grains": e.n, "averaged_intervals": log.averaged_intervals,
+                 "time_step_s": dt, "grains": e.n, "floor_grains": e.n_fixed,
+                 "averaged_intervals": log.averaged_intervals,
                  "kinetic_energy_j": e.kinetic_energy_j()}
         stats = final.statistics(extra)
         if workdir is not None:
