@@ -1,0 +1,110 @@
+"""The creep layer of a finished run: how deep below the bed surface the grains move and
+collide (docs/creep.md).
+
+Everything is read from the run's ``grain_profile.csv`` (bins of dem.bin_height diameters,
+heights y from the initial bed surface, m; u_p m/s; collision_rate 1/(m^3 s); f_B 1/m) and
+``scene.toml``. Depths z are in grain diameters below the *settled* surface y_s, the
+height where the concentration C falls to half its bulk value (the bulk: the median C of
+the bins more than 3 d below the surface and 2 d above the floor).
+
+- ``u_surface``: u_p interpolated at y_s (m/s).
+- ``e_fold_d``: the e-folding length of u_p below the surface (in d), from a least-squares
+  line through ln u_p against z over the bins from z = 0.5 down to the first bin where u_p
+  falls below ``CREEP_FRACTION`` of u_surface (or turns negative).
+- ``creep_depth_d``: where u_p first falls below CREEP_FRACTION x u_surface (in d below
+  the surface; the depth of the floor's bin when it never does: the creep reaches the floor).
+- ``floor_ratio``: u_p of the lowest bin above the floor over u_surface (a bed that slides
+  as a plug has a ratio near that of its surface layer, a pinned one a ratio near 0).
+- ``collision_depth_d``: where the collision rate first falls below a tenth of its peak
+  below the surface; ``collision_peak_d``: the depth of that peak (negative: above y_s).
+- ``f_B_max_d``: the depth of the largest f_B (the densest bin).
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from ..output.rundir import read_table
+
+CREEP_FRACTION = 0.01
+#: bins whose centre lies this close (in d) to the floor are left out of the bulk
+FLOOR_MARGIN_D = 2.0
+
+
+def _scene(run: Path) -> dict:
+    return tomllib.loads((run / "scene.toml").read_text())
+
+
+def _first_below(z: np.ndarray, v: np.ndarray, level: float) -> float:
+    """The first depth (z increasing) at which v falls below level, interpolated between
+    bins; NaN if it never does."""
+    for k in range(1, len(z)):
+        if not v[k] >= level:
+            a, b = v[k - 1], v[k]
+            if not (np.isfinite(b) and a > b):
+                return float(z[k])
+            return float(z[k - 1] + (a - level) / (a - b) * (z[k] - z[k - 1]))
+    return math.nan
+
+
+def surface_height(y_over_d: np.ndarray, C: np.ndarray, bed_depth_d: float) -> tuple[float, float]:
+    """(y_s / d, bulk C): the highest height where C is half its bulk value."""
+    inner = (y_over_d < -3.0) & (y_over_d > -bed_depth_d + FLOOR_MARGIN_D)
+    if not inner.any():
+        inner = y_over_d < 0.0
+    bulk = float(np.median(C[inner]))
+    half = 0.5 * bulk
+    above = np.flatnonzero(C >= half)
+    k = int(above.max())
+    if k + 1 >= len(C):
+        return float(y_over_d[k]), bulk
+    a, b = C[k], C[k + 1]
+    return float(y_over_d[k] + (a - half) / (a - b) * (y_over_d[k + 1] - y_over_d[k])), bulk
+
+
+def creep_profile(run: Path) -> dict:
+    """The creep-layer numbers of one run directory (see the module docstring)."""
+    run = Path(run)
+    sc = _scene(run)
+    d = float(sc["sand"]["diameter"])
+    depth_d = float(sc["bed"]["depth"]) / d
+    t = read_table(run / "grain_profile.csv")
+    y = np.asarray(t["y_over_d"], float)
+    C, u = np.asarray(t["C"], float), np.asarray(t["u_p"], float)
+    coll = np.asarray(t["collision_rate"], float)
+    fB = np.asarray(t["f_B"], float)
+    ys, bulk = surface_height(y, C, depth_d)
+    us = float(np.interp(ys, y, u))
+    below = y <= ys
+    zb = (ys - y[below])[::-1]           # depth below the surface, increasing
+    ub = u[below][::-1]
+    cb = coll[below][::-1]
+    creep = _first_below(zb, ub, CREEP_FRACTION * us)
+    reach = float(zb[-1])
+    creep_depth = reach if math.isnan(creep) else creep
+    fit = (zb >= 0.5) & (zb <= creep_depth)
+    e_fold = math.nan
+    if fit.sum() >= 2 and np.all(ub[fit] > 0):
+        slope = np.polyfit(zb[fit], np.log(ub[fit]), 1)[0]
+        e_fold = float(-1.0 / slope) if slope < 0 else math.inf
+    # collisions: the peak over every bin up to 5 d above the surface
+    near = (y <= ys + 5.0)
+    kpk = int(np.nanargmax(np.where(near, coll, -np.inf)))
+    peak = float(coll[kpk])
+    cdepth = _first_below(zb, cb, 0.1 * peak)
+    return {
+        "run": str(run),
+        "surface_y_over_d": ys, "bulk_C": bulk, "bed_depth_d": depth_d,
+        "u_surface_m_per_s": us,
+        "e_fold_d": e_fold,
+        "creep_depth_d": creep_depth, "creep_reaches_floor": bool(math.isnan(creep)),
+        "floor_ratio": float(ub[-1] / us) if us > 0 else math.nan,
+        "collision_peak_d": float(ys - y[kpk]),
+        "collision_depth_d": reach if math.isnan(cdepth) else cdepth,
+        "f_B_max_d": float(ys - y[int(np.nanargmax(fB))]),
+        "profile": {"depth_d": [float(v) for v in zb], "u_p_m_per_s": [float(v) for v in ub],
+                    "collision_rate_per_m3_s": [float(v) for v in cb]},
+    }

@@ -1,0 +1,153 @@
+"""The creep-layer study (docs/creep.md): why the paper's creep reaches ~50 d into the bed
+and sandflow's only a few, one candidate setting at a time and in the paper's combination.
+
+    .venv/bin/python scripts/creep_study.py run --out runs/creep [--configs a,b] [--seeds 1,2]
+        [--workers 2]
+    .venv/bin/python scripts/creep_study.py report --out runs/creep
+
+`run` makes one `sandflow run quick` per configuration and seed, in DIR/CONFIG/seed_S,
+on a deeper, narrower bed than quick's (STUDY_BED: 1200 grains, 20 d deep, 59 d wide),
+concurrent coupling, sleeping off (a sleeping grain cannot creep), averaged from 1 s to
+3.0 s. Finished runs are skipped, interrupted ones resumed. `report` reads every finished
+run (harness/analysis/creep.py) and writes DIR/creep.json (per run and per configuration:
+mean and standard deviation over pours), DIR/creep.md (the table) and DIR/creep.png.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from harness.analysis.creep import creep_profile
+from harness.output.figures import subplots
+
+#: the study bed: quick's grains and wind, a 20 d (6 mm) deep bed of 1200 grains
+STUDY_BED = ["bed.grains=1200", "bed.depth=0.006", "dem.sleep=false",
+             "coupling.mode=concurrent", "coupling.spin_up=1.0", "coupling.max_time=3.0",
+             "output.figures=false"]
+#: the softest springs that kept every saltation impact below half a diameter of overlap
+#: on the study bed (docs/creep.md, "The softest stable springs")
+SOFT_N_PER_M = "5"
+CONFIGS = {
+    "baseline": [],
+    "floor": ["bed.floor=grains"],
+    "uniform": ["sand.polydispersity=0", "bed.floor=grains"],
+    "uniform-flat": ["sand.polydispersity=0"],
+    "soft": [f"contact.stiffness={SOFT_N_PER_M}"],
+    "paper": ["sand.polydispersity=0", "bed.floor=grains", f"contact.stiffness={SOFT_N_PER_M}"],
+}
+METRICS = ("e_fold_d", "creep_depth_d", "floor_ratio", "u_surface_m_per_s",
+           "collision_peak_d", "collision_depth_d", "f_B_max_d", "surface_y_over_d")
+
+
+def _one(out: Path, config: str, seed: int) -> str:
+    d = out / config / f"seed_{seed}"
+    if (d / "summary.json").exists():
+        return f"{config} seed {seed}: done before"
+    cmd = [sys.executable, "-m", "harness", "run", "quick", "--out", str(d)]
+    for s in STUDY_BED + CONFIGS[config] + [f"bed.seed={seed}"]:
+        cmd += ["--set", s]
+    if d.exists():
+        cmd.append("--resume")
+    d.parent.mkdir(parents=True, exist_ok=True)
+    with open(d.parent / f"seed_{seed}.log", "a") as log:
+        rc = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
+    return f"{config} seed {seed}: exit {rc}"
+
+
+def run(args) -> None:
+    out = Path(args.out)
+    jobs = [(c, s) for s in args.seeds for c in args.configs]
+    with ThreadPoolExecutor(args.workers) as pool:
+        for msg in pool.map(lambda j: _one(out, *j), jobs):
+            print(msg, flush=True)
+
+
+def _stats(vals: list[float]) -> dict:
+    v = np.array([x for x in vals if math.isfinite(x)])
+    if v.size == 0:
+        return {"mean": math.nan, "sd": math.nan, "n": 0}
+    return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if v.size > 1 else math.nan,
+            "n": int(v.size)}
+
+
+def report(args) -> None:
+    out = Path(args.out)
+    per_config = {}
+    for config in CONFIGS:
+        runs = sorted((out / config).glob("seed_*/summary.json"))
+        rows = []
+        for s in runs:
+            r = creep_profile(s.parent)
+            summ = json.loads(s.read_text())
+            r["flux_kg_per_m_s"] = summ["flux_kg_per_m_s"]
+            r["cpu_time_s"] = summ.get("cpu_time_s")
+            r["reason"] = summ.get("reason")
+            rows.append(r)
+        if rows:
+            per_config[config] = {
+                "settings": CONFIGS[config], "runs": rows,
+                **{m: _stats([r[m] for r in rows]) for m in METRICS + ("flux_kg_per_m_s",)},
+                "creep_reaches_floor": sum(r["creep_reaches_floor"] for r in rows)}
+    (out / "creep.json").write_text(json.dumps({"study_bed": STUDY_BED,
+                                                "configs": per_config}, indent=1))
+    fmt = lambda s, p=2: ("-" if s["n"] == 0 else f"{s['mean']:.{p}f}"  # noqa: E731
+                          + (f" +- {s['sd']:.{p}f}" if math.isfinite(s["sd"]) else ""))
+    lines = ["| setting | pours | e-folding length (d) | creep depth, u_p > 1 % of surface (d) "
+             "| u_p floor / surface | collision peak (d below) | collisions > 10 % of peak to (d) "
+             "| f_B max (d below) | flux (kg/(m s)) |", "|" + " --- |" * 9]
+    for c, v in per_config.items():
+        lines.append(f"| {c} | {len(v['runs'])} | {fmt(v['e_fold_d'])} | "
+                     f"{fmt(v['creep_depth_d'], 1)}{' (floor)' if v['creep_reaches_floor'] else ''}"
+                     f" | {fmt(v['floor_ratio'], 3)} | {fmt(v['collision_peak_d'], 1)} | "
+                     f"{fmt(v['collision_depth_d'], 1)} | {fmt(v['f_B_max_d'], 1)} | "
+                     f"{fmt(v['flux_kg_per_m_s'], 4)} |")
+    (out / "creep.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    fig, (a, b) = subplots(1, 2, figsize=(11, 5))
+    for n, (c, v) in enumerate(per_config.items()):
+        for k, r in enumerate(v["runs"]):
+            p = r["profile"]
+            z = np.array(p["depth_d"])
+            u = np.array(p["u_p_m_per_s"]) / r["u_surface_m_per_s"]
+            cr = np.array(p["collision_rate_per_m3_s"])
+            kw = {"color": f"C{n}", "label": c if k == 0 else None}
+            a.semilogx(np.where(u > 0, u, np.nan), -z, **kw)
+            b.semilogx(np.where(cr > 0, cr, np.nan), -z, **kw)
+    a.set_xlabel("u_p / u_p at the surface")
+    a.set_ylabel("height below the settled surface, y/d")
+    a.axvline(0.01, color="0.6", lw=0.8, ls=":")
+    b.set_xlabel("contact onsets per m^3 and s")
+    for ax in (a, b):
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    fig.suptitle("Creep below the bed surface (each line one pour)")
+    fig.savefig(out / "creep.png", dpi=120, bbox_inches="tight")
+    print(f"wrote {out / 'creep.json'}, {out / 'creep.md'}, {out / 'creep.png'}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("--out", required=True)
+    r.add_argument("--configs", type=lambda s: s.split(","), default=list(CONFIGS))
+    r.add_argument("--seeds", type=lambda s: [int(v) for v in s.split(",")], default=[1, 2])
+    r.add_argument("--workers", type=int, default=2)
+    p = sub.add_parser("report")
+    p.add_argument("--out", required=True)
+    args = ap.parse_args()
+    bad = [c for c in getattr(args, "configs", []) if c not in CONFIGS]
+    if bad:
+        ap.error(f"--configs: unknown {', '.join(bad)} (known: {', '.join(CONFIGS)})")
+    run(args) if args.what == "run" else report(args)
+
+
+if __name__ == "__main__":
+    main()
