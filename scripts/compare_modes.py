@@ -12,7 +12,8 @@ yardstick, as in the coupled cross-check):
 - U(y) on every fluid cell, u_p(y) and f_B(y) on the grain bins with >= 100 samples in every
   run: per cell |mean_a - mean_b| <= t_0.975(dof) sqrt(s_a^2/n_a + s_b^2/n_b) (a floor of
   1e-3 of the profile's largest |mean|); a profile agrees when the failing cells are within
-  the binomial 95 % allowance of the cells checked.
+  the binomial 95 % allowance of the cells checked. The failing cells are listed (y/d and
+  the ratio of the b mean to the a mean).
 Cost to one accuracy: CPU x (SE/q)^2 / 0.1^2, the CPU a run of that kind would need for a
 10 % standard error of its flux (an error falls as 1/sqrt(averaging time)).
 """
@@ -53,10 +54,11 @@ def _profiles(paths):
     return ({"U(y)": np.array([w["U"] for w in wind])},
             {"u_p(y)": np.array([g["u_p"] for g in grains]),
              "f_B(y)": np.array([g["f_B"] for g in grains])},
-            np.min([g["samples"] for g in grains], axis=0))
+            np.min([g["samples"] for g in grains], axis=0),
+            wind[0]["y_over_d"], grains[0]["y_over_d"])
 
 
-def _band(a: np.ndarray, b: np.ndarray, mask) -> dict:
+def _band(a: np.ndarray, b: np.ndarray, mask, y_over_d) -> dict:
     na, nb = len(a), len(b)
     ma, mb = np.nanmean(a, axis=0), np.nanmean(b, axis=0)
     va, vb = np.nanvar(a, axis=0, ddof=1) / na, np.nanvar(b, axis=0, ddof=1) / nb
@@ -70,7 +72,9 @@ def _band(a: np.ndarray, b: np.ndarray, mask) -> dict:
     n = int(m.sum())
     return {"checked": n, "failed": int(bad.sum()), "allowed": allowed_failures(n),
             "agree": bool(bad.sum() <= allowed_failures(n)),
-            "max_ratio": float(np.max(np.abs(ma - mb)[m] / tol[m])) if n else math.nan}
+            "max_ratio": float(np.max(np.abs(ma - mb)[m] / tol[m])) if n else math.nan,
+            "failed_y_over_d": [round(float(v), 2) for v in y_over_d[bad]],
+            "failed_b_over_a": [round(float(v), 3) for v in (mb / ma)[bad]]}
 
 
 def compare(a_paths, b_paths, labels=("a", "b"), cpu=None) -> dict:
@@ -86,12 +90,13 @@ def compare(a_paths, b_paths, labels=("a", "b"), cpu=None) -> dict:
                     f"mean_{labels[1]}": float(qb.mean()), f"sd_{labels[1]}": float(qb.std(ddof=1)),
                     "difference": float(qa.mean() - qb.mean()), "difference_se": se,
                     "welch_p": float(t.pvalue)}}
-    wa, ga, sa = _profiles(a_paths)
-    wb, gb, sb = _profiles(b_paths)
+    wa, ga, sa, yw, yg = _profiles(a_paths)
+    wb, gb, sb, _, _ = _profiles(b_paths)
     mask_g = np.minimum(sa, sb) >= MIN_BIN_SAMPLES
-    out["profiles"] = {"U(y)": _band(wa["U(y)"], wb["U(y)"], np.ones(wa["U(y)"].shape[1], bool))}
+    out["profiles"] = {"U(y)": _band(wa["U(y)"], wb["U(y)"], np.ones(wa["U(y)"].shape[1], bool),
+                                     yw)}
     for name in ("u_p(y)", "f_B(y)"):
-        out["profiles"][name] = _band(ga[name], gb[name], mask_g)
+        out["profiles"][name] = _band(ga[name], gb[name], mask_g, yg)
     for lab, rows in zip(labels, (ra, rb)):
         c = [r["cpu_s_for_10_percent"] for r in rows if r["cpu_s_for_10_percent"] is not None]
         out[f"median_cpu_s_for_10_percent_{lab}"] = float(np.median(c)) if c else None
