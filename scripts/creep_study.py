@@ -7,8 +7,8 @@ and sandflow's only a few, one candidate setting at a time and in the paper's co
 
 `run` makes one `sandflow run quick` per configuration and seed, in DIR/CONFIG/seed_S,
 on a deeper, narrower bed than quick's (STUDY_BED: 1200 grains, 20 d deep, 59 d wide),
-concurrent coupling, sleeping off (a sleeping grain cannot creep), averaged from 1 s to
-3.0 s. Finished runs are skipped, interrupted ones resumed. `report` reads every finished
+concurrent coupling, sleeping off (a grain asleep cannot creep; "sleeping" turns it on),
+averaged from 1 s to 3.0 s. Finished runs are skipped, interrupted ones resumed. `report` reads every finished
 run (harness/analysis/creep.py) and writes DIR/creep.json (per run and per configuration:
 mean and standard deviation over pours), DIR/creep.md (the table) and DIR/creep.png.
 """
@@ -32,15 +32,24 @@ STUDY_BED = ["bed.grains=1200", "bed.depth=0.006", "dem.sleep=false",
              "coupling.mode=concurrent", "coupling.spin_up=1.0", "coupling.max_time=3.0",
              "output.figures=false"]
 #: the softest springs that kept every saltation impact below half a diameter of overlap
-#: on the study bed (docs/creep.md, "The softest stable springs")
-SOFT_N_PER_M = "5"
+#: on the study bed (2, 5, 10, 15 and 30 N/m failed; docs/creep.md)
+SOFT_N_PER_M = "60"
+#: the paper's springs at the paper's step (docs/model.md): only LAMMPS runs them (the
+#: native DEM stops at an overlap of half a diameter)
+PAPER_SPRINGS = ["contact.stiffness=0.09", "dem.time_step=2e-4"]
+#: name -> (scene settings, extra `sandflow run` arguments)
 CONFIGS = {
-    "baseline": [],
-    "floor": ["bed.floor=grains"],
-    "uniform": ["sand.polydispersity=0", "bed.floor=grains"],
-    "uniform-flat": ["sand.polydispersity=0"],
-    "soft": [f"contact.stiffness={SOFT_N_PER_M}"],
-    "paper": ["sand.polydispersity=0", "bed.floor=grains", f"contact.stiffness={SOFT_N_PER_M}"],
+    "baseline": ([], []),
+    "floor": (["bed.floor=grains"], []),
+    "uniform": (["sand.polydispersity=0", "bed.floor=grains"], []),
+    "uniform-flat": (["sand.polydispersity=0"], []),
+    "soft": ([f"contact.stiffness={SOFT_N_PER_M}"], []),
+    "paper": (["sand.polydispersity=0", "bed.floor=grains", f"contact.stiffness={SOFT_N_PER_M}"],
+              []),
+    "sleeping": (["dem.sleep=true"], []),
+    "paper-springs": (["sand.polydispersity=0", "bed.floor=grains"] + PAPER_SPRINGS,
+                      ["--dem", "lammps"]),
+    "paper-springs-poly": (PAPER_SPRINGS, ["--dem", "lammps"]),
 }
 METRICS = ("e_fold_d", "creep_depth_d", "floor_ratio", "u_surface_m_per_s",
            "collision_peak_d", "collision_depth_d", "f_B_max_d", "surface_y_over_d")
@@ -50,8 +59,9 @@ def _one(out: Path, config: str, seed: int) -> str:
     d = out / config / f"seed_{seed}"
     if (d / "summary.json").exists():
         return f"{config} seed {seed}: done before"
-    cmd = [sys.executable, "-m", "harness", "run", "quick", "--out", str(d)]
-    for s in STUDY_BED + CONFIGS[config] + [f"bed.seed={seed}"]:
+    sets, extra = CONFIGS[config]
+    cmd = [sys.executable, "-m", "harness", "run", "quick", "--out", str(d), *extra]
+    for s in STUDY_BED + sets + [f"bed.seed={seed}"]:
         cmd += ["--set", s]
     if d.exists():
         cmd.append("--resume")
@@ -92,7 +102,7 @@ def report(args) -> None:
             rows.append(r)
         if rows:
             per_config[config] = {
-                "settings": CONFIGS[config], "runs": rows,
+                "settings": CONFIGS[config][0], "arguments": CONFIGS[config][1], "runs": rows,
                 **{m: _stats([r[m] for r in rows]) for m in METRICS + ("flux_kg_per_m_s",)},
                 "creep_reaches_floor": sum(r["creep_reaches_floor"] for r in rows)}
     (out / "creep.json").write_text(json.dumps({"study_bed": STUDY_BED,
