@@ -51,7 +51,7 @@ CONFIGS = {
                       ["--dem", "lammps"]),
     "paper-springs-poly": (PAPER_SPRINGS, ["--dem", "lammps"]),
 }
-METRICS = ("e_fold_d", "creep_depth_d", "floor_ratio", "u_surface_m_per_s",
+METRICS = ("e_fold_d", "creep_depth_d", "motion_depth_d", "floor_ratio", "u_surface_m_per_s",
            "collision_peak_d", "collision_depth_d", "f_B_max_d", "surface_y_over_d")
 
 
@@ -109,14 +109,16 @@ def report(args) -> None:
                                                 "configs": per_config}, indent=1))
     fmt = lambda s, p=2: ("-" if s["n"] == 0 else f"{s['mean']:.{p}f}"  # noqa: E731
                           + (f" +- {s['sd']:.{p}f}" if math.isfinite(s["sd"]) else ""))
-    lines = ["| setting | pours | e-folding length (d) | creep depth, u_p > 1 % of surface (d) "
-             "| u_p floor / surface | collision peak (d below) | collisions > 10 % of peak to (d) "
-             "| f_B max (d below) | flux (kg/(m s)) |", "|" + " --- |" * 9]
+    lines = ["| setting | pours | surface (y/d) | e-folding length (d) | creep depth, u_p > 1 % "
+             "of surface (d) | motion depth, abs(u_p) > 1 % (d) | u_p floor / surface "
+             "| collision peak (d below) | collisions > 10 % of peak to (d) | flux (kg/(m s)) |",
+             "|" + " --- |" * 10]
     for c, v in per_config.items():
-        lines.append(f"| {c} | {len(v['runs'])} | {fmt(v['e_fold_d'])} | "
+        lines.append(f"| {c} | {len(v['runs'])} | {fmt(v['surface_y_over_d'], 1)} | "
+                     f"{fmt(v['e_fold_d'])} | "
                      f"{fmt(v['creep_depth_d'], 1)}{' (floor)' if v['creep_reaches_floor'] else ''}"
-                     f" | {fmt(v['floor_ratio'], 3)} | {fmt(v['collision_peak_d'], 1)} | "
-                     f"{fmt(v['collision_depth_d'], 1)} | {fmt(v['f_B_max_d'], 1)} | "
+                     f" | {fmt(v['motion_depth_d'], 1)} | {fmt(v['floor_ratio'], 3)} | "
+                     f"{fmt(v['collision_peak_d'], 1)} | {fmt(v['collision_depth_d'], 1)} | "
                      f"{fmt(v['flux_kg_per_m_s'], 4)} |")
     (out / "creep.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -44,6 +44,7 @@ def test_the_e_folding_length_and_depths_come_back(tmp_path):
     assert r["u_surface_m_per_s"] == pytest.approx(us, rel=1e-9)
     assert r["creep_depth_d"] == pytest.approx(ys - 1.7 * math.log(us / 100 / 0.01), abs=0.3)
     assert not r["creep_reaches_floor"]
+    assert r["motion_depth_d"] == pytest.approx(ys + 7.5, abs=1e-9)   # the bin at y/d = -7.5
     assert r["floor_ratio"] < 1e-3
     assert r["collision_peak_d"] == pytest.approx(r["surface_y_over_d"] + 0.5, abs=1e-9)
 
@@ -51,6 +52,15 @@ def test_the_e_folding_length_and_depths_come_back(tmp_path):
 def test_a_sliding_bed_reaches_the_floor(tmp_path):
     r = creep_profile(_fake_run(tmp_path, e_fold_d=1.0, slip=2e-3))
     assert r["creep_reaches_floor"] and r["floor_ratio"] > 0.1
+    assert r["motion_depth_d"] == pytest.approx(r["surface_y_over_d"] + 19.5, abs=1e-9)
+
+
+def test_a_bed_moving_backwards_moves_as_deep_as_it_does(tmp_path):
+    """A bed recoiling as a whole (u_p < 0 below the top bins): the creep depth stops at
+    the sign change, the motion depth goes on to the floor."""
+    r = creep_profile(_fake_run(tmp_path, e_fold_d=1.0, slip=-2e-3))
+    assert r["creep_depth_d"] < 3.0
+    assert r["motion_depth_d"] == pytest.approx(r["surface_y_over_d"] + 19.5, abs=1e-9)
 
 
 def test_the_paper_s_springs_let_a_bed_sink_through_the_floor():
