@@ -50,8 +50,16 @@ CONFIGS = {
     "paper-springs": (["sand.polydispersity=0", "bed.floor=grains"] + PAPER_SPRINGS,
                       ["--dem", "lammps"]),
     "paper-springs-poly": (PAPER_SPRINGS, ["--dem", "lammps"]),
+    # the same on a bed 33 d deep (2 cm and the paper's 4 cm lose grains through the floor
+    # while they settle), and under a wind too weak to move a grain (u* = 0.1 m/s)
+    "paper-springs-deep": (["sand.polydispersity=0", "bed.floor=grains", "bed.grains=2000",
+                            "bed.depth=0.01"] + PAPER_SPRINGS, ["--dem", "lammps"]),
+    "paper-springs-calm": (["sand.polydispersity=0", "bed.floor=grains", "bed.grains=2000",
+                            "bed.depth=0.01", "wind.u_star=0.1"] + PAPER_SPRINGS,
+                           ["--dem", "lammps"]),
 }
-METRICS = ("e_fold_d", "creep_depth_d", "motion_depth_d", "floor_ratio", "u_surface_m_per_s",
+METRICS = ("e_fold_d", "creep_depth_d", "motion_depth_d", "floor_ratio", "u_p_3d_m_per_s",
+           "u_p_10d_m_per_s", "u_surface_m_per_s",
            "collision_peak_d", "collision_depth_d", "f_B_max_d", "surface_y_over_d")
 
 
@@ -92,16 +100,21 @@ def report(args) -> None:
     per_config = {}
     for config in CONFIGS:
         runs = sorted((out / config).glob("seed_*/summary.json"))
-        rows = []
+        rows, failed = [], []
         for s in runs:
-            r = creep_profile(s.parent)
             summ = json.loads(s.read_text())
+            if not (s.parent / "grain_profile.csv").exists():    # the run failed
+                failed.append({"run": str(s.parent), "reason": summ.get("reason", "")[:200]})
+                continue
+            r = creep_profile(s.parent)
             r["flux_kg_per_m_s"] = summ["flux_kg_per_m_s"]
             r["cpu_time_s"] = summ.get("cpu_time_s")
             r["reason"] = summ.get("reason")
             rows.append(r)
-        if rows:
-            per_config[config] = {
+        if failed and not rows:
+            per_config[config] = {"settings": CONFIGS[config][0], "runs": [], "failed": failed}
+        elif rows:
+            per_config[config] = {"failed": failed,
                 "settings": CONFIGS[config][0], "arguments": CONFIGS[config][1], "runs": rows,
                 **{m: _stats([r[m] for r in rows]) for m in METRICS + ("flux_kg_per_m_s",)},
                 "creep_reaches_floor": sum(r["creep_reaches_floor"] for r in rows)}
@@ -109,21 +122,29 @@ def report(args) -> None:
                                                 "configs": per_config}, indent=1))
     fmt = lambda s, p=2: ("-" if s["n"] == 0 else f"{s['mean']:.{p}f}"  # noqa: E731
                           + (f" +- {s['sd']:.{p}f}" if math.isfinite(s["sd"]) else ""))
+    efmt = lambda s: ("-" if s["n"] == 0 else f"{s['mean']:.1e}"  # noqa: E731
+                      + (f" +- {s['sd']:.1e}" if math.isfinite(s["sd"]) else ""))
     lines = ["| setting | pours | surface (y/d) | e-folding length (d) | creep depth, u_p > 1 % "
              "of surface (d) | motion depth, abs(u_p) > 1 % (d) | u_p floor / surface "
+             "| u_p 3 d below (m/s) | u_p 10 d below (m/s) "
              "| collision peak (d below) | collisions > 10 % of peak to (d) | flux (kg/(m s)) |",
-             "|" + " --- |" * 10]
+             "|" + " --- |" * 12]
     for c, v in per_config.items():
+        if not v["runs"]:
+            lines.append(f"| {c} | 0 of {len(v['failed'])} | failed: "
+                         f"{v['failed'][0]['reason'].splitlines()[0][:90]} |" + " |" * 9)
+            continue
         lines.append(f"| {c} | {len(v['runs'])} | {fmt(v['surface_y_over_d'], 1)} | "
                      f"{fmt(v['e_fold_d'])} | "
                      f"{fmt(v['creep_depth_d'], 1)}{' (floor)' if v['creep_reaches_floor'] else ''}"
                      f" | {fmt(v['motion_depth_d'], 1)} | {fmt(v['floor_ratio'], 3)} | "
+                     f"{efmt(v['u_p_3d_m_per_s'])} | {efmt(v['u_p_10d_m_per_s'])} | "
                      f"{fmt(v['collision_peak_d'], 1)} | {fmt(v['collision_depth_d'], 1)} | "
                      f"{fmt(v['flux_kg_per_m_s'], 4)} |")
     (out / "creep.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     fig, (a, b) = subplots(1, 2, figsize=(11, 5))
-    for n, (c, v) in enumerate(per_config.items()):
+    for n, (c, v) in enumerate((c, v) for c, v in per_config.items() if v["runs"]):
         for k, r in enumerate(v["runs"]):
             p = r["profile"]
             z = np.array(p["depth_d"])

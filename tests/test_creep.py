@@ -45,6 +45,10 @@ def test_the_e_folding_length_and_depths_come_back(tmp_path):
     assert r["creep_depth_d"] == pytest.approx(ys - 1.7 * math.log(us / 100 / 0.01), abs=0.3)
     assert not r["creep_reaches_floor"]
     assert r["motion_depth_d"] == pytest.approx(ys + 7.5, abs=1e-9)   # the bin at y/d = -7.5
+    # 3 d below the surface, between the bins at y/d = -2.5 and -3.5
+    y3 = ys - 3.0
+    assert r["u_p_3d_m_per_s"] == pytest.approx(
+        np.interp(y3, [-3.5, -2.5], 0.01 * np.exp(np.array([-3.5, -2.5]) / 1.7)), rel=1e-9)
     assert r["floor_ratio"] < 1e-3
     assert r["collision_peak_d"] == pytest.approx(r["surface_y_over_d"] + 0.5, abs=1e-9)
 

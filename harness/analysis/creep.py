@@ -18,6 +18,9 @@ the bins more than 3 d below the surface and 2 d above the floor).
   mean; the creep depth stops at its first negative bin, this does not).
 - ``floor_ratio``: u_p of the lowest bin above the floor over u_surface (a bed that slides
   as a plug has a ratio near that of its surface layer, a pinned one a ratio near 0).
+- ``u_p_3d_m_per_s``, ``u_p_10d_m_per_s``: u_p at 3 and 10 d below the surface (m/s,
+  signed, interpolated; NaN below the floor): absolute, for beds whose surface barely
+  moves or moves backwards.
 - ``collision_depth_d``: where the collision rate first falls below a tenth of its peak
   below the surface; ``collision_peak_d``: the depth of that peak (negative: above y_s).
 - ``f_B_max_d``: the depth of the largest f_B (the densest bin).
@@ -107,6 +110,8 @@ def creep_profile(run: Path) -> dict:
         "e_fold_d": e_fold,
         "creep_depth_d": creep_depth, "creep_reaches_floor": bool(math.isnan(creep)),
         "motion_depth_d": motion,
+        "u_p_3d_m_per_s": float(np.interp(3.0, zb, ub, right=np.nan)),
+        "u_p_10d_m_per_s": float(np.interp(10.0, zb, ub, right=np.nan)),
         "floor_ratio": float(ub[-1] / us) if us > 0 else math.nan,
         "collision_peak_d": float(ys - y[kpk]),
         "collision_depth_d": reach if math.isnan(cdepth) else cdepth,
