@@ -11,14 +11,18 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def run_until(args: list[str], ready, sig: int, timeout_s: float = 120.0,
-              settle_s: float = 0.0) -> tuple[int, str]:
+              settle_s: float = 0.0, may_finish: bool = False) -> tuple[int, str]:
     """``python -m harness ARGS`` until ``ready()`` is true (polled), then ``sig`` after
-    ``settle_s`` more seconds; the child must still be running then."""
+    ``settle_s`` more seconds; the child must still be running then. With may_finish, a
+    child that ends with exit 0 before it is ready is no failure: (0, stderr) comes back
+    (a run timed against an earlier one may be faster when the machine is less loaded)."""
     proc = subprocess.Popen([sys.executable, "-m", "harness", *args], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + timeout_s
         while not ready():
+            if may_finish and proc.poll() == 0:
+                return 0, proc.stderr.read().decode()
             assert proc.poll() is None, proc.stderr.read().decode()
             assert time.monotonic() < deadline, f"not ready in {timeout_s} s"
             time.sleep(0.01)

@@ -44,7 +44,8 @@ def test_the_e_folding_length_and_depths_come_back(tmp_path):
     assert r["u_surface_m_per_s"] == pytest.approx(us, rel=1e-9)
     assert r["creep_depth_d"] == pytest.approx(ys - 1.7 * math.log(us / 100 / 0.01), abs=0.3)
     assert not r["creep_reaches_floor"]
-    assert r["motion_depth_d"] == pytest.approx(ys + 7.5, abs=1e-9)   # the bin at y/d = -7.5
+    # the deepest bin still at 1 % (y/d = -7.5), or the interpolated creep depth below it
+    assert r["motion_depth_d"] == pytest.approx(max(ys + 7.5, r["creep_depth_d"]), abs=1e-9)
     # 3 d below the surface, between the bins at y/d = -2.5 and -3.5
     y3 = ys - 3.0
     assert r["u_p_3d_m_per_s"] == pytest.approx(

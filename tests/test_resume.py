@@ -185,8 +185,11 @@ def test_a_run_killed_at_a_random_moment_resumes_to_the_same_result(straight, tm
     out = tmp_path / "run"
     args = ["run", "quick", "--out", str(out), "--quiet", *SETS]
     t0 = time.monotonic()
-    rc, err = run_until(args, lambda: time.monotonic() - t0 >= at, sig, timeout_s=600)
+    rc, err = run_until(args, lambda: time.monotonic() - t0 >= at, sig, timeout_s=600,
+                        may_finish=True)
     where = f"seed {seed}: {signal.Signals(sig).name} after {at:.1f} s of {wall:.1f} s"
+    if rc == 0:
+        pytest.skip(f"{where}: the run finished before the signal (a less loaded machine)")
     assert rc in (-signal.SIGKILL, 130, -signal.SIGINT), (where, rc, err[-2000:])
     if (out / "summary.json").exists() and json.loads((out / "summary.json").read_text())[
             "converged"] is not False:

@@ -14,7 +14,7 @@ the bins more than 3 d below the surface and 2 d above the floor).
 - ``creep_depth_d``: where u_p first falls below CREEP_FRACTION x u_surface (in d below
   the surface; the depth of the floor's bin when it never does: the creep reaches the floor).
 - ``motion_depth_d``: the deepest bin where |u_p| is still at least CREEP_FRACTION of
-  u_surface, either way (a bed that sways or recoils as a whole moves backwards in the
+  u_surface, either way (never less than the creep depth) (a bed that sways or recoils as a whole moves backwards in the
   mean; the creep depth stops at its first negative bin, this does not).
 - ``floor_ratio``: u_p of the lowest bin above the floor over u_surface (a bed that slides
   as a plug has a ratio near that of its surface layer, a pinned one a ratio near 0).
@@ -90,9 +90,9 @@ def creep_profile(run: Path) -> dict:
     cb = coll[below][::-1]
     creep = _first_below(zb, ub, CREEP_FRACTION * us)
     reach = float(zb[-1])
-    moving = np.flatnonzero(np.abs(ub) >= CREEP_FRACTION * us)
-    motion = float(zb[moving.max()]) if moving.size else 0.0
     creep_depth = reach if math.isnan(creep) else creep
+    moving = np.flatnonzero(np.abs(ub) >= CREEP_FRACTION * us)
+    motion = max(float(zb[moving.max()]) if moving.size else 0.0, creep_depth)
     fit = (zb >= 0.5) & (zb <= creep_depth)
     e_fold = math.nan
     if fit.sum() >= 2 and np.all(ub[fit] > 0):
