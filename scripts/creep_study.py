@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.analysis.creep import creep_profile
+from harness.analysis.creep import creep_profile, pore_drag
 from harness.output.figures import subplots
 
 #: the study bed: quick's grains and wind, a 20 d (6 mm) deep bed of 1200 grains
@@ -118,8 +118,10 @@ def report(args) -> None:
                 "settings": CONFIGS[config][0], "arguments": CONFIGS[config][1], "runs": rows,
                 **{m: _stats([r[m] for r in rows]) for m in METRICS + ("flux_kg_per_m_s",)},
                 "creep_reaches_floor": sum(r["creep_reaches_floor"] for r in rows)}
-    (out / "creep.json").write_text(json.dumps({"study_bed": STUDY_BED,
-                                                "configs": per_config}, indent=1))
+    base = sorted((out / "baseline").glob("seed_*/grain_profile.csv"))
+    drag = pore_drag(base[0].parent) if base else []
+    (out / "creep.json").write_text(json.dumps({"study_bed": STUDY_BED, "configs": per_config,
+                                                "pore_drag_baseline": drag}, indent=1))
     fmt = lambda s, p=2: ("-" if s["n"] == 0 else f"{s['mean']:.{p}f}"  # noqa: E731
                           + (f" +- {s['sd']:.{p}f}" if math.isfinite(s["sd"]) else ""))
     efmt = lambda s: ("-" if s["n"] == 0 else f"{s['mean']:.1e}"  # noqa: E731
@@ -141,6 +143,12 @@ def report(args) -> None:
                      f"{efmt(v['u_p_3d_m_per_s'])} | {efmt(v['u_p_10d_m_per_s'])} | "
                      f"{fmt(v['collision_peak_d'], 1)} | {fmt(v['collision_depth_d'], 1)} | "
                      f"{fmt(v['flux_kg_per_m_s'], 4)} |")
+    if drag:
+        lines += ["", f"Pore air in the bed ({base[0].parent}):", "",
+                  "| y/d | U (m/s) | drag on a resting grain (N) | / friction mu W_b |",
+                  "|" + " --- |" * 4]
+        lines += [f"| {r['y_over_d']:.2f} | {r['U_m_per_s']:.2e} | {r['drag_n']:.2e} | "
+                  f"{r['drag_over_friction']:.1e} |" for r in drag]
     (out / "creep.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     fig, (a, b) = subplots(1, 2, figsize=(11, 5))

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from reference import REFERENCE_SCENE
-from harness.analysis.creep import creep_profile
+from harness.analysis.creep import creep_profile, pore_drag
 from harness.errors import SceneError, SolverError
 from harness.grains.native import NativeDEM
 from harness.output.rundir import table_text
@@ -30,6 +30,9 @@ def _fake_run(tmp_path, e_fold_d=1.7, depth_d=20, slip=0.0):
     cols = {"y_m": y * scene.sand.diameter, "y_over_d": y, "C": C, "u_p": u, "f_B": fB,
             "collision_rate": coll, "samples": np.full(y.size, 1e6)}
     (tmp_path / "grain_profile.csv").write_text(table_text(cols))
+    yw = np.array([-15.0, -5.0, -1.5, 2.0])
+    (tmp_path / "wind_profile.csv").write_text(table_text(
+        {"y_over_d": yw, "U": np.array([2e-4, 3e-4, 7e-3, 1.0])}))
     return tmp_path
 
 
@@ -86,3 +89,15 @@ def test_soft_springs_are_refused_above_their_stable_step():
     load(REFERENCE_SCENE, ["contact.stiffness=60", f"dem.time_step={0.99 * limit!r}"])
     with pytest.raises(SceneError, match="exceeds the stable limit"):
         load(REFERENCE_SCENE, ["contact.stiffness=60", f"dem.time_step={1.01 * limit!r}"])
+
+
+def test_the_pore_drag_bound(tmp_path):
+    """The drag on a resting grain per wind cell below the surface, against mu W_b."""
+    rows = pore_drag(_fake_run(tmp_path))
+    assert [r["y_over_d"] for r in rows] == [-15.0, -5.0, -1.5]      # the bed's cells only
+    d, rho, nu, sigma, g = 3e-4, 1.2, 1.5e-5, 2650.0, 9.81
+    U = 7e-3
+    drag = 0.5 * rho * (math.pi / 4) * d ** 2 * (0.4 * U + 24 * nu / d) * U
+    hold = 0.5 * (sigma - rho) * (math.pi / 6) * d ** 3 * g
+    assert rows[2]["drag_n"] == pytest.approx(drag, rel=1e-3)
+    assert rows[2]["drag_over_friction"] == pytest.approx(drag / hold, rel=1e-3)

@@ -34,6 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from ..output.rundir import read_table
+from ..physics.contact import buoyant_weight_n
+from ..physics.drag import drag_linear_coefficient
 
 CREEP_FRACTION = 0.01
 #: bins whose centre lies this close (in d) to the floor are left out of the bulk
@@ -119,3 +121,23 @@ def creep_profile(run: Path) -> dict:
         "profile": {"depth_d": [float(v) for v in zb], "u_p_m_per_s": [float(v) for v in ub],
                     "collision_rate_per_m3_s": [float(v) for v in cb]},
     }
+
+
+def pore_drag(run: Path) -> list[dict]:
+    """The wind's pull on a resting grain in each wind cell below the initial surface:
+    the cell's height (y/d), U (m/s), the drag c U (N, eqs 11-14 for a grain of diameter
+    d at rest) and its ratio to the friction mu W_b that holds a grain on its neighbours
+    (W_b the buoyant weight, mu contact.friction)."""
+    run = Path(run)
+    sc = _scene(run)
+    d, sigma = float(sc["sand"]["diameter"]), float(sc["sand"]["density"])
+    rho, nu = float(sc["air"]["density"]), float(sc["air"]["kinematic_viscosity"])
+    hold = float(sc["contact"]["friction"]) * buoyant_weight_n(d, sigma, rho)
+    w = read_table(run / "wind_profile.csv")
+    out = []
+    for y, U in zip(w["y_over_d"], w["U"]):
+        if y < 0.0:
+            f = float(drag_linear_coefficient(abs(U), d, rho, nu) * U)
+            out.append({"y_over_d": float(y), "U_m_per_s": float(U), "drag_n": f,
+                        "drag_over_friction": f / hold})
+    return out
