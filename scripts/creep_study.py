@@ -156,15 +156,15 @@ def report(args) -> None:
         for k, r in enumerate(v["runs"]):
             p = r["profile"]
             z = np.array(p["depth_d"])
-            u = np.array(p["u_p_m_per_s"]) / r["u_surface_m_per_s"]
+            u = np.array(p["u_p_m_per_s"])
             cr = np.array(p["collision_rate_per_m3_s"])
             kw = {"color": f"C{n}", "label": c if k == 0 else None}
-            a.semilogx(np.where(u > 0, u, np.nan), -z, **kw)
+            a.semilogx(np.where(u != 0, np.abs(u), np.nan), -z, **kw)
+            a.semilogx(np.where(u < 0, -u, np.nan), -z, "x", color=f"C{n}", ms=4)
             b.semilogx(np.where(cr > 0, cr, np.nan), -z, **kw)
-    a.set_xlabel("u_p / u_p at the surface")
+    a.set_xlabel("|u_p| (m/s); x: moving upwind (u_p < 0)")
     a.set_ylabel("height below the settled surface, y/d")
-    a.axvline(0.01, color="0.6", lw=0.8, ls=":")
-    b.set_xlabel("contact onsets per m^3 and s")
+    b.set_xlabel("contact onsets per m^3 and s (counted every dem.sample_every steps)")
     for ax in (a, b):
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
