@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from reference import REFERENCE_SCENE
+from harness.coupling.start import seed_saltation
 from harness.crosscheck import grain_difference
 from harness.grains.base import GrainState
 from harness.grains.native import NativeDEM
@@ -42,18 +43,20 @@ def test_the_pour_puts_a_row_of_grains_on_the_plane():
     assert np.array_equal(flat.x_m, ref.x_m) and np.array_equal(flat.y_m, ref.y_m)
 
 
-def _drift_of_the_bottom(scene, seconds=0.2, u_star=1.0):
+def _drift_of_the_bottom(scene, seconds=0.3):
     """Mean downwind displacement (in d) of the lowest two mobile layers after `seconds`
-    under a log-law wind of u_star over the settled surface; also the fixed grains'
-    largest displacement (m)."""
+    under the paper's wind (the log law of u* = 0.6 m/s over the settled surface, frozen)
+    with the seeded start's 8 launched grains; also the fixed grains' largest
+    displacement (m)."""
     col = column(scene)
     st = NativeDEM(scene, col).prepare()
     cp = contact_parameters(scene)
     d, w = scene.sand.diameter, scene.bed.width
+    assert scene.wind.u_star == 0.6
+    st = seed_saltation(st, dataclasses.replace(
+        scene, bed=dataclasses.replace(scene.bed, launch_grains=8)))
     e = Engine(scene, cp, st)
-    strong = dataclasses.replace(scene, wind=dataclasses.replace(scene.wind, u_star=u_star))
-    e.set_wind(log_law_wind(strong, column(strong), np.sort(st.y_m)[-20:].mean()
-                            - scene.bed.depth))
+    e.set_wind(log_law_wind(scene, col, np.sort(st.y_m)[-20:].mean() - scene.bed.depth))
     nf = e.n_fixed
     x0, disp = st.x_m.copy(), np.zeros(st.n)
     for _ in range(10):
@@ -71,10 +74,11 @@ def _drift_of_the_bottom(scene, seconds=0.2, u_star=1.0):
 
 def test_a_floor_of_grains_holds_a_uniform_bed_that_slides_on_a_flat_floor():
     """Uniform discs crystallise; on the flat floor the crystal rolls on its bottom row
-    and slides as a plug under a strong wind, on a floor of fixed grains it stays."""
+    and slides as a plug once saltation starts under the paper's wind, on a floor of
+    fixed grains it stays (2026-12-17: 4-6 d against 0.07 d in 0.3 s)."""
     flat, _, _ = _drift_of_the_bottom(scene_with("flat"))
     grains, moved, st = _drift_of_the_bottom(scene_with("grains"))
-    assert flat > 0.5                    # the plug: the bottom layers went half a grain
+    assert flat > 1.0                    # the plug: the bottom layers went a grain or more
     assert abs(grains) < 0.05 * flat
     assert moved == 0.0                  # the fixed grains never moved, bit for bit
 
