@@ -133,8 +133,9 @@ def report(args) -> None:
              "|" + " --- |" * 12]
     for c, v in per_config.items():
         if not v["runs"]:
-            lines.append(f"| {c} | 0 of {len(v['failed'])} | failed: "
-                         f"{v['failed'][0]['reason'].splitlines()[0][:90]} |" + " |" * 9)
+            why = v["failed"][0]["reason"].splitlines()[0].removeprefix("failed: ")
+            lines.append(f"| {c} | 0 of {len(v['failed'])} | failed: {why.split(' (see ')[0]} |"
+                         + " |" * 9)
             continue
         lines.append(f"| {c} | {len(v['runs'])} | {fmt(v['surface_y_over_d'], 1)} | "
                      f"{fmt(v['e_fold_d'])} | "
