@@ -25,7 +25,7 @@ named plain ``mpirun`` is resolved next to the code's executable first (OpenFOAM
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .backends import launcher_keys
@@ -62,9 +62,6 @@ class Machine:
                 "applies_to": applies_to,
                 **{f"{key}_launcher": list(la.command) + [la.np_flag]
                    for key, la in self.launchers.items()}}
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def _launcher(raw, key: str, default: Launcher) -> Launcher:
