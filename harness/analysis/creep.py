@@ -14,15 +14,17 @@ the bins more than 3 d below the surface and 2 d above the floor).
 - ``creep_depth_d``: where u_p first falls below CREEP_FRACTION x u_surface (in d below
   the surface; the depth of the floor's bin when it never does: the creep reaches the floor).
 - ``motion_depth_d``: the deepest bin where |u_p| is still at least CREEP_FRACTION of
-  u_surface, either way (never less than the creep depth) (a bed that sways or recoils as a whole moves backwards in the
-  mean; the creep depth stops at its first negative bin, this does not).
+  u_surface, either way, and never less than the creep depth (a bed that sways or
+  recoils as a whole moves backwards in the mean; the creep depth stops at its first
+  negative bin, this does not).
 - ``floor_ratio``: u_p of the lowest bin above the floor over u_surface (a bed that slides
   as a plug has a ratio near that of its surface layer, a pinned one a ratio near 0).
 - ``u_p_3d_m_per_s``, ``u_p_10d_m_per_s``: u_p at 3 and 10 d below the surface (m/s,
   signed, interpolated; NaN below the floor): absolute, for beds whose surface barely
   moves or moves backwards.
-- ``collision_depth_d``: where the collision rate first falls below a tenth of its peak
-  below the surface; ``collision_peak_d``: the depth of that peak (negative: above y_s).
+- ``collision_peak_d``: the depth of the largest collision rate among the bins below
+  y_s + 5 d (negative: above y_s); ``collision_depth_d``: where the rate below the surface
+  first falls below a tenth of that peak (the floor's depth when it never does).
 - ``f_B_max_d``: the depth of the largest f_B (the densest bin).
 """
 from __future__ import annotations

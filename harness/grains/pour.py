@@ -33,11 +33,6 @@ def floor_grains(scene: Scene) -> int:
     return max(1, int(math.floor(float(scene.bed.width) / scene.sand.diameter)))
 
 
-def fixed_mask(scene: Scene, n: int) -> np.ndarray:
-    """True for the fixed floor grains among n grains in grain-id order."""
-    return np.arange(n) < floor_grains(scene)
-
-
 def diameters(scene: Scene) -> np.ndarray:
     """Grain diameters (m): uniform d, or uniform in d (1 +- p) drawn from bed.seed; the
     floor grains (bed.floor = "grains") have diameter d."""

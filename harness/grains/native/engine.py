@@ -317,9 +317,14 @@ class Engine:
         return self.n - self.n_fixed
 
     @property
+    def grain_steps(self) -> int:
+        """Grain-steps of the moving grains since the engine was made, asleep or not."""
+        return self.moving_grains * self.steps_run
+
+    @property
     def awake_grain_steps(self) -> int:
-        """Grain-steps integrated since the engine was made (moving_grains per step with
-        no sleeper)."""
+        """Grain-steps integrated since the engine was made (grain_steps with no
+        sleeper)."""
         return int(self.cnt[K.C_AWAKE_STEPS])
 
     @property

@@ -78,7 +78,7 @@ class NativeDEM(GrainSolver):
     def _count(self, e: Engine) -> tuple[int, int]:
         """Add the engine's grain-steps since the last count; returns (grain-steps,
         integrated ones) of that span."""
-        total, awake = e.moving_grains * e.steps_run, e.awake_grain_steps
+        total, awake = e.grain_steps, e.awake_grain_steps
         span = (total - self._counted[0], awake - self._counted[1])
         self._counted = (total, awake)
         self._steps[0] += span[0]
@@ -142,7 +142,7 @@ class NativeDEM(GrainSolver):
         depth = self.scene.bed.depth
         t0, top0, steps0 = e.time_s, e.top_hits, e.step_count
         self._count(e)
-        run0, awake0 = e.moving_grains * e.steps_run, e.awake_grain_steps
+        run0, awake0 = e.grain_steps, e.awake_grain_steps
         log = StageLog(dem.tolerance, dem.min_intervals, dem.max_time)
         snapshots: list[GrainState] = []
         next_snap = 0.0          # every snapshot_interval on the stage's clock
@@ -162,7 +162,7 @@ class NativeDEM(GrainSolver):
             converged, _, _ = log.add(acc, e.time_s - t0, interval_s)
             if progress is not None:
                 progress(e.time_s - t0, max_intervals * interval_s,
-                         log.message() + asleep_text(e.moving_grains * e.steps_run - run0,
+                         log.message() + asleep_text(e.grain_steps - run0,
                                                      e.awake_grain_steps - awake0))
             if converged:
                 break
