@@ -22,6 +22,14 @@ Ladder points run with ``coupling.max_iterations`` capped (``cap_iterations``; t
 is still the mean of the last coupling.window iterations) and without figures, to keep the
 whole tradeoff affordable; every output says so. A failed point is a row with its error;
 it never stops the others.
+
+The knob ``mode`` is not a ladder but a comparison: the scene in each coupling mode
+(``MODES``), 1 + ``noise_seeds`` pours each, the scene's own mode being the baseline and its
+noise reruns. What it measures is the cost of each mode to one accuracy of the flux: every
+row carries the run's own standard error of the flux and ``cost_at_target_s``, its cost
+scaled to a standard error of ``target_error`` times the flux, cost x (SE / (target x q))^2
+(an error falling as one over the square root of the averaging time, which the batch means
+and the stage means both assume).
 """
 from __future__ import annotations
 
@@ -43,6 +51,8 @@ from .scene.loader import BUILTIN
 from .sweep import executor, finished, run_all, run_point
 
 METRICS = ("flux", "u_star", "wind", "grain")
+MODES = ("alternating", "concurrent")   # the coupling modes the knob ``mode`` compares
+MODE_KNOB = "mode"
 COST_LABEL = {"cpu": "CPU time of the point (s)", "wall": "wall time of the point (s)"}
 
 
@@ -82,6 +92,13 @@ KNOBS: dict[str, Knob] = {
 }
 
 
+def mode_point_name(mode: str, scene_mode: str, k: int) -> str:
+    """The run directory name of the mode comparison's pour k (bed.seed + k) in ``mode``:
+    in the scene's own mode the baseline and its noise reruns (shared with the ladders)."""
+    base = "baseline" if mode == scene_mode else f"mode_{mode}"
+    return base if k == 0 else f"{base}_seed+{k}"
+
+
 def default_knobs(mode: str) -> tuple[str, ...]:
     """The knobs a ladder runs by default: every one that acts in the scene's coupling
     mode (the alternating mode's stage time and relaxation mean nothing to a concurrent
@@ -91,7 +108,7 @@ def default_knobs(mode: str) -> tuple[str, ...]:
 
 def check_knobs(knobs, mode: str) -> None:
     for k in knobs:
-        if k in KNOBS and mode not in KNOBS[k].modes:
+        if k != MODE_KNOB and k in KNOBS and mode not in KNOBS[k].modes:
             raise SceneError(f"--knobs {k}: acts in the {' and '.join(KNOBS[k].modes)} mode, "
                              f"and this scene runs coupling.mode = {mode!r} (the knobs of "
                              f"that mode: {', '.join(default_knobs(mode))})", "--knobs", k)
@@ -158,12 +175,13 @@ def parse_pairs(text: str) -> list[tuple[str, str]]:
 
 
 def parse_ladders(knobs, ladder_texts) -> dict[str, tuple[float, ...]]:
-    """The multipliers of each chosen knob: its default ladder unless ``KNOB=M1,M2,...``."""
+    """The multipliers of each chosen knob: its default ladder unless ``KNOB=M1,M2,...``
+    (the mode comparison, ``mode``, has no multipliers and is not among them)."""
     for k in knobs:
-        if k not in KNOBS:
-            raise SceneError(f"--knobs {k}: unknown knob; choose from {', '.join(KNOBS)}",
-                             "--knobs", k)
-    out = {k: KNOBS[k].ladder for k in knobs}
+        if k not in KNOBS and k != MODE_KNOB:
+            raise SceneError(f"--knobs {k}: unknown knob; choose from {', '.join(KNOBS)} or "
+                             f"{MODE_KNOB} (the coupling modes compared)", "--knobs", k)
+    out = {k: KNOBS[k].ladder for k in knobs if k != MODE_KNOB}
     for text in ladder_texts:
         name, _, vals = text.partition("=")
         name = name.strip()
@@ -214,12 +232,23 @@ def _mult_tag(m: float) -> str:
 
 # ------------------------------------------------------------------ plan ----------------
 
-def plan(scene, pairs, ladders, base_sets, noise_seeds: int) -> list[TPoint]:
+def plan(scene, pairs, ladders, base_sets, noise_seeds: int,
+         modes: bool = False) -> list[TPoint]:
     """Every point: one per pair and distinct settings (the scene as given is 'baseline',
-    shared by the ladders), then the noise reruns of each ladder's reference."""
+    shared by the ladders), then the noise reruns of each ladder's reference; with
+    ``modes`` the pours of the mode comparison (1 + noise_seeds per coupling mode)."""
     points: dict[tuple[str, str], TPoint] = {}
     for fluid, dem in pairs:
         pair = f"{fluid}/{dem}"
+        for mode in MODES if modes else ():
+            for k in range(noise_seeds + 1):
+                name = mode_point_name(mode, scene.coupling.mode, k)
+                sets = ((() if mode == scene.coupling.mode else (f"coupling.mode={mode}",))
+                        + ((f"bed.seed={scene.bed.seed + k}",) if k else ()))
+                pt = points.setdefault((pair, name), TPoint(
+                    pair, name, tuple(base_sets) + sets, sets,
+                    role="ladder" if k == 0 else "noise", seed_offset=k))
+                pt.knobs[MODE_KNOB] = mode
         for knob, ladder in ladders.items():
             ref = reference_multiplier(knob, ladder)
             for m in ladder:
@@ -304,12 +333,50 @@ def combined(e: dict, metrics) -> float:
 
 # ------------------------------------------------------------------ analysis ------------
 
+def _row(pair: str, knob: str, m, role: str, p: TPoint, e: dict, out: Path, metrics) -> dict:
+    s = p.summary or {}
+    return {
+        "pair": pair, "knob": knob, "multiplier": m,
+        "value": ";".join(p.sets) or "scene", "role": role, "mode": s.get("coupling_mode"),
+        "point": p.name, "status": p.status, "resumed": p.resumed,
+        "converged": s.get("converged"),
+        "transport_died": str(s.get("reason", "")).startswith("transport died"),
+        "coupling_iterations": s.get("coupling_iterations"),
+        "wall_s": s.get("wall_time_s") if p.status == "ok" else None,
+        "cpu_s": p.cpu_s if p.status == "ok" else None,
+        "flux_kg_per_m_s": s.get("flux_kg_per_m_s"),
+        "flux_std_error_kg_per_m_s": s.get("flux_std_error_kg_per_m_s"),
+        "u_star_m_per_s": s.get("u_star_m_per_s"),
+        **{f"err_{k}": e.get(k, math.nan) for k in METRICS},
+        "err_max": combined(e, metrics), "grain_bins": e.get("grain_bins"),
+        "error": p.error.splitlines()[0] if p.error else e.get("profile_error", ""),
+        "dir": str(point_dir(out, p).relative_to(out)),
+    }
+
+
+def cost_at_target(cost_s, flux, se, target: float) -> float:
+    """The cost scaled to a standard error of ``target`` times the flux: cost x (SE / (target
+    q))^2, an error falling as 1 / sqrt(averaging time). NaN without a cost, a positive flux
+    or a standard error."""
+    vals = (cost_s, flux, se)
+    if any(v is None or not math.isfinite(v) for v in vals) or flux <= 0 or se <= 0:
+        return math.nan
+    return float(cost_s) * (float(se) / (target * float(flux))) ** 2
+
+
 def rows(points: list[TPoint], ladders, out: Path, min_samples: float, metrics,
-         cost: str = "cpu") -> list[dict]:
+         cost: str = "cpu", target_error: float = 0.1) -> list[dict]:
     """One row per (pair, knob, multiplier), with its errors against the ladder's reference,
-    and the noise rows (role 'noise') with the reference-vs-rerun errors."""
+    and the noise rows (role 'noise') with the reference-vs-rerun errors; then the mode
+    comparison's pours (knob 'mode', role 'mode'), with their errors against the baseline."""
     res = []
     for pair in dict.fromkeys(p.pair for p in points):
+        base = next((p for p in points if p.pair == pair and p.name == "baseline"), None)
+        for p in (q for q in points if q.pair == pair and MODE_KNOB in q.knobs):
+            e = (errors(base, p, out, min_samples) if base is not None
+                 else {m: math.nan for m in METRICS})
+            res.append(_row(pair, MODE_KNOB, math.nan, "mode", p, e, out, metrics))
+            res[-1]["mode"] = p.knobs[MODE_KNOB]
         for knob, ladder in ladders.items():
             ref_m = reference_multiplier(knob, ladder)
             ladder_pts = {m: next(p for p in points if p.pair == pair and p.role == "ladder"
@@ -317,31 +384,50 @@ def rows(points: list[TPoint], ladders, out: Path, min_samples: float, metrics,
             ref = ladder_pts[ref_m]
             noise = [p for p in points if p.pair == pair and p.role == "noise" and knob in p.knobs]
             for m, p in list(ladder_pts.items()) + [(ref_m, q) for q in noise]:
-                e = errors(ref, p, out, min_samples)
-                s = p.summary or {}
-                res.append({
-                    "pair": pair, "knob": knob, "multiplier": m,
-                    "value": ";".join(p.sets) or "scene",
-                    "role": p.role if p.role == "noise" else
-                    ("reference" if m == ref_m else "ladder"),
-                    "point": p.name, "status": p.status, "resumed": p.resumed,
-                    "converged": s.get("converged"),
-                    "transport_died": str(s.get("reason", "")).startswith("transport died"),
-                    "coupling_iterations": s.get("coupling_iterations"),
-                    "wall_s": s.get("wall_time_s") if p.status == "ok" else None,
-                    "cpu_s": p.cpu_s if p.status == "ok" else None,
-                    "flux_kg_per_m_s": s.get("flux_kg_per_m_s"),
-                    "u_star_m_per_s": s.get("u_star_m_per_s"),
-                    **{f"err_{k}": e.get(k, math.nan) for k in METRICS},
-                    "err_max": combined(e, metrics), "grain_bins": e.get("grain_bins"),
-                    "error": p.error.splitlines()[0] if p.error else
-                    e.get("profile_error", ""),
-                    "dir": str(point_dir(out, p).relative_to(out)),
-                })
+                role = p.role if p.role == "noise" else ("reference" if m == ref_m else "ladder")
+                res.append(_row(pair, knob, m, role, p, errors(ref, p, out, min_samples), out,
+                                metrics))
     for r in res:   # the cost the recommendation and the chart use
         c = r["cpu_s"] if cost == "cpu" else r["wall_s"]
         r["cost_s"] = c if c is not None or r["status"] != "ok" else r["wall_s"]
+        r["cost_at_target_s"] = cost_at_target(r["cost_s"], r["flux_kg_per_m_s"],
+                                               r["flux_std_error_kg_per_m_s"], target_error)
     return res
+
+
+def mode_comparison(table: list[dict], target_error: float) -> dict:
+    """Per pair and coupling mode, over its pours: the flux (mean, sd), the run's own relative
+    standard errors, the costs, and the median cost at the target error; and, per pair, the
+    ratio of the modes' medians (concurrent / alternating)."""
+    out = {}
+    for pair in dict.fromkeys(r["pair"] for r in table if r["knob"] == MODE_KNOB):
+        d = {}
+        for mode in MODES:
+            rs = [r for r in table if r["pair"] == pair and r["knob"] == MODE_KNOB
+                  and r["mode"] == mode]
+            ok = [r for r in rs if r["status"] == "ok"]
+            q = [r["flux_kg_per_m_s"] for r in ok if r["flux_kg_per_m_s"] is not None]
+            cat = [r["cost_at_target_s"] for r in ok if not r["transport_died"]
+                   and math.isfinite(r["cost_at_target_s"])]
+            d[mode] = {
+                "pours": len(rs), "ok": len(ok),
+                "converged": sum(bool(r["converged"]) for r in ok),
+                "transport_died": sum(bool(r["transport_died"]) for r in ok),
+                "flux_mean_kg_per_m_s": float(np.mean(q)) if q else math.nan,
+                "flux_sd_kg_per_m_s": float(np.std(q, ddof=1)) if len(q) > 1 else math.nan,
+                "relative_std_errors": [
+                    (r["flux_std_error_kg_per_m_s"] / r["flux_kg_per_m_s"])
+                    if r["flux_std_error_kg_per_m_s"] is not None and r["flux_kg_per_m_s"]
+                    else math.nan for r in ok],
+                "cost_s": [r["cost_s"] for r in ok],
+                "cost_at_target_s": cat,
+                "median_cost_at_target_s": float(np.median(cat)) if cat else math.nan,
+            }
+        a, c = (d[m]["median_cost_at_target_s"] for m in MODES)
+        d["ratio_concurrent_to_alternating"] = c / a if a > 0 else math.nan
+        d["target_error"] = target_error
+        out[pair] = d
+    return out
 
 
 def noise_floors(table: list[dict], metrics) -> dict:
@@ -368,7 +454,8 @@ def recommend(table: list[dict], floors: dict, tolerance: float) -> dict:
     out = {}
     for pair in dict.fromkeys(r["pair"] for r in table):
         knobs = {}
-        for knob in dict.fromkeys(r["knob"] for r in table if r["pair"] == pair):
+        for knob in dict.fromkeys(r["knob"] for r in table if r["pair"] == pair
+                                  and r["knob"] != MODE_KNOB):
             lad = [r for r in table if r["pair"] == pair and r["knob"] == knob
                    and r["role"] != "noise"]
             ref = next(r for r in lad if r["role"] == "reference")
@@ -403,21 +490,25 @@ def recommend(table: list[dict], floors: dict, tolerance: float) -> dict:
 # ------------------------------------------------------------------ outputs -------------
 
 def write_outputs(out: Path, meta: dict, points, ladders, final: bool = False) -> dict:
-    table = rows(points, ladders, out, meta["min_samples"], meta["metrics"], meta["cost"])
+    table = rows(points, ladders, out, meta["min_samples"], meta["metrics"], meta["cost"],
+                 meta["target_error"])
     floors = noise_floors(table, meta["metrics"])
     rec = recommend(table, floors, meta["tolerance"])
-    record = {**meta, "rows": table, "noise_floors": floors, "recommendation": rec}
+    modes = mode_comparison(table, meta["target_error"])
+    record = {**meta, "rows": table, "noise_floors": floors, "recommendation": rec,
+              "modes": modes}
     atomic_write_text(out / "tradeoff.csv", csv_text(table))
     atomic_write_json(out / "columns.json", {"tradeoff.csv": {c: UNITS.get(c, "")
                                                               for c in CSV_COLUMNS}})
     atomic_write_json(out / "tradeoff.json", record)
     if final:
-        atomic_write_text(out / "recommendation.md", markdown(meta, table, floors, rec))
+        atomic_write_text(out / "recommendation.md", markdown(meta, table, floors, rec, modes))
         if any(r["status"] == "ok" for r in table):
             from .output.tradeoff_figure import pareto_chart
             pareto_chart(out / "tradeoff.png", table, floors, meta["tolerance"],
                          meta["metrics"], title=f"sandflow tradeoff {meta['scene']}",
-                         cost_label=COST_LABEL[meta["cost"]])
+                         cost_label=COST_LABEL[meta["cost"]],
+                         target_error=meta["target_error"])
     return record
 
 
@@ -444,7 +535,8 @@ def _check_out(out: Path) -> None:
 def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
              knobs=None, ladders=(), tolerance: float = 0.1, metrics=METRICS,
              noise_seeds: int = 1, workers: int = 2, cap_iterations: int = 20,
-             min_samples: float = 1000.0, cost: str = "cpu", quiet: bool = False) -> dict:
+             min_samples: float = 1000.0, cost: str = "cpu", target_error: float = 0.1,
+             quiet: bool = False) -> dict:
     """Run the ladders into ``out`` and write its tables, chart and recommendation; return
     the record written to tradeoff.json. SceneError only if the tradeoff cannot start.
     ``knobs`` None: every knob of the scene's coupling mode (default_knobs)."""
@@ -452,7 +544,10 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
     say = (lambda *_: None) if quiet else (lambda msg: print(msg, flush=True))
     if not (math.isfinite(tolerance) and tolerance > 0):
         raise SceneError(f"--tolerance {tolerance}: must be > 0", "--tolerance", tolerance)
-    for name, v, lo in (("--workers", workers, 1), ("--noise-seeds", noise_seeds, 1),
+    if not (math.isfinite(target_error) and target_error > 0):
+        raise SceneError(f"--target-error {target_error}: must be > 0 (a fraction of the "
+                         "flux, e.g. 0.1)", "--target-error", target_error)
+    for name, v, lo in (("--workers", workers, 1), ("--noise-seeds", noise_seeds, 0),
                         ("--cap-iterations", cap_iterations, 0)):
         if int(v) != v or v < lo:
             raise SceneError(f"{name} {v}: a whole number >= {lo}", name, v)
@@ -479,7 +574,7 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
         raise SceneError("tradeoff: the scene has no grains (bed.grains = 0); the ladders "
                          "measure a coupled run", "bed.grains", 0)
     _check_out(out)
-    points = plan(scene, pair_list, lad, base_sets, noise_seeds)
+    points = plan(scene, pair_list, lad, base_sets, noise_seeds, modes=MODE_KNOB in knobs)
     todo, estimate = [], {}
     for pt in points:
         fluid, dem = pt.pair.split("/")
@@ -506,6 +601,7 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
     meta = {"scene": str(scene_ref), "user_sets": list(sets), "fixed_sets": fixed,
             "fixed_note": note, "pairs": [f"{f}/{d}" for f, d in pair_list],
             "ladders": {k: list(v) for k, v in lad.items()},
+            "modes_compared": MODE_KNOB in knobs, "target_error": target_error,
             "knob_keys": {k: list(KNOBS[k].keys) for k in lad},
             "reference_multipliers": {k: reference_multiplier(k, v) for k, v in lad.items()},
             "tolerance": tolerance, "metrics": list(metrics), "noise_seeds": noise_seeds,
@@ -547,7 +643,8 @@ def add_arguments(p) -> None:
     p.add_argument("--knobs", default=None, metavar="KNOB[,...]",
                    help="knobs to ladder (default: every knob of the scene's coupling mode; "
                    f"alternating: {', '.join(default_knobs('alternating'))}; concurrent: "
-                   f"{', '.join(default_knobs('concurrent'))})")
+                   f"{', '.join(default_knobs('concurrent'))}); '{MODE_KNOB}' adds the "
+                   "comparison of both coupling modes, 1 + --noise-seeds pours each")
     p.add_argument("--ladder", action="append", default=[], metavar="KNOB=M1,M2[,...]",
                    help="multipliers of the scene's value for one knob (repeatable)")
     p.add_argument("--tolerance", type=float, default=0.1, metavar="REL",
@@ -555,12 +652,16 @@ def add_arguments(p) -> None:
     p.add_argument("--metrics", default=",".join(METRICS), metavar="M[,...]",
                    help=f"errors the tolerance applies to (default {','.join(METRICS)})")
     p.add_argument("--noise-seeds", type=int, default=1, metavar="N",
-                   help="reruns of each ladder's reference with another pour (default 1)")
+                   help="reruns of each ladder's reference with another pour (default 1; "
+                   "0: no noise floor)")
     p.add_argument("--cap-iterations", type=int, default=20, metavar="N",
                    help="coupling.max_iterations of every point (default 20; 0: the scene's)")
     p.add_argument("--min-samples", type=float, default=1000.0, metavar="N",
                    help="grain samples a bin needs in both runs to count in the grain-profile "
                    "error (default 1000)")
+    p.add_argument("--target-error", type=float, default=0.1, metavar="REL",
+                   help="the standard error, as a fraction of the flux, every point's cost is "
+                   "scaled to (cost_at_target_s; default 0.1)")
     p.add_argument("--cost", default="cpu", choices=("cpu", "wall"),
                    help="what a point costs: its process's CPU time (default; the same "
                    "whatever else runs on the machine) or its wall time")
@@ -577,7 +678,8 @@ def main(args) -> int:
                    ladders=args.ladder, tolerance=args.tolerance,
                    metrics=split(args.metrics), noise_seeds=args.noise_seeds,
                    workers=args.workers, cap_iterations=args.cap_iterations,
-                   min_samples=args.min_samples, cost=args.cost, quiet=args.quiet)
+                   min_samples=args.min_samples, cost=args.cost,
+                   target_error=args.target_error, quiet=args.quiet)
     failed = {(r["pair"], r["point"]): r for r in rec["rows"] if r["status"] != "ok"}
     if not args.quiet:
         print(f"tradeoff: {len(rec['rows'])} rows in {rec['wall_time_s']:.0f} s; see "

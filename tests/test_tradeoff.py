@@ -213,3 +213,81 @@ def test_the_default_knobs_follow_the_coupling_mode(tmp_path, capsys):
     rc = main(["tradeoff", "quick", "--out", str(tmp_path / "y"), "--quiet", "--knobs",
                "exchange", "--set", "coupling.mode=alternating"])
     assert rc == 2 and "'alternating'" in capsys.readouterr().err
+
+
+def test_cost_at_target_scales_with_the_squared_relative_error():
+    from harness.tradeoff import cost_at_target
+    # a run of 100 s at 20 % error costs 400 s at 10 %: the error falls as 1/sqrt(time)
+    assert cost_at_target(100.0, 0.05, 0.01, 0.1) == pytest.approx(400.0)
+    assert cost_at_target(100.0, 0.05, 0.0025, 0.1) == pytest.approx(25.0)
+    for bad in ((None, 0.05, 0.01), (100.0, 0.0, 0.01), (100.0, 0.05, None),
+                (100.0, 0.05, math.nan)):
+        assert math.isnan(cost_at_target(*bad, 0.1))
+
+
+MODE_TINY = ["bed.grains=60", "fluid.cells=20", "dem.settle_time=0.02",
+             "dem.check_interval=0.01", "dem.max_time=0.01", "coupling.window=1",
+             "coupling.exchange_interval=0.0025", "coupling.spin_up=0.02",
+             "coupling.max_time=0.06", "coupling.min_window=0.02"]
+
+
+def test_the_mode_comparison_runs_both_modes_and_reports_their_cost_to_one_accuracy(tmp_path):
+    """``--knobs mode``: the scene in each coupling mode, 1 + noise_seeds pours each (the
+    scene's own mode is the baseline and its rerun), each with its own standard error and
+    the cost scaled to the target error; recommendation.md and the chart say it."""
+    from harness.tradeoff import cost_at_target
+    out = tmp_path / "m"
+    rc = main(["tradeoff", "quick", "--out", str(out), *(a for s in MODE_TINY
+               for a in ("--set", s)), "--knobs", "mode", "--cap-iterations", "2",
+               "--workers", "1", "--target-error", "0.2", "--quiet"])
+    rec = json.loads((out / "tradeoff.json").read_text())
+    assert rc == 0, [r["error"] for r in rec["rows"]]
+    rows = [r for r in rec["rows"] if r["knob"] == "mode"]
+    assert sorted((r["mode"], r["point"]) for r in rows) == [
+        ("alternating", "mode_alternating"), ("alternating", "mode_alternating_seed+1"),
+        ("concurrent", "baseline"), ("concurrent", "baseline_seed+1")]      # quick: concurrent
+    assert len(rows) == len(rec["rows"])             # no ladder ran
+    finite = 0
+    for r in rows:   # each point ran in its mode, with its seed
+        scene = (out / r["dir"] / "scene.toml").read_text()
+        assert f'mode = "{r["mode"]}"' in scene
+        assert ("seed = 2" in scene) == r["point"].endswith("seed+1")
+        s = json.loads((out / r["dir"] / "summary.json").read_text())
+        assert s["coupling_mode"] == r["mode"]
+        want = cost_at_target(r["cost_s"], s["flux_kg_per_m_s"],
+                              s["flux_std_error_kg_per_m_s"], 0.2)
+        got = r["cost_at_target_s"]                  # JSON keeps NaN as null
+        assert (math.isnan(want) and got is None) or got == pytest.approx(want)
+        finite += got is not None
+    assert finite >= 2                               # the formula was applied, not skipped
+    base = next(r for r in rows if r["point"] == "baseline")
+    assert base["err_flux"] == 0.0                   # errors against the baseline
+    m = rec["modes"]["native/native"]
+    for mode in ("alternating", "concurrent"):
+        assert m[mode]["pours"] == 2 and m[mode]["ok"] == 2
+        assert len(m[mode]["cost_s"]) == 2
+    md = (out / "recommendation.md").read_text()
+    assert "## Coupling modes" in md and "| concurrent | 2 (" in md and "20 %" in md
+    assert "cheapest within tolerance" not in md      # no ladder, no ladder table
+    from matplotlib.image import imread
+    assert imread(out / "tradeoff.png").shape[1] < 1000   # the mode panel alone
+    cols = _csv_rows(out)[0]
+    assert {"mode", "flux_std_error_kg_per_m_s", "cost_at_target_s"} <= set(cols)
+
+
+def test_mode_comparison_on_a_synthetic_table():
+    from harness.tradeoff import mode_comparison
+
+    def r(mode, q, se, cost, died=False):
+        return {"pair": "p", "knob": "mode", "mode": mode, "status": "ok", "converged": True,
+                "transport_died": died, "flux_kg_per_m_s": q, "flux_std_error_kg_per_m_s": se,
+                "cost_s": cost, "cost_at_target_s": math.nan if died else cost * (se / (0.1 * q)) ** 2}
+    table = [r("alternating", 0.04, 0.004, 300.0), r("alternating", 0.05, 0.010, 200.0),
+             r("alternating", 0.0, 0.0, 50.0, died=True),
+             r("concurrent", 0.04, 0.002, 1000.0), r("concurrent", 0.05, 0.005, 1200.0)]
+    d = mode_comparison(table, 0.1)["p"]
+    assert d["alternating"]["pours"] == 3 and d["alternating"]["transport_died"] == 1
+    assert d["alternating"]["cost_at_target_s"] == pytest.approx([300.0, 800.0])
+    assert d["alternating"]["median_cost_at_target_s"] == pytest.approx(550.0)
+    assert d["concurrent"]["median_cost_at_target_s"] == pytest.approx(0.5 * (250 + 1200))
+    assert d["ratio_concurrent_to_alternating"] == pytest.approx(725.0 / 550.0)

@@ -3,6 +3,7 @@ backend pair and knob."""
 from __future__ import annotations
 
 import math
+import statistics
 from pathlib import Path
 
 
@@ -19,9 +20,44 @@ def pareto_front(costs, errs) -> list[int]:
     return front
 
 
+def mode_panel(ax, table: list[dict], target_error: float, cost_label: str) -> None:
+    """The mode comparison: each pour's cost scaled to a flux standard error of
+    ``target_error`` (dots; a died-out pour a cross at its raw cost), the median of each mode
+    a bar, per backend pair."""
+    rows = [r for r in table if r["knob"] == "mode" and r["status"] == "ok"]
+    pairs = list(dict.fromkeys(r["pair"] for r in rows))
+    modes = ("alternating", "concurrent")
+    ticks, labels = [], []
+    for i, pair in enumerate(pairs):
+        for j, mode in enumerate(modes):
+            x = 3 * i + j
+            ticks.append(x)
+            labels.append(f"{mode}\n{pair}" if len(pairs) > 1 else mode)
+            rs = [r for r in rows if r["pair"] == pair and r["mode"] == mode]
+            live = [r["cost_at_target_s"] for r in rs if not r["transport_died"]
+                    and math.isfinite(r["cost_at_target_s"])]
+            ax.plot([x] * len(live), live, "o", color=f"C{j}", ms=7, alpha=0.8)
+            dead = [r["cost_s"] for r in rs if r["transport_died"] and r["cost_s"]]
+            ax.plot([x] * len(dead), dead, "kx", ms=9, mew=1.5)
+            if live:
+                med = statistics.median(live)
+                ax.hlines(med, x - 0.3, x + 0.3, color=f"C{j}", lw=2.5)
+                ax.annotate(f"{med:.3g} s", (x + 0.32, med), fontsize=8, va="center")
+    ax.set_xticks(ticks, labels, fontsize=8)
+    ax.set_xlim(-0.7, 3 * len(pairs) - 0.8)
+    ax.set_yscale("log")
+    ax.set_ylabel(f"{cost_label.split(' of ')[0]} for a flux standard error of "
+                  f"{100 * target_error:g} % (s)")
+    ax.set_title("coupling modes: cost to one accuracy\n(dots: pours, bar: median; x: "
+                 "transport died, raw cost)", fontsize=9)
+    ax.grid(True, which="both", axis="y", alpha=0.25)
+
+
 def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, metrics,
-                 title: str = "", cost_label: str = "CPU time of the point (s)") -> Path:
-    """Two panels (flux error; largest of ``metrics``) against the cost, log axes. A
+                 title: str = "", cost_label: str = "CPU time of the point (s)",
+                 target_error: float = 0.1) -> Path:
+    """Two panels (flux error; largest of ``metrics``) against the cost, log axes, and a
+    third for the mode comparison if it ran (``mode_panel``). A
     reference point (error 0) is drawn on the bottom edge as a hollow marker; each knob's
     noise floor is a dashed line in its colour; the Pareto front of each pair a grey step; a
     run whose transport died out has a black cross; a ladder whose reference died out is
@@ -31,15 +67,25 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
 
     dead_refs = {(r["pair"], r["knob"]) for r in table
                  if r["role"] == "reference" and r.get("transport_died")}
-    lad = [r for r in table if r["role"] != "noise" and r["status"] == "ok"
+    has_modes = any(r["knob"] == "mode" and r["status"] == "ok" for r in table)
+    lad = [r for r in table if r["role"] not in ("noise", "mode") and r["status"] == "ok"
            and r.get("cost_s") is not None and (r["pair"], r["knob"]) not in dead_refs]
     panels = (("err_flux", "flux", "relative flux error"),
               ("err_max", "max", f"largest error ({', '.join(metrics)})"))
     pairs = list(dict.fromkeys(r["pair"] for r in table))
-    knobs = list(dict.fromkeys(r["knob"] for r in table))
+    knobs = list(dict.fromkeys(r["knob"] for r in table if r["knob"] != "mode"))
     colours = {k: matplotlib.colormaps["tab10"](i % 10) for i, k in enumerate(knobs)}
     markers = dict(zip(pairs, "osD^v<>"))
-    fig, axes = subplots(1, 2, figsize=(13, 6.5))
+    if has_modes and not knobs:     # the mode comparison alone
+        fig, ax = subplots(1, 1, figsize=(7, 6))
+        mode_panel(ax, table, target_error, cost_label)
+        fig.suptitle(title, fontsize=10)
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        return path
+    fig, axes = subplots(1, 3 if has_modes else 2, figsize=(19 if has_modes else 13, 6.5))
+    if has_modes:
+        mode_panel(axes[2], table, target_error, cost_label)
     for ax, (col, fkey, label) in zip(axes, panels):
         pos = [r[col] for r in lad if math.isfinite(r[col]) and r[col] > 0]
         fl = [v[fkey] for k, v in floors.items() if v.get(fkey) is not None
@@ -47,7 +93,8 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
               and tuple(k.split("|")) not in dead_refs]
         bottom = min(pos + fl + [tolerance]) / 4
         if not lad:
-            ax.text(0.5, 0.5, "no ladder with a live reference", transform=ax.transAxes,
+            ax.text(0.5, 0.5, "no ladder with a live reference" if knobs else "no ladder ran",
+                    transform=ax.transAxes,
                     ha="center")
         for pair in pairs:
             for knob in knobs:

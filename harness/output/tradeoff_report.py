@@ -7,16 +7,19 @@ import numpy as np
 
 from .rundir import table_text
 
-CSV_COLUMNS = ("pair", "knob", "multiplier", "value", "role", "point", "status", "converged",
-               "transport_died", "coupling_iterations", "wall_s", "cpu_s", "cost_s", "flux_kg_per_m_s",
+CSV_COLUMNS = ("pair", "knob", "multiplier", "value", "role", "mode", "point", "status",
+               "converged", "transport_died", "coupling_iterations", "wall_s", "cpu_s", "cost_s",
+               "flux_kg_per_m_s", "flux_std_error_kg_per_m_s", "cost_at_target_s",
                "u_star_m_per_s",
                "err_flux", "err_u_star", "err_wind", "err_grain", "err_max", "grain_bins",
                "error", "dir")
 UNITS = {"multiplier": "1 (times the scene's value)", "wall_s": "s", "cpu_s": "s",
          "cost_s": "s (cpu_s or wall_s, --cost)", "flux_kg_per_m_s": "kg/(m s)",
+         "flux_std_error_kg_per_m_s": "kg/(m s)",
+         "cost_at_target_s": "s (cost_s scaled to a flux standard error of --target-error)",
          "u_star_m_per_s": "m/s", "err_flux": "1", "err_u_star": "1", "err_wind": "1",
          "err_grain": "1", "err_max": "1", "grain_bins": "1", "coupling_iterations": "1"}
-TEXT_COLUMNS = ("pair", "knob", "value", "role", "point", "status", "converged",
+TEXT_COLUMNS = ("pair", "knob", "value", "role", "mode", "point", "status", "converged",
                 "transport_died", "error", "dir")
 
 
@@ -36,7 +39,36 @@ def _fmt(v, spec=".3g") -> str:
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
 
 
-def markdown(meta: dict, table: list[dict], floors: dict, rec: dict) -> str:
+def mode_lines(modes: dict, cost_label: str) -> list[str]:
+    """The mode comparison's section of recommendation.md."""
+    if not modes:
+        return []
+    t = next(iter(modes.values()))["target_error"]
+    lines = ["## Coupling modes: the cost to one accuracy of the flux", "",
+             f"Each mode's pours (bed.seed + k); cost at the target: the cost scaled to a "
+             f"standard error of {100 * t:g} % of the flux, cost x (SE / ({t:g} q))^2 "
+             f"({cost_label}). A pour whose transport died out has no such cost.", ""]
+    for pair, d in modes.items():
+        lines += [f"### {pair}", "", "| mode | pours (converged, died) | flux mean +- sd "
+                  "kg/(m s) | own SE / flux | cost s | cost at the target s (median) |",
+                  "| --- | --- | --- | --- | --- | --- |"]
+        for mode in ("alternating", "concurrent"):
+            m = d[mode]
+            lines.append(
+                f"| {mode} | {m['pours']} ({m['converged']}, {m['transport_died']}) | "
+                f"{_fmt(m['flux_mean_kg_per_m_s'], '.4f')} +- {_fmt(m['flux_sd_kg_per_m_s'], '.4f')}"
+                f" | {', '.join(_fmt(v, '.2f') for v in m['relative_std_errors']) or '-'} | "
+                f"{', '.join(_fmt(v, '.0f') for v in m['cost_s']) or '-'} | "
+                f"{', '.join(_fmt(v, '.3g') for v in m['cost_at_target_s']) or '-'} "
+                f"({_fmt(m['median_cost_at_target_s'], '.3g')}) |")
+        lines += ["", f"Concurrent / alternating, median cost at the target: "
+                  f"{_fmt(d['ratio_concurrent_to_alternating'], '.2f')}. A run's own error is "
+                  "only as good as its window: an alternating mean of a few correlated stages "
+                  "can understate how far a pour wanders (compare the sd over pours).", ""]
+    return lines
+
+
+def markdown(meta: dict, table: list[dict], floors: dict, rec: dict, modes=None) -> str:
     tol, metrics = meta["tolerance"], meta["metrics"]
     lines = [f"# Tradeoff recommendation: scene `{meta['scene']}`", "",
              f"Tolerance {tol:g} on the largest of the errors {', '.join(metrics)} against the "
@@ -45,6 +77,8 @@ def markdown(meta: dict, table: list[dict], floors: dict, rec: dict) -> str:
              f"Every point ran with {meta['fixed_note']}."
              if meta["fixed_note"] else "Every point ran with the scene's own settings.", ""]
     for pair, r in rec.items():
+        if not r["knobs"]:          # only the mode comparison ran for this pair
+            continue
         lines += [f"## {pair}", "",
                   "| knob | cheapest within tolerance | cost s | reference (cost s) | saving "
                   "| error | noise floor |", "| --- | --- | --- | --- | --- | --- | --- |"]
@@ -71,6 +105,7 @@ def markdown(meta: dict, table: list[dict], floors: dict, rec: dict) -> str:
         else:
             lines += ["No knob can be made cheaper than the scene's value within the tolerance.",
                       ""]
+    lines += mode_lines(modes or {}, meta["cost_label"])
     dead = {(r["pair"], r["point"]): r for r in table if r.get("transport_died")}
     if dead:
         lines += ["## Points where transport died out", "",
@@ -82,7 +117,9 @@ def markdown(meta: dict, table: list[dict], floors: dict, rec: dict) -> str:
     bad = [r for r in table if r["status"] != "ok"]
     if bad:
         lines += ["## Failed points", ""] + [
-            f"- {r['pair']} {r['point']} ({r['knob']} x{r['multiplier']:g}): {r['error']}"
+            f"- {r['pair']} {r['point']} ({r['knob']} "
+            f"{r['mode'] if r['knob'] == 'mode' else 'x' + format(r['multiplier'], 'g')}): "
+            f"{r['error']}"
             for r in {(r["pair"], r["point"]): r for r in bad}.values()] + [""]
     lines += ["The noise floor is the same error between the reference and the reference rerun "
               "with another pour (bed.seed + k): an error at or below it is scatter of the "
