@@ -56,6 +56,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="start from the final state of a finished run (RUN_DIR/state/: its "
                    "grains and wind) instead of pouring; the grains and geometry must match "
                    "the scene, u* and other keys may differ")
+    r.add_argument("--tile", action="store_true",
+                   help="with --from: a scene exactly K times as wide, with K times the "
+                   "grains, starts from K copies of the state side by side (a wider slab "
+                   "for a lower wind; docs/fluxlaw.md)"),
     r.add_argument("--max-cost", type=float, default=None, metavar="SECONDS", dest="max_cost",
                    help="refuse a scene whose worst-case CPU estimate (sandflow check) "
                         "exceeds this; default 1e5 s, 'inf' lifts it")
@@ -204,7 +208,7 @@ def _run(args) -> int:
     run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
               fluid=args.fluid, dem=args.dem, quiet=args.quiet, resume=args.resume,
               ranks=args.np, machine=args.machine, from_run=args.from_run,
-              threads=args.threads, max_cost_s=args.max_cost)
+              tile=args.tile, threads=args.threads, max_cost_s=args.max_cost)
     return 0
 
 

@@ -138,7 +138,7 @@ def run_identity(scene_toml: str, fluid: str, dem: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _start(out, scene, col, grains, from_run, resume: bool) -> tuple:
+def _start(out, scene, col, grains, from_run, resume: bool, tile: bool = False) -> tuple:
     """(StartState or None, the record of stages/start.json) for a run into ``out``. A
     resumed run starts as it was started (its stages/start.json and stages/start/ copy),
     whatever --from says now. Refused (exit 2): a state that does not fit the scene, a
@@ -152,6 +152,9 @@ def _start(out, scene, col, grains, from_run, resume: bool) -> tuple:
         if rec.get("from") is None:
             return None, rec
         return load_start(rd_path, scene, col, subdir=START_COPY_DIR), rec
+    if tile and from_run is None:
+        raise SceneError("--tile: tiles the state of --from RUN_DIR; give --from", "--tile",
+                         True)
     if from_run is None or grains is None:
         if from_run is not None:
             raise SceneError(f"--from {from_run}: the scene has no grains (bed.grains = 0)",
@@ -163,13 +166,13 @@ def _start(out, scene, col, grains, from_run, resume: bool) -> tuple:
     if not grains.loads_state:
         raise SceneError(f"--from {from_run}: the {grains.name} grain backend cannot start "
                          "from a saved state (it has no load)", "--from", str(from_run))
-    start = load_start(from_run, scene, col)
+    start = load_start(from_run, scene, col, tile=tile)
     m = start.meta
     return start, {"from": start.source_dir, "copy": START_COPY_DIR,
                    "source_time_s": m.get("time_s"), "source_step": m.get("step"),
                    "source_u_star_driving_m_per_s": m.get("u_star_driving_m_per_s"),
                    "source_scene": m.get("scene"), "source_backends": m.get("backends"),
-                   "grains": start.grains.n}
+                   "grains": start.grains.n, "tiled": m.get("tiled")}
 
 
 RERUN_FILE = "rerun.sh"
@@ -204,11 +207,12 @@ def _write_rerun_script(folder: Path, it: int) -> None:
 
 def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem="native",
               quiet=False, resume=False, ranks: int | None = None,
-              machine: Machine | str | None = None, from_run=None,
+              machine: Machine | str | None = None, from_run=None, tile: bool = False,
               threads: int | None = None, max_cost_s: float | None = None) -> dict:
     """Run a scene into the run directory ``out``. ``from_run``: a finished run directory
     whose final state (RUN_DIR/state/) the run starts from instead of pouring (same grains
     and geometry; u* and other keys may differ); refused (exit 2) if it does not match.
+    ``tile``: a scene K times as wide with K times the grains starts from K copies of it.
     ``resume``: continue the interrupted
     run in ``out`` from its last finished coupling iteration (same scene, overrides and
     backends); a finished run is left as it is. ``ranks``: MPI ranks for OpenFOAM and
@@ -248,7 +252,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         why = refusal(wind, grains)
         if why:
             raise SceneError(why, "coupling.mode", "concurrent")
-    start, start_record = _start(out, scene, col, grains, from_run, resume)
+    start, start_record = _start(out, scene, col, grains, from_run, resume, tile)
     rd = RunDir(out, force=force or resume, empty=force and not resume)
     if not resume:   # (a --force rerun starts empty: RunDir(empty=True) removed the old state)
         rd.write_text("scene.toml", dumps(scene))

@@ -95,14 +95,16 @@ def grid(sets) -> tuple[list[tuple[str, list[str]]], list[Point]]:
 
 def run_point(scene_ref: str, out: str, overrides, fluid: str, dem: str,
               ranks: int | None = None, machine: str | None = None,
-              from_run: str | None = None) -> dict:
+              from_run: str | None = None, tile: bool = False) -> dict:
     """Run one point into ``out`` (a worker's entry: never raises, returns its record).
     ranks, machine: MPI ranks and machine profile of the point's external codes;
-    from_run: start from that run directory's final state (``run --from``)."""
+    from_run: start from that run directory's final state (``run --from``; ``tile``:
+    as ``--tile``)."""
     from .runner import run_scene
     try:
         s = run_scene(scene_ref, out, overrides=list(overrides), force=True, fluid=fluid,
-                      dem=dem, quiet=True, ranks=ranks, machine=machine, from_run=from_run)
+                      dem=dem, quiet=True, ranks=ranks, machine=machine, from_run=from_run,
+                      tile=tile)
         return {"status": "ok", "summary": s, "error": ""}
     except Exception as exc:  # noqa: BLE001 - a failed point is data, not a crash
         summary = {}

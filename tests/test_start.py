@@ -232,3 +232,87 @@ def test_the_seeded_start_launches_the_right_grains():
     assert "fx" not in seeded.history
     off = load("quick", OVERRIDES + ["bed.launch_grains=0"])
     assert seed_saltation(state, off) is state
+
+
+def _tiled_engines(copies, kick):
+    """A settled bed with its 8 grains launched (contacts, each with a history, and
+    grains in flight) in an engine, and its tiled copy in another."""
+    from harness.coupling.start import tile_state
+    from harness.grains.native.engine import Engine
+    from harness.scene.derived import contact_parameters
+    narrow = load("quick", OVERRIDES)
+    st = seed_saltation(NativeDEM(narrow, column(narrow)).prepare(), narrow)
+    wide = load("quick", OVERRIDES + [f"bed.grains={copies * st.n}"])
+    assert wide.bed.width == pytest.approx(copies * narrow.bed.width, rel=1e-12)
+    tiled = tile_state(st, copies, narrow.bed.width, 0, seed=1, kick_m_per_s=kick)
+    return (Engine(narrow, contact_parameters(narrow), st),
+            Engine(wide, contact_parameters(wide), tiled), st, tiled, narrow.bed.width)
+
+
+def test_a_tiled_state_is_the_same_slab_repeated():
+    """K copies side by side, every contact (those across the old periodic edge joining
+    neighbouring copies) with its history: without the kick, every copy then moves as
+    the original does, to round-off, for 2000 steps; with it, the copies part."""
+    one, three, st, tiled, W = _tiled_engines(3, kick=0.0)
+    n = st.n
+    assert tiled.n == 3 * n
+    for c in range(3):
+        sl = slice(c * n, (c + 1) * n)
+        assert np.array_equal(tiled.x_m[sl], st.x_m + c * W)
+        assert np.array_equal(tiled.vx_m_per_s[sl], st.vx_m_per_s)
+    h, h3 = st.history, tiled.history
+    assert len(h3["pair_i"]) == 3 * len(h["pair_i"]) > 0
+    assert np.all(h3["pair_i"] < h3["pair_j"])
+    dx = st.x_m[h["pair_i"]] - st.x_m[h["pair_j"]]
+    assert np.any(np.abs(dx) > 0.5 * W)              # the state has contacts across the edge
+    assert np.abs(np.asarray(h["shear_x"])).max() > 0  # with a history to carry
+    for e in (one, three):
+        e.step(2000)
+    a, b = one.get_state(), three.get_state()
+    for c in range(3):
+        sl = slice(c * n, (c + 1) * n)
+        dxc = np.mod(b.x_m[sl] - c * W - a.x_m + 0.5 * W, W) - 0.5 * W
+        # 1e-9 m = 3e-6 d: round-off grown over 2000 steps (2.7e-12 m measured), far
+        # below what a lost history does (below)
+        assert np.max(np.abs(dxc)) < 1e-9 and np.max(np.abs(b.y_m[sl] - a.y_m)) < 1e-9
+    from dataclasses import replace
+    from harness.grains.native.engine import Engine
+    lost = replace(tiled, history={**tiled.history, "shear_x": 0 * tiled.history["shear_x"],
+                                   "shear_y": 0 * tiled.history["shear_y"]})
+    e = Engine(three.scene, three.cp, lost)
+    e.step(2000)
+    assert np.max(np.abs(e.get_state().y_m[:n] - a.y_m)) > 1e-8   # the test can fail
+    _, three_k, _, kicked, _ = _tiled_engines(3, kick=1e-6)
+    moving = np.abs(kicked.vx_m_per_s - tiled.vx_m_per_s)
+    assert 0 < np.median(moving[moving > 0]) < 3e-6   # the kick is of the size it says
+    three_k.step(2000)
+    k = three_k.get_state()
+    assert np.max(np.abs(k.y_m[:n] - k.y_m[n:2 * n])) > 1e-10   # the copies parted
+
+
+def test_a_wider_scene_starts_tiled_only_when_asked(run_a, tmp_path, capsys):
+    wide = ["--set", "bed.grains=120"]
+    rc = main(["run", "quick", "--out", str(tmp_path / "no"), "--quiet", *SETS, *wide,
+               "--from", str(run_a)])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "bed.grains" in err and "add --tile" in err and "2 times as wide" in err
+    assert main(["run", "quick", "--out", str(tmp_path / "x"), "--quiet", *SETS, "--tile"]) == 2
+    assert "give --from" in capsys.readouterr().err
+    out = tmp_path / "t"
+    assert main(["run", "quick", "--out", str(out), *SETS, *wide, "--from", str(run_a),
+                 "--tile"]) == 0
+    assert "tiled 2 times across x (60 grains" in capsys.readouterr().err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["start"]["tiled"]["copies"] == 2 and s["start"]["grains"] == 120
+    assert s["flux_kg_per_m_s"] >= 0
+    assert load_state(out / "state" / "grains.npz")[0].n == 120
+    # resumable from its own copy of the (tiled) start, without --from and --tile
+    import shutil
+    c = tmp_path / "c"
+    shutil.copytree(out, c)
+    (c / "stages" / "iter_03" / "done.json").unlink()
+    (c / "summary.json").unlink()
+    assert main(["run", "quick", "--out", str(c), "--quiet", "--resume", *SETS, *wide]) == 0
+    b = json.loads((c / "summary.json").read_text())
+    assert b["flux_kg_per_m_s"] == s["flux_kg_per_m_s"]

@@ -159,8 +159,9 @@ class ConcurrentCoupler:
         first exchange runs under."""
         sc = self.scene
         if self.start is not None:
-            from .start import wind_from_start
-            self._say(f"starting from the final state of {self.start.source_dir}")
+            from .start import tiled_text, wind_from_start
+            self._say(f"starting from the final state of {self.start.source_dir}"
+                      + tiled_text(self.start))
             self.grains.load(self.start.grains)
             w = wind_from_start(self.start, clear.column, sc)
             return replace(clear, U_m_per_s=w.U_m_per_s, k_m2_per_s2=w.k_m2_per_s2,

@@ -46,7 +46,8 @@ from .averaging import average_sources, average_statistics
 from ..scene.model import Scene
 from ..wind.base import GrainSources, WindProfile, WindSolver
 from ..wind.loglaw import log_law_wind
-from .start import LAUNCH_ANGLE_DEG, StartState, launch_choice, seed_saltation, wind_from_start
+from .start import (LAUNCH_ANGLE_DEG, StartState, launch_choice, seed_saltation, tiled_text,
+                    wind_from_start)
 
 
 def _save_sources(folder, applied: GrainSources, raw: GrainSources) -> None:
@@ -213,7 +214,8 @@ class Coupler:
             if not self.grains.loads_state:
                 raise SceneError(f"--from: the {self.grains.name} grain backend cannot "
                                  "start from a saved state", "--from", self.grains.name)
-            self._say(f"starting from the final state of {self.start.source_dir}")
+            self._say(f"starting from the final state of {self.start.source_dir}"
+                      + tiled_text(self.start))
             self.grains.load(self.start.grains)
         else:
             self._say("pouring and settling the bed")

@@ -20,6 +20,13 @@ drag). The scene's u* and every other non-geometric key may differ: that is the 
 (a u* ramp continues each point from the one before). The run keeps a copy of its start
 in stages/start/ and the record stages/start.json, so ``--resume`` and ``sandflow rerun
 RUN_DIR 1`` need not the source run any more.
+
+A scene exactly K times as wide as the saved state (K >= 2 a whole number, K times its
+grains, everything else the same) starts from K periodic copies of it side by side
+(``tile_state``): the wider slab a lower wind needs, grown from a narrower one's
+transporting state. The copies would stay identical for a long time (the dynamics are
+deterministic), so every awake moving grain gets a velocity kick of TILE_KICK_M_PER_S
+(normal, drawn from bed.seed) that chaos then grows until the copies are independent.
 """
 from __future__ import annotations
 
@@ -50,6 +57,14 @@ SOLVER_NAME = "saved state"          # WindProfile.solver of a wind taken from a
 LAUNCH_ANGLE_DEG = 30.0              # seeded start: launch angle above the horizontal
 #: history entries a changed velocity makes stale (last forces, a LAMMPS restart file)
 _STALE_HISTORY = ("fx", "fy", "torque", "lammps_restart", "lammps_restart_step")
+#: a tiled start's velocity kick (m/s, standard deviation per component) on every awake
+#: moving grain, to part the periodic copies: far below any grain speed that matters
+#: (creep ~1e-4 m/s, the sleep speed 1e-2 m/s) (docs/fluxlaw.md)
+TILE_KICK_M_PER_S = 1e-6
+#: per-grain history arrays a tiled start repeats; x-like ones get the copy's offset
+_PER_GRAIN_HISTORY = ("wall_touch", "wall_shear_x", "awake", "sleep_rest_checks",
+                      "sleep_ref_y", "sleep_drag_n")
+_PER_GRAIN_X_HISTORY = ("sleep_ref_x",)
 
 
 @dataclass
@@ -156,6 +171,96 @@ def save_start_copy(run_dir_path, scene: Scene, start: StartState, backends: dic
     return _write(Path(run_dir_path) / START_COPY_DIR, start.grains, wind, meta)
 
 
+def tile_state(state: GrainState, copies: int, width_m: float, n_floor: int,
+               seed: int, kick_m_per_s: float = TILE_KICK_M_PER_S) -> GrainState:
+    """``copies`` periodic copies of ``state`` (a slab ``width_m`` wide) side by side, copy
+    c shifted by c x width_m: grain ids keep the floor first (the n_floor floor grains of
+    every copy, then the moving ones), contacts across the old periodic edge join
+    neighbouring copies, every contact keeps its history (native format: pair_i < pair_j,
+    shear for x_i - x_j), and every awake moving grain gets a normal velocity kick of
+    ``kick_m_per_s`` per component drawn from ``seed``. Forces of the last evaluation and
+    the internal order are dropped (the engine recomputes them)."""
+    n, k, W = state.n, int(copies), float(width_m)
+    if k < 1:
+        raise ValueError(f"copies {copies}: at least 1")
+    nm = n - n_floor
+
+    def new_id(c, i):          # copy c (array or int), old id i (array)
+        i = np.asarray(i, dtype=np.int64)
+        return np.where(i < n_floor, c * n_floor + i, k * n_floor + c * nm + (i - n_floor))
+
+    order = np.empty(k * n, dtype=np.int64)     # order[new id] = old id; copy_of[new id]
+    copy_of = np.empty(k * n, dtype=np.int64)
+    for c in range(k):
+        ids = new_id(c, np.arange(n))
+        order[ids], copy_of[ids] = np.arange(n), c
+    shift = copy_of * W
+
+    def tile(v, dx=False):
+        v = np.asarray(v)[order]
+        return v + shift if dx else v
+    h = state.history or {}
+    hist = {}
+    for key in _PER_GRAIN_HISTORY + _PER_GRAIN_X_HISTORY:
+        if key in h:
+            hist[key] = tile(h[key], key in _PER_GRAIN_X_HISTORY)
+    if "pair_i" in h:
+        pi, pj = (np.asarray(h[key], dtype=np.int64) for key in ("pair_i", "pair_j"))
+        x = np.asarray(state.x_m, dtype=float)
+        dx = x[pi] - x[pj]
+        wrap = np.where(dx > 0.5 * W, 1, np.where(dx < -0.5 * W, -1, 0))   # j's copy offset
+        gi, gj, sx, sy, fr = [], [], [], [], []
+        for c in range(k):
+            a, b = new_id(c, pi), new_id((c + wrap) % k, pj)
+            flip = a > b
+            gi.append(np.where(flip, b, a))
+            gj.append(np.where(flip, a, b))
+            for out, key in ((sx, "shear_x"), (sy, "shear_y")):
+                v = np.asarray(h[key], dtype=float)
+                out.append(np.where(flip, -v, v))
+            if "pair_frozen" in h:
+                fr.append(np.asarray(h["pair_frozen"]))
+        gi, gj = np.concatenate(gi), np.concatenate(gj)
+        key = np.lexsort((gj, gi))
+        hist.update(pair_i=gi[key], pair_j=gj[key], shear_x=np.concatenate(sx)[key],
+                    shear_y=np.concatenate(sy)[key])
+        if fr:
+            hist["pair_frozen"] = np.concatenate(fr)[key]
+    if "wake_pending" in h:
+        wp = np.asarray(h["wake_pending"], dtype=np.int64)
+        hist["wake_pending"] = np.concatenate([new_id(c, wp) for c in range(k)])
+    vx, vy = tile(state.vx_m_per_s).astype(float), tile(state.vy_m_per_s).astype(float)
+    moving = np.arange(k * n) >= k * n_floor
+    if "awake" in hist:
+        moving &= np.asarray(hist["awake"], dtype=bool)
+    rng = np.random.default_rng([int(seed), k, 104729])
+    vx[moving] += kick_m_per_s * rng.standard_normal(int(moving.sum()))
+    vy[moving] += kick_m_per_s * rng.standard_normal(int(moving.sum()))
+    return GrainState(x_m=tile(state.x_m, True), y_m=tile(state.y_m),
+                      vx_m_per_s=vx, vy_m_per_s=vy, omega_rad_per_s=tile(state.omega_rad_per_s),
+                      diameter_m=tile(state.diameter_m), time_s=state.time_s, step=state.step,
+                      history=hist)
+
+
+def tile_copies(meta: dict, grains: GrainState, scene: Scene) -> int:
+    """How many copies of a saved state (its meta and grains) fill the scene's slab: K >= 2
+    if the scene is exactly K times as wide with K times the grains (and, on a floor of
+    grains, K times the floor), else 1 (no tiling; the usual checks judge the state)."""
+    from ..grains import pour
+    w = meta.get("bed.width")
+    if w is None or not float(w) > 0:
+        return 1
+    k = int(round(float(scene.bed.width) / float(w)))
+    if k < 2 or not math.isclose(k * float(w), float(scene.bed.width), rel_tol=1e-9):
+        return 1
+    if int(scene.bed.grains or 0) != k * grains.n:
+        return 1
+    narrow = replace(scene, bed=replace(scene.bed, width=float(w), grains=grains.n))
+    if pour.floor_grains(scene) != k * pour.floor_grains(narrow):
+        return 1
+    return k
+
+
 def _differences(meta: dict, grains: GrainState, scene: Scene,
                  column: Column) -> list[tuple[str, str]]:
     """(key, reason) for everything in a saved state that does not fit the scene."""
@@ -192,9 +297,11 @@ def _differences(meta: dict, grains: GrainState, scene: Scene,
     return out
 
 
-def load_start(run_dir, scene: Scene, column: Column, subdir: str = STATE_DIR) -> StartState:
+def load_start(run_dir, scene: Scene, column: Column, subdir: str = STATE_DIR,
+               tile: bool = False) -> StartState:
     """The final state of the run in ``run_dir`` (its ``subdir``), checked against the
-    scene: SceneError (exit 2) naming every key that differs."""
+    scene: SceneError (exit 2) naming every key that differs. ``tile``: a scene K times
+    as wide with K times the grains starts from K copies of the state (tile_state)."""
     label = f"--from {run_dir}"
     p = Path(run_dir).expanduser().resolve()
     if not p.is_dir():
@@ -220,13 +327,31 @@ def load_start(run_dir, scene: Scene, column: Column, subdir: str = STATE_DIR) -
     if not scene.has_grains:
         raise SceneError(f"{label}: the scene has no grains (bed.grains = 0); a start from "
                          "a state needs the same grains", "bed.grains", scene.bed.grains)
+    copies = tile_copies(meta, grains, scene)
+    if copies > 1 and tile:
+        if meta.get("diameters_sha256") not in (None, diameters_hash(grains.diameter_m)):
+            raise SceneError(f"{label}: its {GRAINS_FILE} does not hold the grains its "
+                             "meta.json describes (diameter hash differs)", "state",
+                             str(run_dir))
+        from ..grains import pour
+        grains = tile_state(grains, copies, float(meta["bed.width"]),
+                            pour.floor_grains(scene) // copies, int(scene.bed.seed))
+        meta = {**meta, "tiled": {"copies": copies, "source_width_m": meta["bed.width"],
+                                  "source_grains": meta.get("grains"),
+                                  "kick_m_per_s": TILE_KICK_M_PER_S},
+                "grains": grains.n, "bed.width": float(scene.bed.width),
+                "diameters_sha256": diameters_hash(grains.diameter_m)}
     diffs = _differences(meta, grains, scene, column)
     if not diffs and not all(a.shape == (column.n,) for a in (U, k, eps)):
         diffs.append(("fluid.cells", f"its {WIND_FILE} does not have {column.n} cells"))
     if diffs:
+        hint = (f"; the scene is exactly {copies} times as wide with {copies} times the "
+                f"grains: add --tile to start from {copies} copies side by side"
+                if copies > 1 else "")
         raise SceneError(f"{label}: its state does not match the scene: "
                          + "; ".join(r for _, r in diffs)
-                         + " (only non-geometric keys such as wind.u_star may differ)",
+                         + " (only non-geometric keys such as wind.u_star may differ"
+                         + hint + ")",
                          diffs[0][0], str(run_dir))
     sources = None
     if all(n in wind for n in ("beta", "u_p", "concentration")):
@@ -238,6 +363,16 @@ def load_start(run_dir, scene: Scene, column: Column, subdir: str = STATE_DIR) -
                       sources=sources, wall_shear_m2_per_s2=scalar("wall_shear"),
                       nut_wall_m2_per_s=scalar("nut_wall"),
                       momentum_residual=scalar("momentum_residual"), meta=meta)
+
+
+def tiled_text(start: StartState) -> str:
+    """What a progress line says of a tiled start ('' if the state was not tiled)."""
+    t = start.meta.get("tiled")
+    if not t:
+        return ""
+    return (f", tiled {t['copies']} times across x ({t['source_grains']} grains on "
+            f"{float(t['source_width_m']):.4g} m to {start.grains.n} on "
+            f"{start.meta['bed.width']:.4g} m; kick {t['kick_m_per_s']:g} m/s)")
 
 
 def wind_from_start(start: StartState, column: Column, scene: Scene) -> WindProfile:
