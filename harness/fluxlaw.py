@@ -48,6 +48,8 @@ SUSTAIN_RULE = (f"converged, and at least {FLIGHT_FLOOR_GRAINS:g} grain in fligh
                 "over the grain profile, times bed.width x d, over one grain's mass "
                 "sigma pi d^3 / 6)")
 OWN_KEYS = ("wind.u_star", "bed.seed")   # fluxlaw sets these per point
+WIDEN_KEYS = ("bed.width",)              # and with --flight the slab's width
+MAX_WIDTH_MULTIPLE = 64                  # --flight never widens a slab beyond this
 
 
 @dataclass
@@ -62,6 +64,7 @@ class FluxPoint:
     resumed: bool = False
     error: str = ""
     from_run: str | None = None
+    width_multiple: int = 1   # the slab is this many times the scene's (--flight)
     summary: dict = field(default_factory=dict)
     derived: dict = field(default_factory=dict)
 
@@ -145,10 +148,54 @@ def _decimals(values: list[float]) -> int:
     return 12
 
 
+def width_multiples(scene_ref: str, fixed: list[str], seed: int, leg: list[tuple[str, float]],
+                    flight: float) -> list[int]:
+    """The slab width of each point of a chain, as a multiple of the scene's: the smallest
+    power of two at which the slab holds ``flight`` grains in flight by ``sandflow
+    check``'s estimate (the Kok et al. 2012 flux at 1 m/s: it errs low), never narrower
+    than the point before (a state can be tiled wider, not cut narrower), and at most
+    MAX_WIDTH_MULTIPLE. Where the estimate is zero (below Bagnold's threshold) the
+    previous width is kept. ``flight`` 0: the scene's width everywhere."""
+    from .scene.derived import grains_in_flight
+    out, k = [], 1
+    for _, u in leg:
+        if flight > 0:
+            base = load(scene_ref, list(fixed) + [f"bed.seed={seed}", f"wind.u_star={u!r}"])
+            est = grains_in_flight(base)["expected_grains_in_flight"]
+            want = 1
+            if est > 0:
+                while est * want < flight and want < MAX_WIDTH_MULTIPLE:
+                    want *= 2
+            else:
+                want = k
+            k = max(k, want)
+        out.append(k)
+    return out
+
+
+def _widened(scene_ref: str, overrides: list[str], k: int) -> tuple[str, ...]:
+    """The overrides of a point whose slab is k times the scene's (bed.grains and
+    bed.width both, so it does not matter which one the scene gives)."""
+    if k == 1:
+        return tuple(overrides)
+    from .grains import pour
+    base = load(scene_ref, list(overrides))
+    wide = tuple(overrides) + (f"bed.grains={k * int(base.bed.grains)}",
+                               f"bed.width={k * float(base.bed.width)!r}")
+    if pour.floor_grains(load(scene_ref, list(wide))) != k * pour.floor_grains(base):
+        raise SceneError(f"--flight: a slab {k} times as wide does not hold {k} times the "
+                         f"floor grains of bed.floor = 'grains' (floor(width / d)), so the "
+                         "states of a narrower point cannot be tiled into it; use "
+                         "bed.floor = 'flat' or a width that is a whole number of diameters",
+                         "bed.floor", base.bed.floor)
+    return wide
+
+
 def plan(scene_ref: str, out: Path, sets, u_stars: list[float], seeds: list[int],
-         up: bool) -> tuple[list[Chain], list[str]]:
+         up: bool, flight: float = 0.0) -> tuple[list[Chain], list[str]]:
     """The chains (validated scenes) and the fixed overrides; SceneError if a point's
-    scene is invalid or a --set is one fluxlaw sets itself."""
+    scene is invalid or a --set is one fluxlaw sets itself. ``flight`` > 0: each point's
+    slab widened to hold that many grains in flight (width_multiples)."""
     fixed = []
     for text in sets:
         if "=" not in text:
@@ -157,19 +204,24 @@ def plan(scene_ref: str, out: Path, sets, u_stars: list[float], seeds: list[int]
         if key in OWN_KEYS:
             raise SceneError(f"--set {key}: fluxlaw sets it per point (--u-star, --seeds)",
                              "--set", text)
+        if flight > 0 and key in WIDEN_KEYS:
+            raise SceneError(f"--set {key}: with --flight fluxlaw sets the width per point "
+                             "(give the narrowest slab by bed.grains)", "--set", text)
         if "," in val and not val.startswith(("[", "'", '"')):
             raise SceneError(f"--set {text!r}: fluxlaw has no sweep axes; give one value",
                              "--set", text)
         fixed.append(f"{key}={val}")
     dec = _decimals(u_stars)
     chains = []
+    leg = legs(u_stars, up)
     for s in seeds:
         pts = []
-        for branch, u in legs(u_stars, up):
+        for (branch, u), k in zip(leg, width_multiples(scene_ref, fixed, s, leg, flight)):
             name = f"ustar_{u_text(u, dec)}" + ("_up" if branch == "up" and
                                                  any(p.u_star == u for p in pts) else "")
-            ov = tuple(fixed) + (f"bed.seed={s}", f"wind.u_star={u!r}")
-            pts.append(FluxPoint(s, branch, u, name, out / "points" / f"seed_{s}" / name, ov))
+            ov = _widened(scene_ref, list(fixed) + [f"bed.seed={s}", f"wind.u_star={u!r}"], k)
+            pts.append(FluxPoint(s, branch, u, name, out / "points" / f"seed_{s}" / name, ov,
+                                 width_multiple=k))
         chains.append(Chain(s, pts))
     sc = load(scene_ref, list(chains[0].points[0].overrides))
     if not sc.has_grains:
@@ -189,11 +241,12 @@ def _num(v) -> float:
         return math.nan
 
 
-def point_quantities(run_dir: Path, summary: dict, scene) -> dict:
+def point_quantities(run_dir: Path, summary: dict, scene, width_multiple: int = 1) -> dict:
     """What explains a point's flux, from its grain profile and summary (SI): mass in
     flight per unit bed area (kg/m^2) and grains in flight, the mass-weighted mean grain
     speed (m/s) and height above the surface (m) of the grains in flight, the surface
-    fluid u* (m/s) and the recovered u*."""
+    fluid u* (m/s) and the recovered u*. ``width_multiple``: the point's slab is that many
+    times the scene's (--flight)."""
     d, sigma = scene.sand.diameter, scene.sand.density
     out = {"mass_in_flight_kg_per_m2": math.nan, "grains_in_flight": math.nan,
            "saltation_speed_m_per_s": math.nan, "saltation_height_m": math.nan,
@@ -214,7 +267,7 @@ def point_quantities(run_dir: Path, summary: dict, scene) -> dict:
     mass = float(np.sum(C[above]) * sigma * dy)
     out["mass_in_flight_kg_per_m2"] = mass
     grain_kg = sigma * math.pi * d ** 3 / 6.0
-    out["grains_in_flight"] = mass * float(scene.bed.width) * d / grain_kg
+    out["grains_in_flight"] = mass * width_multiple * float(scene.bed.width) * d / grain_kg
     w = C[above]
     if w.sum() > 0:
         out["saltation_speed_m_per_s"] = float(np.sum(w * u_p[above]) / w.sum())
@@ -232,7 +285,8 @@ def _record(p: FluxPoint) -> dict:
     s = p.summary or {}
     return {"seed": p.seed, "branch": p.branch, "u_star_m_per_s": p.u_star, "point": p.name,
             "dir": str(p.dir), "status": p.status, "resumed": p.resumed, "error": p.error,
-            "from": p.from_run, "converged": s.get("converged"), "reason": s.get("reason"),
+            "from": p.from_run, "width_multiple": p.width_multiple,
+            "converged": s.get("converged"), "reason": s.get("reason"),
             "coupling_iterations": s.get("coupling_iterations"),
             "wall_time_s": s.get("wall_time_s"),
             "sustained": sustained(s, p.derived) if p.status == "ok" else False,
@@ -241,7 +295,8 @@ def _record(p: FluxPoint) -> dict:
 
 QUANTITIES = ("mass_in_flight_kg_per_m2", "grains_in_flight", "saltation_speed_m_per_s",
               "saltation_height_m", "surface_fluid_u_star_m_per_s", "u_star_recovered_m_per_s")
-UNITS = {"u_star_m_per_s": "m/s", "branch": "", "n_seeds": "1", "n_sustained": "1",
+UNITS = {"u_star_m_per_s": "m/s", "branch": "", "width_multiple": "1 (times the scene's slab)",
+         "bed_width_m": "m", "n_seeds": "1", "n_sustained": "1",
          "n_converged": "1", "flux_mean_kg_per_m_s": "kg/(m s)",
          "flux_std_kg_per_m_s": "kg/(m s)", "flux_sem_kg_per_m_s": "kg/(m s)",
          "mass_in_flight_kg_per_m2": "kg/m^2", "grains_in_flight": "1",
@@ -262,7 +317,10 @@ def table_rows(chains: list[Chain], scene) -> list[dict]:
         ok = [p for p in pts if p.status == "ok"]
         q = np.array([p.derived.get("flux_kg_per_m_s", math.nan) for p in ok], dtype=float)
         q = q[np.isfinite(q)]
-        row = {"u_star_m_per_s": u, "branch": branch, "n_seeds": len(ok),
+        row = {"u_star_m_per_s": u, "branch": branch,
+               "width_multiple": pts[0].width_multiple,
+               "bed_width_m": pts[0].width_multiple * float(scene.bed.width),
+               "n_seeds": len(ok),
                "n_sustained": sum(sustained(p.summary, p.derived) for p in ok),
                "n_converged": sum(bool(p.summary.get("converged")) for p in ok),
                "flux_mean_kg_per_m_s": float(np.mean(q)) if q.size else math.nan,
@@ -397,7 +455,7 @@ def _end_if_died(ch: "Chain", p: FluxPoint) -> bool:
 def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False,
             workers: int = 1, scheduler: str | None = None, fluid: str = "native",
             dem: str = "native", quiet: bool = False, ranks: int | None = None,
-            machine: str | None = None, report: bool = False) -> dict:
+            machine: str | None = None, report: bool = False, flight: float = 0.0) -> dict:
     """Run the chains into ``out``; return the record (as in fluxlaw.json). SceneError
     (exit 2) only for a fluxlaw that cannot start. ``report``: run nothing, write the
     tables and the chart of the points that finished (an interrupted or unfinished
@@ -408,11 +466,15 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
     u_list = parse_u_star(u_star)
     seed_list = parse_seeds(seeds)
     _check_out(out)
-    chains, fixed = plan(ref, out, list(sets), u_list, seed_list, up)
+    if not (math.isfinite(flight) and flight >= 0):
+        raise SceneError(f"--flight {flight}: grains in flight, >= 0 (0: the scene's width)",
+                         "--flight", flight)
+    chains, fixed = plan(ref, out, list(sets), u_list, seed_list, up, flight)
     scene = load(ref, list(chains[0].points[0].overrides))
     meta = {"scene": str(scene_ref), "u_star_spec": str(u_star), "u_stars_m_per_s": u_list,
             "up": bool(up), "legs": [[b, u] for b, u in legs(u_list, up)],
-            "seeds": seed_list, "overrides": fixed,
+            "seeds": seed_list, "overrides": fixed, "flight": flight,
+            "width_multiples": [p.width_multiple for p in chains[0].points],
             "backends": {"fluid": fluid, "dem": dem},
             "engine": (f"dask {scheduler}" if scheduler else
                        f"process pool ({workers} workers)" if workers > 1 else "in-process"),
@@ -433,7 +495,7 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
             done = None if ch.reran else finished(p.dir, scene_text(p), fluid, dem)
             if done is not None and _start_of(p.dir) == p.from_run:
                 p.status, p.resumed, p.summary = "ok", True, done
-                p.derived = point_quantities(p.dir, done, scene)
+                p.derived = point_quantities(p.dir, done, scene, p.width_multiple)
                 ch.previous, ch.i = p.dir, ch.i + 1
                 _end_if_died(ch, p)
                 continue
@@ -448,7 +510,7 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
         count[0] += 1
         ch.reran = True
         if p.status == "ok":
-            p.derived = point_quantities(p.dir, p.summary, scene)
+            p.derived = point_quantities(p.dir, p.summary, scene, p.width_multiple)
             ch.previous, ch.i = p.dir, ch.i + 1
             n = p.derived.get("grains_in_flight", math.nan)
             say(f"  [{count[0]}] seed {p.seed}, u* {p.u_star:g} m/s ({p.branch}): flux "
@@ -485,8 +547,9 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
         f"sandflow fluxlaw '{scene_ref}' -> {out}: report of the finished points "
         f"({n_total - not_run} of {n_total}; {not_run} not run)")
 
-    def args(ch, p):
-        return (ref, str(p.dir), p.overrides, fluid, dem, ranks, machine, p.from_run)
+    def args(ch, p):   # a point wider than the one before starts from copies of its state
+        return (ref, str(p.dir), p.overrides, fluid, dem, ranks, machine, p.from_run,
+                p.from_run is not None)
 
     if engine is None:
         for ch in chains:
@@ -545,6 +608,11 @@ def add_arguments(p) -> None:
     p.add_argument("--seeds", default="3", metavar="N|S1,S2,...",
                    help="independent chains: bed.seed = 1..N, or the listed seeds (default 3)")
     p.add_argument("--up", action="store_true", help="after B, walk back up to A")
+    p.add_argument("--flight", type=float, default=0.0, metavar="N",
+                   help="widen each point's slab (powers of two of the scene's, never "
+                   "narrower along a chain; the state tiled, run --tile) until it holds N "
+                   "grains in flight by sandflow check's estimate (default 0: the scene's "
+                   "width)")
     p.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a Dask distributed scheduler, e.g. tcp://HOST:8786")
@@ -559,7 +627,7 @@ def main(args) -> int:
     rec = fluxlaw(args.scene, args.out, args.u_star, args.seeds, args.overrides, up=args.up,
                   workers=args.workers, scheduler=args.scheduler, fluid=args.fluid,
                   dem=args.dem, quiet=args.quiet, ranks=args.np, machine=args.machine,
-                  report=args.report)
+                  report=args.report, flight=args.flight)
     bad = [p for p in rec["points"] if p["status"] == "failed"]
     for p in bad:
         print(f"sandflow: fluxlaw point seed {p['seed']} {p['point']} failed: "

@@ -119,7 +119,7 @@ def _fake_run(fail: set, died: set = frozenset(), calls: list | None = None):
     """A run_point that writes nothing, fails at the (seed, u*) in ``fail`` and ends with
     transport died out at those in ``died``."""
     def run_point(scene_ref, out, overrides, fluid, dem, ranks=None, machine=None,
-                  from_run=None):
+                  from_run=None, tile=False):
         seed = int(next(o for o in overrides if o.startswith("bed.seed="))[9:])
         u = float(next(o for o in overrides if o.startswith("wind.u_star="))[12:])
         if calls is not None:
@@ -205,3 +205,47 @@ def test_check_warns_when_few_grains_are_in_flight(capsys):
     assert "warning: about 2.5 grains in flight expected" in text
     assert main(["check", "fluxlaw", "--set", "wind.u_star=0.35"]) == 0
     assert "warning" not in capsys.readouterr().out
+
+
+def test_flight_widens_the_slab_in_powers_of_two_and_never_narrows():
+    """--flight N: each point's slab the smallest power of two of the scene's that holds N
+    grains in flight by check's estimate, never narrower along the chain (up leg too)."""
+    from harness.scene import load
+    from harness.scene.derived import grains_in_flight
+    leg = fl.legs([0.6, 0.5, 0.4, 0.3], up=True)
+    ks = fl.width_multiples("quick", TINY, 1, leg, flight=2.0)
+    est = [grains_in_flight(load("quick", TINY + [f"wind.u_star={u}"]))
+           ["expected_grains_in_flight"] for _, u in leg]
+    assert est[0] > est[1] > est[2] > est[3] > 0       # the estimate falls with u*
+    for i, (k, n) in enumerate(zip(ks, est)):
+        assert k & (k - 1) == 0                            # a power of two
+        assert k * n >= 2.0 or k == fl.MAX_WIDTH_MULTIPLE or k == ks[i - 1]
+        if i:
+            assert k >= ks[i - 1]                          # never narrower
+    assert ks[3] > ks[0]                                   # lower winds, wider slabs
+    assert ks[4:] == [ks[3]] * 3                           # the way back up keeps the width
+    assert fl.width_multiples("quick", TINY, 1, leg, flight=0.0) == [1] * len(leg)
+
+
+def test_a_flight_chain_tiles_the_state_into_the_wider_point(tmp_path):
+    from harness.scene import load
+    from harness.scene.derived import grains_in_flight
+    out = tmp_path / "f"
+    est = [grains_in_flight(load("quick", TINY + [f"wind.u_star={u}"]))
+           ["expected_grains_in_flight"] for u in (0.6, 0.5)]
+    assert est[1] < est[0] <= 2 * est[1]
+    # --flight at 0.6's estimate: 0.6 at the scene's width, 0.5 at twice it
+    assert main(["fluxlaw", "quick", "--out", str(out), "--u-star", "0.6:0.5:0.1",
+                 "--seeds", "1", "--flight", repr(est[0]), *SETS]) == 0
+    rec = json.loads((out / "fluxlaw.json").read_text())
+    assert rec["width_multiples"] == [1, 2]
+    hi, lo = (out / "points" / "seed_1" / n for n in ("ustar_0.600", "ustar_0.500"))
+    n_hi = load_state(hi / "state" / "grains.npz")[0].n
+    assert load_state(lo / "state" / "grains.npz")[0].n == 2 * n_hi == 120
+    start = json.loads((lo / "stages" / "start.json").read_text())
+    assert start["from"] == str(hi.resolve()) and start["tiled"]["copies"] == 2
+    rows = read_table(out / "fluxlaw.csv")
+    assert list(rows["width_multiple"]) == [1, 2]
+    assert rows["bed_width_m"][1] == pytest.approx(2 * rows["bed_width_m"][0])
+    assert main(["fluxlaw", "quick", "--out", str(tmp_path / "g"), "--u-star", "0.6",
+                 "--seeds", "1", "--flight", "2", *SETS, "--set", "bed.width=0.01"]) == 2
