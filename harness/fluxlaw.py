@@ -65,6 +65,7 @@ class FluxPoint:
     error: str = ""
     from_run: str | None = None
     width_multiple: int = 1   # the slab is this many times the scene's (--flight)
+    base_overrides: tuple = ()   # the overrides at the scene's width
     summary: dict = field(default_factory=dict)
     derived: dict = field(default_factory=dict)
 
@@ -155,7 +156,9 @@ def width_multiples(scene_ref: str, fixed: list[str], seed: int, leg: list[tuple
     check``'s estimate (the Kok et al. 2012 flux at 1 m/s: it errs low), never narrower
     than the point before (a state can be tiled wider, not cut narrower), and at most
     MAX_WIDTH_MULTIPLE. Where the estimate is zero (below Bagnold's threshold) the
-    previous width is kept. ``flight`` 0: the scene's width everywhere."""
+    previous width is kept. ``flight`` 0: the scene's width everywhere. This is the plan
+    (and the first point's slab); a running chain widens each later point from what the
+    point before measured (adapted_width)."""
     from .scene.derived import grains_in_flight
     out, k = [], 1
     for _, u in leg:
@@ -171,6 +174,22 @@ def width_multiples(scene_ref: str, fixed: list[str], seed: int, leg: list[tuple
             k = max(k, want)
         out.append(k)
     return out
+
+
+def adapted_width(k_prev: int, n_prev: float, est_prev: float, est_next: float,
+                  flight: float) -> int:
+    """The slab of a chain's next point, as a multiple of the scene's: the previous point's
+    ``k_prev``, doubled until the grains in flight it measured (``n_prev``, on its own
+    slab), scaled by the ratio of check's estimates at the two u* (1 where either is zero,
+    below Bagnold's threshold) and by the widening, reach ``flight``; at most
+    MAX_WIDTH_MULTIPLE. Nothing measured: k_prev."""
+    if not (math.isfinite(n_prev) and n_prev > 0):
+        return k_prev
+    ratio = est_next / est_prev if est_prev > 0 and est_next > 0 else 1.0
+    k = k_prev
+    while n_prev * ratio * (k / k_prev) < flight and k < MAX_WIDTH_MULTIPLE:
+        k *= 2
+    return k
 
 
 def _widened(scene_ref: str, overrides: list[str], k: int) -> tuple[str, ...]:
@@ -219,9 +238,10 @@ def plan(scene_ref: str, out: Path, sets, u_stars: list[float], seeds: list[int]
         for (branch, u), k in zip(leg, width_multiples(scene_ref, fixed, s, leg, flight)):
             name = f"ustar_{u_text(u, dec)}" + ("_up" if branch == "up" and
                                                  any(p.u_star == u for p in pts) else "")
-            ov = _widened(scene_ref, list(fixed) + [f"bed.seed={s}", f"wind.u_star={u!r}"], k)
-            pts.append(FluxPoint(s, branch, u, name, out / "points" / f"seed_{s}" / name, ov,
-                                 width_multiple=k))
+            base = tuple(fixed) + (f"bed.seed={s}", f"wind.u_star={u!r}")
+            pts.append(FluxPoint(s, branch, u, name, out / "points" / f"seed_{s}" / name,
+                                 _widened(scene_ref, list(base), k), width_multiple=k,
+                                 base_overrides=base))
         chains.append(Chain(s, pts))
     sc = load(scene_ref, list(chains[0].points[0].overrides))
     if not sc.has_grains:
@@ -295,7 +315,8 @@ def _record(p: FluxPoint) -> dict:
 
 QUANTITIES = ("mass_in_flight_kg_per_m2", "grains_in_flight", "saltation_speed_m_per_s",
               "saltation_height_m", "surface_fluid_u_star_m_per_s", "u_star_recovered_m_per_s")
-UNITS = {"u_star_m_per_s": "m/s", "branch": "", "width_multiple": "1 (times the scene's slab)",
+UNITS = {"u_star_m_per_s": "m/s", "branch": "",
+         "width_multiple": "1 (times the scene's slab; the widest over seeds)",
          "bed_width_m": "m", "n_seeds": "1", "n_sustained": "1",
          "n_converged": "1", "flux_mean_kg_per_m_s": "kg/(m s)",
          "flux_std_kg_per_m_s": "kg/(m s)", "flux_sem_kg_per_m_s": "kg/(m s)",
@@ -317,9 +338,9 @@ def table_rows(chains: list[Chain], scene) -> list[dict]:
         ok = [p for p in pts if p.status == "ok"]
         q = np.array([p.derived.get("flux_kg_per_m_s", math.nan) for p in ok], dtype=float)
         q = q[np.isfinite(q)]
-        row = {"u_star_m_per_s": u, "branch": branch,
-               "width_multiple": pts[0].width_multiple,
-               "bed_width_m": pts[0].width_multiple * float(scene.bed.width),
+        k = max(p.width_multiple for p in pts)     # (--flight: the seeds' slabs may differ)
+        row = {"u_star_m_per_s": u, "branch": branch, "width_multiple": k,
+               "bed_width_m": k * float(scene.bed.width),
                "n_seeds": len(ok),
                "n_sustained": sum(sustained(p.summary, p.derived) for p in ok),
                "n_converged": sum(bool(p.summary.get("converged")) for p in ok),
@@ -474,7 +495,6 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
     meta = {"scene": str(scene_ref), "u_star_spec": str(u_star), "u_stars_m_per_s": u_list,
             "up": bool(up), "legs": [[b, u] for b, u in legs(u_list, up)],
             "seeds": seed_list, "overrides": fixed, "flight": flight,
-            "width_multiples": [p.width_multiple for p in chains[0].points],
             "backends": {"fluid": fluid, "dem": dem},
             "engine": (f"dask {scheduler}" if scheduler else
                        f"process pool ({workers} workers)" if workers > 1 else "in-process"),
@@ -483,14 +503,34 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
     texts = {}
 
     def scene_text(p: FluxPoint) -> str:
-        if p.name not in texts or p.seed not in texts[p.name]:
-            texts.setdefault(p.name, {})[p.seed] = dumps(load(ref, list(p.overrides)))
-        return texts[p.name][p.seed]
+        key = tuple(p.overrides)
+        if key not in texts:
+            texts[key] = dumps(load(ref, list(p.overrides)))
+        return texts[key]
+
+    estimates = {}
+
+    def estimate(p: FluxPoint) -> float:   # check's grains in flight at the scene's width
+        if p.u_star not in estimates:
+            from .scene.derived import grains_in_flight
+            estimates[p.u_star] = grains_in_flight(load(ref, list(p.base_overrides)))[
+                "expected_grains_in_flight"]
+        return estimates[p.u_star]
+
+    def adapt(ch: Chain, p: FluxPoint) -> None:
+        """--flight: the slab of a later point from what the point before measured."""
+        if flight > 0 and ch.i > 0:
+            prev = ch.points[ch.i - 1]
+            p.width_multiple = adapted_width(
+                prev.width_multiple, prev.derived.get("grains_in_flight", math.nan),
+                estimate(prev), estimate(p), flight)
+            p.overrides = _widened(ref, list(p.base_overrides), p.width_multiple)
 
     def next_point(ch: Chain) -> FluxPoint | None:
         """Skip the finished points at the head of the chain; the next one to run."""
         while not ch.ended and ch.i < len(ch.points):
             p = ch.points[ch.i]
+            adapt(ch, p)
             p.from_run = str(ch.previous) if ch.previous is not None else None
             done = None if ch.reran else finished(p.dir, scene_text(p), fluid, dem)
             if done is not None and _start_of(p.dir) == p.from_run:
@@ -611,8 +651,9 @@ def add_arguments(p) -> None:
     p.add_argument("--flight", type=float, default=0.0, metavar="N",
                    help="widen each point's slab (powers of two of the scene's, never "
                    "narrower along a chain; the state tiled, run --tile) until it holds N "
-                   "grains in flight by sandflow check's estimate (default 0: the scene's "
-                   "width)")
+                   "grains in flight: the first point by sandflow check's estimate, every "
+                   "later one by what the point before measured, scaled by the estimate's "
+                   "change with u* (default 0: the scene's width)")
     p.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a Dask distributed scheduler, e.g. tcp://HOST:8786")

@@ -227,18 +227,37 @@ def test_flight_widens_the_slab_in_powers_of_two_and_never_narrows():
     assert fl.width_multiples("quick", TINY, 1, leg, flight=0.0) == [1] * len(leg)
 
 
-def test_a_flight_chain_tiles_the_state_into_the_wider_point(tmp_path):
+def test_the_next_slab_follows_what_the_point_before_measured():
+    # 8 grains measured where the estimate falls by half: 4 expected at k = 1 -> 16 at k 4
+    assert fl.adapted_width(1, 8.0, 10.0, 5.0, flight=15.0) == 4
+    assert fl.adapted_width(2, 40.0, 10.0, 5.0, flight=15.0) == 2     # enough: kept
+    assert fl.adapted_width(2, 4.0, 10.0, 0.0, flight=15.0) == 8      # no estimate: ratio 1
+    assert fl.adapted_width(2, math.nan, 10.0, 5.0, flight=15.0) == 2  # nothing measured
+    assert fl.adapted_width(1, 1e-6, 10.0, 5.0, flight=15.0) == fl.MAX_WIDTH_MULTIPLE
+
+
+def test_a_flight_chain_tiles_the_state_into_the_wider_point(tmp_path, monkeypatch):
+    """The first point at the width check's estimate asks for, the next one widened from
+    the grains in flight the first measured (here replaced by 0.6 x what --flight needs,
+    so that twice the slab holds it) and started from two copies of its state."""
     from harness.scene import load
     from harness.scene.derived import grains_in_flight
     out = tmp_path / "f"
     est = [grains_in_flight(load("quick", TINY + [f"wind.u_star={u}"]))
            ["expected_grains_in_flight"] for u in (0.6, 0.5)]
-    assert est[1] < est[0] <= 2 * est[1]
-    # --flight at 0.6's estimate: 0.6 at the scene's width, 0.5 at twice it
+    flight = est[0]                      # the first point: the scene's width
+    real = fl.point_quantities
+
+    def measured(run_dir, summary, scene, width_multiple=1):
+        d = real(run_dir, summary, scene, width_multiple)
+        if "ustar_0.600" in str(run_dir):
+            d["grains_in_flight"] = 0.6 * flight * est[0] / est[1]
+        return d
+    monkeypatch.setattr(fl, "point_quantities", measured)
     assert main(["fluxlaw", "quick", "--out", str(out), "--u-star", "0.6:0.5:0.1",
-                 "--seeds", "1", "--flight", repr(est[0]), *SETS]) == 0
+                 "--seeds", "1", "--flight", repr(flight), *SETS]) == 0
     rec = json.loads((out / "fluxlaw.json").read_text())
-    assert rec["width_multiples"] == [1, 2]
+    assert [p["width_multiple"] for p in rec["points"]] == [1, 2]
     hi, lo = (out / "points" / "seed_1" / n for n in ("ustar_0.600", "ustar_0.500"))
     n_hi = load_state(hi / "state" / "grains.npz")[0].n
     assert load_state(lo / "state" / "grains.npz")[0].n == 2 * n_hi == 120
