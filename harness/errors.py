@@ -55,6 +55,12 @@ class CommandFailed(SolverError):
         """The signal that killed the command, or None if it exited by itself."""
         return -self.returncode if self.returncode < 0 else None
 
+    @staticmethod
+    def outcome(returncode: int) -> str:
+        """How a command with this status ended, for a message."""
+        return (f"was killed by signal {-returncode}" if returncode < 0
+                else f"failed with exit status {returncode}")
+
 
 class TimedOut(SolverError):
     """An external command ran past its time limit (``timeout_s``, s) and was killed.

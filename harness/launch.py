@@ -193,9 +193,8 @@ def run(args: Sequence[str], *, cwd: Path, env: Mapping[str, str], solver: str,
                            log=log, solver=solver, where=" ".join(cmd), directory=cwd,
                            log_tail=log_tail(tail_log) or log_tail(log)) from None
     if proc.returncode != 0:
-        how = (f"was killed by signal {-proc.returncode}" if proc.returncode < 0
-               else f"failed with exit status {proc.returncode}")
-        raise CommandFailed(f"command {how}", command=cmd, returncode=proc.returncode,
+        raise CommandFailed(f"command {CommandFailed.outcome(proc.returncode)}", command=cmd,
+                            returncode=proc.returncode,
                             log=log, solver=solver, where=" ".join(cmd), directory=cwd,
                             log_tail=log_tail(tail_log) or log_tail(log))
     return log
