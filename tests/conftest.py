@@ -6,12 +6,20 @@ failure, because there the code must be installed.
 """
 from __future__ import annotations
 
+import atexit
 import os
 import shutil
+import tempfile
 
 import pytest
 
 IN_CI = os.environ.get("CI", "").lower() == "true"
+
+# the suite's own cache of settled beds (harness/grains/native/bed_cache.py): the many runs
+# of the same tiny or quick bed settle it once, and nothing is left in ~/.cache
+if "SANDFLOW_BED_CACHE" not in os.environ:
+    os.environ["SANDFLOW_BED_CACHE"] = tempfile.mkdtemp(prefix="sandflow-beds-")
+    atexit.register(shutil.rmtree, os.environ["SANDFLOW_BED_CACHE"], True)
 EXTERNAL_MARKS = ("openfoam", "lammps")
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ from ..base import GrainSolver, GrainStageResult, GrainState, Progress, asleep_t
 from ..convergence import StageLog
 from ..stats import Accumulator, Geometry
 from .. import pour
-from . import bed
+from . import bed, bed_cache
 from .engine import INERTIA_FACTOR, Engine
 from ..state_io import load_state, save_state
 
@@ -40,6 +41,7 @@ class NativeDEM(GrainSolver):
         self._engine: Engine | None = None
         self.geom = Geometry.for_scene(scene, column)
         self._steps = [0, 0]       # grain-steps, of which integrated (awake), since made
+        self.bed_source = ""       # where prepare() took the settled bed from
 
     # ------------------------------------------------------------------ helpers
     def _meta(self) -> dict:
@@ -93,7 +95,7 @@ class NativeDEM(GrainSolver):
         return {"grain_steps": total, "integrated_grain_steps": awake,
                 "asleep_share": 1.0 - awake / total if total else 0.0,
                 "sleeping_now": self._engine.sleeping_grains if self._engine else 0,
-                "sleep": d.sleep}
+                "sleep": d.sleep, "settled_bed": self.bed_source or None}
 
     # ------------------------------------------------------------------ interface
     def prepare(self, workdir: Path | None = None, progress: Progress | None = None
@@ -103,12 +105,36 @@ class NativeDEM(GrainSolver):
             state, meta = load_state(path)
             if self._meta_matches(meta):
                 self._adopt(self._new_engine(state))
+                self.bed_source = "the run directory"
                 return self.state
-        self._adopt(self._new_engine(pour.pour(self.scene)))
-        bed.settle(self._engine, self.scene, progress)
+        cached = bed_cache.path_for(self._meta())
+        state = self._cached(cached)
+        if state is not None:
+            self._adopt(self._new_engine(state))
+            self.bed_source = f"the bed cache ({cached.name})"
+            if progress is not None:
+                progress(self.scene.dem.settle_time, self.scene.dem.settle_time,
+                         f"settled bed from the cache {cached}")
+        else:
+            self._adopt(self._new_engine(pour.pour(self.scene)))
+            bed.settle(self._engine, self.scene, progress)
+            self.bed_source = "poured and settled"
+            if cached is not None:
+                bed_cache.save(cached, self._engine.get_state(), self._meta())
         if path is not None:
             save_state(path, self._engine.get_state(), self._meta())
         return self.state
+
+    def _cached(self, path: Path | None) -> GrainState | None:
+        """The settled state in the bed cache entry ``path``, if it is there and its
+        description matches this bed (else None: a damaged entry is settled anew)."""
+        if path is None or not path.is_file():
+            return None
+        try:
+            state, meta = load_state(path)
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+            return None
+        return state if self._meta_matches(meta) and state.n == self.scene.bed.grains else None
 
     @property
     def state(self) -> GrainState:
