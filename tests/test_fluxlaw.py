@@ -203,6 +203,7 @@ def test_check_warns_when_few_grains_are_in_flight(capsys):
     assert main(["check", "quick", "--set", "wind.u_star=0.35"]) == 0
     text = capsys.readouterr().out
     assert "warning: about 2.5 grains in flight expected" in text
+    assert "--set bed.grains=2400" in text and "--tile" in text   # 4 times: 10 expected
     assert main(["check", "fluxlaw", "--set", "wind.u_star=0.35"]) == 0
     assert "warning" not in capsys.readouterr().out
 

@@ -171,6 +171,15 @@ SALTATION_SPEED_M_PER_S = 1.0
 MIN_GRAINS_IN_FLIGHT = 10.0
 
 
+def _times_grains(grains: int, expected: float) -> int:
+    """bed.grains of the slab, widened by the smallest power of two, that is expected to
+    hold MIN_GRAINS_IN_FLIGHT (the width follows the grains at the same depth)."""
+    k = 1
+    while expected * k < MIN_GRAINS_IN_FLIGHT and k < 1024:
+        k *= 2
+    return k * int(grains)
+
+
 def grains_in_flight(scene: Scene) -> dict:
     """The grains a slab of this width holds in flight at the scene's u*, expected from the
     Kok et al. (2012) flux law (q = M u: mass in flight M per unit bed area times the
@@ -192,6 +201,9 @@ def grains_in_flight(scene: Scene) -> dict:
             f"{SALTATION_SPEED_M_PER_S:g} m/s): fewer than {MIN_GRAINS_IN_FLIGHT:g}, so "
             f"transport may die out by chance; a width of "
             f"{out['width_for_10_grains_in_flight_m']:.3g} m holds {MIN_GRAINS_IN_FLIGHT:g}"
+            + (f" (--set bed.grains={_times_grains(b.grains, n)}; a run of this slab "
+               "continues on the wider one by --from RUN_DIR --tile)"
+               if q > 0 and b.grains else "")
             + (" (below the Bagnold threshold no flux is expected from rest: start --from "
                "a transporting state)" if q == 0 else "")]
     return out
