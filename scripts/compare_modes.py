@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from harness.tradeoff import cost_at_target
 from harness.verification.statcompare import allowed_failures
 from harness.output.rundir import read_table
 
@@ -43,7 +44,8 @@ def _run(path: Path, cpu: dict) -> dict:
     rel = se / q if se is not None and q else math.nan
     return {"run": str(path), "converged": s["converged"], "flux_kg_per_m_s": q,
             "flux_std_error_kg_per_m_s": se, "relative_error": rel, "cpu_s": cost,
-            "cpu_s_for_10_percent": cost * (rel / TARGET) ** 2 if rel == rel else None,
+            "cpu_s_for_10_percent": (None if rel != rel else
+                                     cost_at_target(cost, q, se, TARGET)),
             "mode": s.get("coupling_mode", "alternating"),
             "iterations": s.get("coupling_iterations")}
 
