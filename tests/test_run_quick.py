@@ -22,8 +22,12 @@ pytestmark = pytest.mark.slow
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("quick") / "run"
     # the alternating coupler's whole output (stages, rerun scripts, the iteration history);
-    # quick's default, the concurrent mode, is tests/test_concurrent.py's
-    rc = main(["run", "quick", "--set", "coupling.mode=alternating", "--out", str(out), "--quiet"])
+    # quick's default, the concurrent mode, is tests/test_concurrent.py's. 16 iterations,
+    # not quick's 40: the profiles below are those of a saltating window (iterations
+    # 9-16), and seeded alternating pours of quick swing unconverged to 40 anyway
+    # (docs/coupling.md), so the 24 more cost the suite minutes and test nothing more
+    rc = main(["run", "quick", "--set", "coupling.mode=alternating", "--set",
+               "coupling.max_iterations=16", "--out", str(out), "--quiet"])
     assert rc == 0
     return out
 
@@ -97,7 +101,8 @@ def test_summary_reports_the_eq10_difference(run, summary):
 
 
 def test_resolved_scene_reproduces_the_inputs(run):
-    assert load(run / "scene.toml") == load("quick", ["coupling.mode=alternating"])
+    assert load(run / "scene.toml") == load("quick", ["coupling.mode=alternating",
+                                                      "coupling.max_iterations=16"])
 
 
 def test_figures_exist_with_their_data(run):
