@@ -45,7 +45,7 @@ import numpy as np
 from .backends import DEM, FLUID
 from .errors import SceneError
 from .output.rundir import atomic_write_json, atomic_write_text, read_table
-from .output.tradeoff_report import CSV_COLUMNS, UNITS, csv_text, markdown
+from .output.tradeoff_report import CSV_COLUMNS, UNITS, cost_by_scatter, csv_text, markdown
 from .scene import dumps, load
 from .scene.loader import BUILTIN
 from .sweep import executor, finished, run_all, run_point
@@ -397,8 +397,11 @@ def rows(points: list[TPoint], ladders, out: Path, min_samples: float, metrics,
 
 def mode_comparison(table: list[dict], target_error: float) -> dict:
     """Per pair and coupling mode, over its pours: the flux (mean, sd), the run's own relative
-    standard errors, the costs, and the median cost at the target error; and, per pair, the
-    ratio of the modes' medians (concurrent / alternating)."""
+    standard errors, the costs, and the median cost at the target error; the same cost
+    judged by the scatter of the pours instead of their own errors (mean cost x (sd /
+    (target x mean))^2: what averaging pours to the target costs if a pour's flux wanders
+    by sd; two pours give a rough sd); and, per pair, the ratios of the modes' costs
+    (concurrent / alternating) both ways."""
     out = {}
     for pair in dict.fromkeys(r["pair"] for r in table if r["knob"] == MODE_KNOB):
         d = {}
@@ -409,8 +412,13 @@ def mode_comparison(table: list[dict], target_error: float) -> dict:
             q = [r["flux_kg_per_m_s"] for r in ok if r["flux_kg_per_m_s"] is not None]
             cat = [r["cost_at_target_s"] for r in ok if not r["transport_died"]
                    and math.isfinite(r["cost_at_target_s"])]
+            live = [r for r in ok if not r["transport_died"] and r["cost_s"] is not None
+                    and r["flux_kg_per_m_s"] is not None]
+            by_scatter = cost_by_scatter([r["cost_s"] for r in live],
+                                         [r["flux_kg_per_m_s"] for r in live], target_error)
             d[mode] = {
                 "pours": len(rs), "ok": len(ok),
+                "cost_at_target_by_scatter_s": by_scatter,
                 "converged": sum(bool(r["converged"]) for r in ok),
                 "transport_died": sum(bool(r["transport_died"]) for r in ok),
                 "flux_mean_kg_per_m_s": float(np.mean(q)) if q else math.nan,
@@ -425,6 +433,8 @@ def mode_comparison(table: list[dict], target_error: float) -> dict:
             }
         a, c = (d[m]["median_cost_at_target_s"] for m in MODES)
         d["ratio_concurrent_to_alternating"] = c / a if a > 0 else math.nan
+        a, c = (d[m]["cost_at_target_by_scatter_s"] for m in MODES)
+        d["ratio_by_scatter_concurrent_to_alternating"] = c / a if a > 0 else math.nan
         d["target_error"] = target_error
         out[pair] = d
     return out

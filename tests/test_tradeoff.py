@@ -291,3 +291,8 @@ def test_mode_comparison_on_a_synthetic_table():
     assert d["alternating"]["median_cost_at_target_s"] == pytest.approx(550.0)
     assert d["concurrent"]["median_cost_at_target_s"] == pytest.approx(0.5 * (250 + 1200))
     assert d["ratio_concurrent_to_alternating"] == pytest.approx(725.0 / 550.0)
+    # by the scatter of the live pours: mean cost x (sd / (0.1 mean))^2
+    assert d["alternating"]["cost_at_target_by_scatter_s"] == pytest.approx(
+        250.0 * (np.std([0.04, 0.05], ddof=1) / (0.1 * 0.045)) ** 2)
+    assert d["concurrent"]["cost_at_target_by_scatter_s"] == pytest.approx(
+        1100.0 * (np.std([0.04, 0.05], ddof=1) / (0.1 * 0.045)) ** 2)

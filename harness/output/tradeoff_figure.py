@@ -24,6 +24,7 @@ def mode_panel(ax, table: list[dict], target_error: float, cost_label: str) -> N
     """The mode comparison: each pour's cost scaled to a flux standard error of
     ``target_error`` (dots; a died-out pour a cross at its raw cost), the median of each mode
     a bar, per backend pair."""
+    from .tradeoff_report import cost_by_scatter
     rows = [r for r in table if r["knob"] == "mode" and r["status"] == "ok"]
     pairs = list(dict.fromkeys(r["pair"] for r in rows))
     modes = ("alternating", "concurrent")
@@ -39,6 +40,14 @@ def mode_panel(ax, table: list[dict], target_error: float, cost_label: str) -> N
             ax.plot([x] * len(live), live, "o", color=f"C{j}", ms=7, alpha=0.8)
             dead = [r["cost_s"] for r in rs if r["transport_died"] and r["cost_s"]]
             ax.plot([x] * len(dead), dead, "kx", ms=9, mew=1.5)
+            rows_m = [r for r in rs if not r["transport_died"] and r["cost_s"] is not None
+                      and r["flux_kg_per_m_s"] is not None]
+            scat = cost_by_scatter([r["cost_s"] for r in rows_m],
+                                   [r["flux_kg_per_m_s"] for r in rows_m], target_error)
+            if math.isfinite(scat):
+                ax.plot([x + 0.15], [scat], "D", mfc="none", color=f"C{j}", ms=9, mew=1.5)
+                ax.annotate(f"{scat:.3g} s", (x + 0.32, scat), fontsize=8, va="center",
+                            color="0.4")
             if live:
                 med = statistics.median(live)
                 ax.hlines(med, x - 0.3, x + 0.3, color=f"C{j}", lw=2.5)
@@ -48,8 +57,9 @@ def mode_panel(ax, table: list[dict], target_error: float, cost_label: str) -> N
     ax.set_yscale("log")
     ax.set_ylabel(f"{cost_label.split(' of ')[0]} for a flux standard error of "
                   f"{100 * target_error:g} % (s)")
-    ax.set_title("coupling modes: cost to one accuracy\n(dots: pours, bar: median; x: "
-                 "transport died, raw cost)", fontsize=9)
+    ax.set_title("coupling modes: cost to one accuracy\n(dots: pours by their own error, "
+                 "bar: median; diamond: by the scatter of the pours; x: transport died, raw "
+                 "cost)", fontsize=9)
     ax.grid(True, which="both", axis="y", alpha=0.25)
 
 

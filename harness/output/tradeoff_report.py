@@ -39,6 +39,17 @@ def _fmt(v, spec=".3g") -> str:
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
 
 
+def cost_by_scatter(costs, fluxes, target: float) -> float:
+    """The cost of averaging pours to a standard error of ``target`` times the flux when a
+    pour's flux wanders by the sd of ``fluxes``: mean cost x (sd / (target x mean))^2
+    (NaN with fewer than two pours or no positive mean)."""
+    q = np.asarray(list(fluxes), dtype=float)
+    if q.size < 2 or not np.mean(q) > 0:
+        return math.nan
+    return float(np.mean(list(costs))) * (float(np.std(q, ddof=1))
+                                          / (target * float(np.mean(q)))) ** 2
+
+
 def mode_lines(modes: dict, cost_label: str) -> list[str]:
     """The mode comparison's section of recommendation.md."""
     if not modes:
@@ -50,8 +61,9 @@ def mode_lines(modes: dict, cost_label: str) -> list[str]:
              f"({cost_label}). A pour whose transport died out has no such cost.", ""]
     for pair, d in modes.items():
         lines += [f"### {pair}", "", "| mode | pours (converged, died) | flux mean +- sd "
-                  "kg/(m s) | own SE / flux | cost s | cost at the target s (median) |",
-                  "| --- | --- | --- | --- | --- | --- |"]
+                  "kg/(m s) | own SE / flux | cost s | cost at the target s (median) | "
+                  "cost at the target by the pours' scatter s |",
+                  "| --- | --- | --- | --- | --- | --- | --- |"]
         for mode in ("alternating", "concurrent"):
             m = d[mode]
             lines.append(
@@ -60,11 +72,15 @@ def mode_lines(modes: dict, cost_label: str) -> list[str]:
                 f" | {', '.join(_fmt(v, '.2f') for v in m['relative_std_errors']) or '-'} | "
                 f"{', '.join(_fmt(v, '.0f') for v in m['cost_s']) or '-'} | "
                 f"{', '.join(_fmt(v, '.3g') for v in m['cost_at_target_s']) or '-'} "
-                f"({_fmt(m['median_cost_at_target_s'], '.3g')}) |")
+                f"({_fmt(m['median_cost_at_target_s'], '.3g')}) | "
+                f"{_fmt(m['cost_at_target_by_scatter_s'], '.3g')} |")
         lines += ["", f"Concurrent / alternating, median cost at the target: "
-                  f"{_fmt(d['ratio_concurrent_to_alternating'], '.2f')}. A run's own error is "
-                  "only as good as its window: an alternating mean of a few correlated stages "
-                  "can understate how far a pour wanders (compare the sd over pours).", ""]
+                  f"{_fmt(d['ratio_concurrent_to_alternating'], '.3g')} by the runs' own "
+                  f"errors, {_fmt(d['ratio_by_scatter_concurrent_to_alternating'], '.3g')} by "
+                  "the scatter of the pours. A run's own error is only as good as its window: "
+                  "an alternating mean of a few correlated stages can understate how far a "
+                  "pour wanders, which the scatter of the pours shows (with few pours, "
+                  "roughly: two pours give an sd uncertain by a factor of several).", ""]
     return lines
 
 
