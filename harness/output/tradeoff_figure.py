@@ -58,7 +58,7 @@ def mode_panel(ax, table: list[dict], target_error: float, cost_label: str) -> N
     ax.set_ylabel(f"{cost_label.split(' of ')[0]} for a flux standard error of "
                   f"{100 * target_error:g} % (s)")
     ax.set_title("coupling modes: cost to one accuracy\n(dots: pours by their own error, "
-                 "bar: median; diamond: by the scatter of the pours; x: transport died, raw "
+                 "bar: median;\ndiamond: by the scatter of the pours; x: transport died, raw "
                  "cost)", fontsize=9)
     ax.grid(True, which="both", axis="y", alpha=0.25)
 
