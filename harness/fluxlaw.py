@@ -159,19 +159,14 @@ def width_multiples(scene_ref: str, fixed: list[str], seed: int, leg: list[tuple
     previous width is kept. ``flight`` 0: the scene's width everywhere. This is the plan
     (and the first point's slab); a running chain widens each later point from what the
     point before measured (adapted_width)."""
-    from .scene.derived import grains_in_flight
+    from .scene.derived import grains_in_flight, widening
     out, k = [], 1
     for _, u in leg:
         if flight > 0:
             base = load(scene_ref, list(fixed) + [f"bed.seed={seed}", f"wind.u_star={u!r}"])
             est = grains_in_flight(base)["expected_grains_in_flight"]
-            want = 1
             if est > 0:
-                while est * want < flight and want < MAX_WIDTH_MULTIPLE:
-                    want *= 2
-            else:
-                want = k
-            k = max(k, want)
+                k = max(k, widening(est, flight, MAX_WIDTH_MULTIPLE))
         out.append(k)
     return out
 
@@ -183,13 +178,11 @@ def adapted_width(k_prev: int, n_prev: float, est_prev: float, est_next: float,
     slab), scaled by the ratio of check's estimates at the two u* (1 where either is zero,
     below Bagnold's threshold) and by the widening, reach ``flight``; at most
     MAX_WIDTH_MULTIPLE. Nothing measured: k_prev."""
+    from .scene.derived import widening
     if not (math.isfinite(n_prev) and n_prev > 0):
         return k_prev
     ratio = est_next / est_prev if est_prev > 0 and est_next > 0 else 1.0
-    k = k_prev
-    while n_prev * ratio * (k / k_prev) < flight and k < MAX_WIDTH_MULTIPLE:
-        k *= 2
-    return k
+    return k_prev * widening(n_prev * ratio, flight, max(1, MAX_WIDTH_MULTIPLE // k_prev))
 
 
 def _widened(scene_ref: str, overrides: list[str], k: int) -> tuple[str, ...]:

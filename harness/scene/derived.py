@@ -171,13 +171,19 @@ SALTATION_SPEED_M_PER_S = 1.0
 MIN_GRAINS_IN_FLIGHT = 10.0
 
 
+def widening(per_slab: float, need: float, cap: int) -> int:
+    """The smallest power of two m (at most ``cap``, the first power of two reaching it)
+    for which m slabs side by side hold ``need`` when one holds ``per_slab``."""
+    m = 1
+    while per_slab * m < need and m < cap:
+        m *= 2
+    return m
+
+
 def _times_grains(grains: int, expected: float) -> int:
     """bed.grains of the slab, widened by the smallest power of two, that is expected to
     hold MIN_GRAINS_IN_FLIGHT (the width follows the grains at the same depth)."""
-    k = 1
-    while expected * k < MIN_GRAINS_IN_FLIGHT and k < 1024:
-        k *= 2
-    return k * int(grains)
+    return widening(expected, MIN_GRAINS_IN_FLIGHT, 1024) * int(grains)
 
 
 def grains_in_flight(scene: Scene) -> dict:
