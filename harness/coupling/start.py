@@ -209,23 +209,21 @@ def tile_state(state: GrainState, copies: int, width_m: float, n_floor: int,
         x = np.asarray(state.x_m, dtype=float)
         dx = x[pi] - x[pj]
         wrap = np.where(dx > 0.5 * W, 1, np.where(dx < -0.5 * W, -1, 0))   # j's copy offset
-        gi, gj, sx, sy, fr = [], [], [], [], []
+        shx, shy = (np.asarray(h[key], dtype=float) for key in ("shear_x", "shear_y"))
+        gi, gj, sx, sy = [], [], [], []
         for c in range(k):
             a, b = new_id(c, pi), new_id((c + wrap) % k, pj)
-            flip = a > b
+            flip = a > b        # the history of (j, i) is minus that of (i, j)
             gi.append(np.where(flip, b, a))
             gj.append(np.where(flip, a, b))
-            for out, key in ((sx, "shear_x"), (sy, "shear_y")):
-                v = np.asarray(h[key], dtype=float)
-                out.append(np.where(flip, -v, v))
-            if "pair_frozen" in h:
-                fr.append(np.asarray(h["pair_frozen"]))
+            sx.append(np.where(flip, -shx, shx))
+            sy.append(np.where(flip, -shy, shy))
         gi, gj = np.concatenate(gi), np.concatenate(gj)
-        key = np.lexsort((gj, gi))
-        hist.update(pair_i=gi[key], pair_j=gj[key], shear_x=np.concatenate(sx)[key],
-                    shear_y=np.concatenate(sy)[key])
-        if fr:
-            hist["pair_frozen"] = np.concatenate(fr)[key]
+        order_p = np.lexsort((gj, gi))
+        hist.update(pair_i=gi[order_p], pair_j=gj[order_p],
+                    shear_x=np.concatenate(sx)[order_p], shear_y=np.concatenate(sy)[order_p])
+        if "pair_frozen" in h:
+            hist["pair_frozen"] = np.tile(np.asarray(h["pair_frozen"]), k)[order_p]
     if "wake_pending" in h:
         wp = np.asarray(h["wake_pending"], dtype=np.int64)
         hist["wake_pending"] = np.concatenate([new_id(c, wp) for c in range(k)])
@@ -329,18 +327,18 @@ def load_start(run_dir, scene: Scene, column: Column, subdir: str = STATE_DIR,
                          "a state needs the same grains", "bed.grains", scene.bed.grains)
     copies = tile_copies(meta, grains, scene)
     if copies > 1 and tile:
-        if meta.get("diameters_sha256") not in (None, diameters_hash(grains.diameter_m)):
-            raise SceneError(f"{label}: its {GRAINS_FILE} does not hold the grains its "
-                             "meta.json describes (diameter hash differs)", "state",
-                             str(run_dir))
         from ..grains import pour
+        # the state is checked as tiled: a diameter hash that did not match the saved
+        # grains is kept as it was, so the check below still refuses it
+        same = meta.get("diameters_sha256") in (None, diameters_hash(grains.diameter_m))
         grains = tile_state(grains, copies, float(meta["bed.width"]),
                             pour.floor_grains(scene) // copies, int(scene.bed.seed))
         meta = {**meta, "tiled": {"copies": copies, "source_width_m": meta["bed.width"],
                                   "source_grains": meta.get("grains"),
                                   "kick_m_per_s": TILE_KICK_M_PER_S},
                 "grains": grains.n, "bed.width": float(scene.bed.width),
-                "diameters_sha256": diameters_hash(grains.diameter_m)}
+                "diameters_sha256": (diameters_hash(grains.diameter_m) if same
+                                     else meta.get("diameters_sha256"))}
     diffs = _differences(meta, grains, scene, column)
     if not diffs and not all(a.shape == (column.n,) for a in (U, k, eps)):
         diffs.append(("fluid.cells", f"its {WIND_FILE} does not have {column.n} cells"))
