@@ -337,7 +337,8 @@ def _row(pair: str, knob: str, m, role: str, p: TPoint, e: dict, out: Path, metr
     s = p.summary or {}
     return {
         "pair": pair, "knob": knob, "multiplier": m,
-        "value": ";".join(p.sets) or "scene", "role": role, "mode": s.get("coupling_mode"),
+        "value": ";".join(p.sets) or "scene", "role": role,
+        "mode": p.knobs.get(MODE_KNOB, s.get("coupling_mode")),
         "point": p.name, "status": p.status, "resumed": p.resumed,
         "converged": s.get("converged"),
         "transport_died": str(s.get("reason", "")).startswith("transport died"),
@@ -376,7 +377,6 @@ def rows(points: list[TPoint], ladders, out: Path, min_samples: float, metrics,
             e = (errors(base, p, out, min_samples) if base is not None
                  else {m: math.nan for m in METRICS})
             res.append(_row(pair, MODE_KNOB, math.nan, "mode", p, e, out, metrics))
-            res[-1]["mode"] = p.knobs[MODE_KNOB]
         for knob, ladder in ladders.items():
             ref_m = reference_multiplier(knob, ladder)
             ladder_pts = {m: next(p for p in points if p.pair == pair and p.role == "ladder"
@@ -518,7 +518,7 @@ def write_outputs(out: Path, meta: dict, points, ladders, final: bool = False) -
             pareto_chart(out / "tradeoff.png", table, floors, meta["tolerance"],
                          meta["metrics"], title=f"sandflow tradeoff {meta['scene']}",
                          cost_label=COST_LABEL[meta["cost"]],
-                         target_error=meta["target_error"])
+                         target_error=meta["target_error"], modes=modes)
     return record
 
 

@@ -3,7 +3,6 @@ backend pair and knob."""
 from __future__ import annotations
 
 import math
-import statistics
 from pathlib import Path
 
 
@@ -20,36 +19,33 @@ def pareto_front(costs, errs) -> list[int]:
     return front
 
 
-def mode_panel(ax, table: list[dict], target_error: float, cost_label: str) -> None:
-    """The mode comparison: each pour's cost scaled to a flux standard error of
-    ``target_error`` (dots; a died-out pour a cross at its raw cost), the median of each mode
-    a bar, per backend pair."""
-    from .tradeoff_report import cost_by_scatter
+def mode_panel(ax, table: list[dict], modes: dict, target_error: float,
+               cost_label: str) -> None:
+    """The mode comparison (``modes``: tradeoff.mode_comparison): each pour's cost scaled
+    to a flux standard error of ``target_error`` (dots; a died-out pour a cross at its raw
+    cost), the median of each mode a bar, the cost by the scatter of the pours a diamond,
+    per backend pair."""
     rows = [r for r in table if r["knob"] == "mode" and r["status"] == "ok"]
-    pairs = list(dict.fromkeys(r["pair"] for r in rows))
-    modes = ("alternating", "concurrent")
+    pairs = list(modes)
     ticks, labels = [], []
     for i, pair in enumerate(pairs):
-        for j, mode in enumerate(modes):
+        for j, mode in enumerate(("alternating", "concurrent")):
             x = 3 * i + j
             ticks.append(x)
             labels.append(f"{mode}\n{pair}" if len(pairs) > 1 else mode)
-            rs = [r for r in rows if r["pair"] == pair and r["mode"] == mode]
-            live = [r["cost_at_target_s"] for r in rs if not r["transport_died"]
-                    and math.isfinite(r["cost_at_target_s"])]
+            m = modes[pair][mode]
+            live = m["cost_at_target_s"]
             ax.plot([x] * len(live), live, "o", color=f"C{j}", ms=7, alpha=0.8)
-            dead = [r["cost_s"] for r in rs if r["transport_died"] and r["cost_s"]]
+            dead = [r["cost_s"] for r in rows if r["pair"] == pair and r["mode"] == mode
+                    and r["transport_died"] and r["cost_s"]]
             ax.plot([x] * len(dead), dead, "kx", ms=9, mew=1.5)
-            rows_m = [r for r in rs if not r["transport_died"] and r["cost_s"] is not None
-                      and r["flux_kg_per_m_s"] is not None]
-            scat = cost_by_scatter([r["cost_s"] for r in rows_m],
-                                   [r["flux_kg_per_m_s"] for r in rows_m], target_error)
+            scat = m["cost_at_target_by_scatter_s"]
             if math.isfinite(scat):
                 ax.plot([x + 0.15], [scat], "D", mfc="none", color=f"C{j}", ms=9, mew=1.5)
                 ax.annotate(f"{scat:.3g} s", (x + 0.32, scat), fontsize=8, va="center",
                             color="0.4")
-            if live:
-                med = statistics.median(live)
+            med = m["median_cost_at_target_s"]
+            if math.isfinite(med):
                 ax.hlines(med, x - 0.3, x + 0.3, color=f"C{j}", lw=2.5)
                 ax.annotate(f"{med:.3g} s", (x + 0.32, med), fontsize=8, va="center")
     ax.set_xticks(ticks, labels, fontsize=8)
@@ -65,9 +61,9 @@ def mode_panel(ax, table: list[dict], target_error: float, cost_label: str) -> N
 
 def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, metrics,
                  title: str = "", cost_label: str = "CPU time of the point (s)",
-                 target_error: float = 0.1) -> Path:
+                 target_error: float = 0.1, modes: dict | None = None) -> Path:
     """Two panels (flux error; largest of ``metrics``) against the cost, log axes, and a
-    third for the mode comparison if it ran (``mode_panel``). A
+    third for the mode comparison if it ran (``modes``, drawn by ``mode_panel``). A
     reference point (error 0) is drawn on the bottom edge as a hollow marker; each knob's
     noise floor is a dashed line in its colour; the Pareto front of each pair a grey step; a
     run whose transport died out has a black cross; a ladder whose reference died out is
@@ -77,7 +73,8 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
 
     dead_refs = {(r["pair"], r["knob"]) for r in table
                  if r["role"] == "reference" and r.get("transport_died")}
-    has_modes = any(r["knob"] == "mode" and r["status"] == "ok" for r in table)
+    has_modes = bool(modes) and any(r["knob"] == "mode" and r["status"] == "ok"
+                                    for r in table)
     lad = [r for r in table if r["role"] not in ("noise", "mode") and r["status"] == "ok"
            and r.get("cost_s") is not None and (r["pair"], r["knob"]) not in dead_refs]
     panels = (("err_flux", "flux", "relative flux error"),
@@ -88,14 +85,14 @@ def pareto_chart(path: Path, table: list[dict], floors: dict, tolerance: float, 
     markers = dict(zip(pairs, "osD^v<>"))
     if has_modes and not knobs:     # the mode comparison alone
         fig, ax = subplots(1, 1, figsize=(7, 6))
-        mode_panel(ax, table, target_error, cost_label)
+        mode_panel(ax, table, modes, target_error, cost_label)
         fig.suptitle(title, fontsize=10)
         fig.tight_layout()
         fig.savefig(path, dpi=110)
         return path
     fig, axes = subplots(1, 3 if has_modes else 2, figsize=(19 if has_modes else 13, 6.5))
     if has_modes:
-        mode_panel(axes[2], table, target_error, cost_label)
+        mode_panel(axes[2], table, modes, target_error, cost_label)
     for ax, (col, fkey, label) in zip(axes, panels):
         pos = [r[col] for r in lad if math.isfinite(r[col]) and r[col] > 0]
         fl = [v[fkey] for k, v in floors.items() if v.get(fkey) is not None
