@@ -1,0 +1,191 @@
+"""What each piece of the native DEM's pair loop costs, by doing it twice; one JSON line.
+
+    .venv/bin/python scripts/ablate_dem.py [--steps 2000] [--rounds 3] [--workdir runs/bench_dem]
+
+A sampling profile (scripts/profile_dem.py) sees functions, and numba inlines the pair
+force, the history lookup and the candidate tests into one function. So this script
+copies `harness/` into a temporary directory, adds to that copy's kernel a switch
+(an extra counter) that makes one piece run a second time, with its result kept
+alive but not used, and times the saltating paper bed of scripts/bench_dem.py (4000
+grains, one thread, sleeping off) with each switch in turn, `--rounds` times, in one
+process (the best CPU time of each counts). The extra time of a piece done twice is
+its own cost; the pieces:
+
+- ``candidate_tests``: the overlap test of every candidate of the half stencil;
+- ``slot_lookup``: the search of a touching pair's history slot;
+- ``pair_force``: the gran/hooke/history force of a touching pair (inputs nudged by
+  an ulp so the compiler cannot reuse the first result);
+- ``candidate_gather``: copying the half stencil's grains into the candidate list;
+- ``binning``: the counting sort into cells.
+
+The doubled work never changes the state (the runs stay bit for bit those of the
+kernel). Cost: a fresh compile of the copied kernel (a few minutes) and about
+``6 x rounds x steps`` paper-bed steps.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PIECES = ("kernel", "candidate_tests", "slot_lookup", "pair_force", "candidate_gather",
+          "binning")
+
+# (text in harness/grains/native/kernel.py, its replacement): each must occur once
+PATCH = [
+    ("C_AWAKE_STEPS, C_WAKES, C_SLEEPS, C_NPEND, C_ROWS, C_PARALLEL_MIN, C_THREADS = "
+     "range(22)\nNCNT = 22",
+     "C_AWAKE_STEPS, C_WAKES, C_SLEEPS, C_NPEND, C_ROWS, C_PARALLEL_MIN, C_THREADS, "
+     "C_ABL = range(23)\nNCNT = 23"),
+    ("""                    fast = (vx[i] * vx[i] + vy[i] * vy[i] > wake_v2
+                            or om[i] * om[i] * rad[i] * rad[i] > wake_v2)
+""", """                    fast = (vx[i] * vx[i] + vy[i] * vy[i] > wake_v2
+                            or om[i] * om[i] * rad[i] * rad[i] > wake_v2)
+                    if abl == 1:
+                        for q in range(nc):
+                            j = cand[tid, q]
+                            lo, hi, delx, dely, rsq = _ordered(i, j, x, y, w, hw)
+                            rs = rad[lo] + rad[hi]
+                            if rsq < rs * rs:
+                                dummy += 1
+                    if abl == 4:
+                        nc2 = 0
+                        for q in range(a + 1, cell_start[c + 1]):
+                            cand[tid, nc2 + nc] = order[q]
+                            nc2 += 1
+                        for q in range(cell_start[ce], cell_start[ce + 1]):
+                            cand[tid, nc2 + nc] = order[q]
+                            nc2 += 1
+                        if up:
+                            for q in range(cell_start[b0], cell_start[b1]):
+                                cand[tid, nc2 + nc] = order[q]
+                                nc2 += 1
+                            for q in range(cell_start[e0], cell_start[e1]):
+                                cand[tid, nc2 + nc] = order[q]
+                                nc2 += 1
+                        dummy += nc2
+"""),
+    ("""                        s = -1
+                        free = -1
+                        for k in range(nslot):""", """                        if abl == 2:
+                            for k in range(nslot):
+                                if slot_stamp[lo, k] == prev and slot_j[lo, k] == hi:
+                                    dummy += k + 1
+                                    break
+                        s = -1
+                        free = -1
+                        for k in range(nslot):"""),
+    ("""                        slot_sx[lo, s] = sx
+                        slot_sy[lo, s] = sy
+""", """                        slot_sx[lo, s] = sx
+                        slot_sy[lo, s] = sy
+                        if abl == 3:
+                            f2x, f2y, t23, s2x, s2y = _pair(
+                                delx * 1.0000000000000002, dely * 1.0000000000000002, r, rsq,
+                                radi, radj, vx[lo] - vx[hi], vy[lo] - vy[hi],
+                                om[lo], om[hi], mass[lo], mass[hi], sx, sy, update,
+                                kn, kt, gn, gt, mu, dt)
+                            if f2x + f2y + t23 + s2x + s2y == 12345.0:
+                                dummy += 1
+"""),
+    ("""    prev = ev - 1
+    for kq in range(split[t], split[t + 1]):""", """    prev = ev - 1
+    abl = cnt[C_ABL]
+    dummy = 0
+    for kq in range(split[t], split[t + 1]):"""),
+    ("""        kstat[kq] = OK
+        kres[kq] = ncontact
+""", """        kstat[kq] = OK
+        kres[kq] = ncontact
+    if dummy == -7:
+        kres[0] = 0
+"""),
+    ("""    rows = bin_grains(x, y, alist, na, par[P_CELLX], par[P_CELLY], nx, cnt[C_ROWCAP],
+                      row_map, cell_start, cellof, order)
+""", """    rows = bin_grains(x, y, alist, na, par[P_CELLX], par[P_CELLY], nx, cnt[C_ROWCAP],
+                      row_map, cell_start, cellof, order)
+    if cnt[C_ABL] == 5:
+        rows = bin_grains(x, y, alist, na, par[P_CELLX], par[P_CELLY], nx, cnt[C_ROWCAP],
+                          row_map, cell_start, cellof, order)
+"""),
+]
+
+CHILD = r"""
+import hashlib, json, sys, time
+from pathlib import Path
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+from harness.grains.native import NativeDEM, threads, kernel as K
+from harness.grains.native.engine import Engine
+from harness.scene import contact_parameters, load
+from harness.wind.grid import column
+from harness.wind.loglaw import log_law_wind
+threads.use(1)
+scene = load("paper", ["dem.sleep=false"])
+col = column(scene)
+dem = NativeDEM(scene, col)
+dem.prepare(Path(sys.argv[2]))
+wind = log_law_wind(scene, col, dem.state.y_m.max() - scene.bed.depth - 0.5 * scene.sand.diameter)
+cp = contact_parameters(scene)
+e = Engine(scene, cp, dem.state)
+e.set_wind(wind)
+e.step(int(round(0.02 / cp.time_step_s)))
+steps, rounds = int(sys.argv[3]), int(sys.argv[4])
+best = {}
+for _ in range(rounds):
+    for k in range(6):
+        e.cnt[K.C_ABL] = k
+        t = time.process_time()
+        e.step(steps)
+        best[k] = min(best.get(k, 1e9), time.process_time() - t)
+print(json.dumps({"grains": e.n, "best_cpu_s": [best[k] for k in range(6)]}))
+"""
+
+
+def patched_copy(dest: Path) -> Path:
+    """harness/ copied under dest with the ablation switch in its kernel."""
+    shutil.copytree(ROOT / "harness", dest / "harness",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    kernel = dest / "harness" / "grains" / "native" / "kernel.py"
+    text = kernel.read_text()
+    for old, new in PATCH:
+        if text.count(old) != 1:
+            raise SystemExit(f"ablate_dem: the kernel changed; this text is not in it once:"
+                             f"\n{old}")
+        text = text.replace(old, new)
+    kernel.write_text(text)
+    return dest
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--workdir", default=str(ROOT / "runs" / "bench_dem"))
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory(prefix="sandflow-ablate-") as td:
+        root = patched_copy(Path(td))
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(td) / "numba")}
+        out = subprocess.run([sys.executable, "-c", CHILD, str(root), args.workdir,
+                              str(args.steps), str(args.rounds)], env=env, check=True,
+                             capture_output=True, text=True, cwd=ROOT).stdout
+    res = json.loads(out.strip().splitlines()[-1])
+    t = res["best_cpu_s"]
+    base = t[0]
+    print(json.dumps({
+        "grains": res["grains"], "steps": args.steps, "rounds": args.rounds,
+        "cpu_s_per_step": base / args.steps,
+        "share_of_step": {PIECES[k]: round((t[k] - base) / base, 3) for k in range(1, 6)},
+        "note": "extra CPU time when the piece runs twice, over the kernel's own; best of "
+                "--rounds, one process, one thread, sleeping off"}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
