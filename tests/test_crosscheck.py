@@ -13,7 +13,10 @@ from harness.cli import main
 from harness.scene import load
 from harness.wind.grid import column
 
-REDUCED = ["quick", "--set", "bed.grains=0"]
+# quick's wind-only column cut to 20 cm (its 60 cells graded over 0.2 m): SIMPLE converges
+# in a fraction of the 1 m column's iterations, and the comparison is the same
+FOAM_SETS = ["bed.grains=0", "domain.height=0.2"]
+REDUCED = ["quick"] + [a for s in FOAM_SETS for a in ("--set", s)]
 
 
 def _write_sources(path, col, **replace):
@@ -29,7 +32,7 @@ def _write_sources(path, col, **replace):
 @pytest.mark.openfoam
 @pytest.mark.lammps
 def test_reduced_crosscheck_writes_consistent_metrics(tmp_path, capsys):
-    col = column(load("quick", ["bed.grains=0"]))
+    col = column(load("quick", FOAM_SETS))
     assert col.faces_m[0] == 0.0                     # the wind-only column starts at y = 0
     src = _write_sources(tmp_path / "sources.npz", col)
     out = tmp_path / "cc"
@@ -61,7 +64,7 @@ def test_reduced_crosscheck_writes_consistent_metrics(tmp_path, capsys):
 
 @pytest.mark.parametrize("bad", ["non-finite", "missing", "wrong length"])
 def test_bad_sources_exit_2_before_running(tmp_path, capsys, bad):
-    col = column(load("quick", ["bed.grains=0"]))
+    col = column(load("quick", FOAM_SETS))
     path = tmp_path / "sources.npz"
     if bad == "non-finite":
         beta = np.full(col.n, 10.0)

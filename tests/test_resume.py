@@ -16,8 +16,10 @@ from harness.cli import main
 
 pytestmark = pytest.mark.slow
 
+# a third of quick's slab (200 grains, 1.2 cm): each DEM stage still takes a few seconds,
+# long enough to be killed inside, at a third of the cost
 SETS = ["--set", "coupling.mode=alternating", "--set", "coupling.max_iterations=6",
-        "--set", "coupling.window=2"]
+        "--set", "coupling.window=2", "--set", "bed.grains=200"]
 KILL_AFTER = 3          # kill while iteration KILL_AFTER + 1 runs its DEM stage
 REPO = Path(__file__).resolve().parents[1]
 
@@ -48,7 +50,7 @@ def killed(tmp_path_factory):
             assert proc.poll() is None, proc.stderr.read().decode()
             assert time.monotonic() < deadline, "the run never finished iteration 3"
             time.sleep(0.02)
-        time.sleep(0.5)    # a stage takes ~2 s: now inside the next DEM stage
+        time.sleep(0.5)    # a stage takes ~5 s: now inside the next DEM stage
         assert proc.poll() is None, "the run ended before it could be killed"
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
