@@ -95,16 +95,24 @@ def grid(sets) -> tuple[list[tuple[str, list[str]]], list[Point]]:
 
 def run_point(scene_ref: str, out: str, overrides, fluid: str, dem: str,
               ranks: int | None = None, machine: str | None = None,
-              from_run: str | None = None, tile: bool = False) -> dict:
+              from_run: str | None = None, tile: bool = False, resume: bool = True) -> dict:
     """Run one point into ``out`` (a worker's entry: never raises, returns its record).
     ranks, machine: MPI ranks and machine profile of the point's external codes;
     from_run: start from that run directory's final state (``run --from``; ``tile``:
-    as ``--tile``)."""
+    as ``--tile``). ``resume``: a run stopped midway in ``out`` continues from its last
+    checkpoint (False: every point from zero, as a cost measurement needs)."""
     from .runner import run_scene
+    kw = dict(overrides=list(overrides), fluid=fluid, dem=dem, quiet=True, ranks=ranks,
+              machine=machine, from_run=from_run, tile=tile)
     try:
-        s = run_scene(scene_ref, out, overrides=list(overrides), force=True, fluid=fluid,
-                      dem=dem, quiet=True, ranks=ranks, machine=machine, from_run=from_run,
-                      tile=tile)
+        s = None
+        if resume and interrupted(Path(out), from_run):
+            try:     # continue from its last checkpoint (run --resume), not from zero
+                s = run_scene(scene_ref, out, resume=True, **kw)
+            except SceneError:   # another scene or backends: the point starts afresh
+                s = None
+        if s is None:
+            s = run_scene(scene_ref, out, force=True, **kw)
         return {"status": "ok", "summary": s, "error": ""}
     except Exception as exc:  # noqa: BLE001 - a failed point is data, not a crash
         summary = {}
@@ -118,6 +126,26 @@ def run_point(scene_ref: str, out: str, overrides, fluid: str, dem: str,
         if not isinstance(exc, SandflowError):  # an unexpected error: keep where it came from
             msg += "\n" + "".join(traceback.format_exception(exc)[-3:])
         return {"status": "failed", "summary": summary, "error": msg.strip()}
+
+
+def interrupted(run_dir: Path, from_run: str | None) -> bool:
+    """A point's run that was stopped before it finished (killed: no summary; stopped
+    by a signal or a failure: a 'failed:' summary) and that started as this point starts
+    (from rest, or --from the same run): worth a --resume. Whether its scene and backends
+    are the point's is for the resume itself to judge (it refuses, exit 2, otherwise)."""
+    try:
+        if not (run_dir / "scene.toml").is_file():
+            return False
+        s = run_dir / "summary.json"
+        if s.is_file() and not str(json.loads(s.read_text()).get("reason", "")).startswith(
+                "failed:"):
+            return False
+        start = json.loads((run_dir / "stages" / "start.json").read_text()).get("from")
+    except (OSError, ValueError):
+        return False
+    if start is None or from_run is None:
+        return start is None and from_run is None
+    return Path(start).expanduser().resolve() == Path(from_run).expanduser().resolve()
 
 
 def finished(run_dir: Path, scene_text: str, fluid: str, dem: str) -> dict | None:

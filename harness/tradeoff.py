@@ -141,7 +141,8 @@ def run_point_timed(scene_ref: str, out: str, overrides, fluid: str, dem: str) -
         t = os.times()
         return t.user + t.system + t.children_user + t.children_system
     c0 = cpu()
-    rec = run_point(scene_ref, out, overrides, fluid, dem)
+    # never resumed: a point continued from a checkpoint would cost only its last part
+    rec = run_point(scene_ref, out, overrides, fluid, dem, resume=False)
     rec["cpu_s"] = cpu() - c0
     if rec["status"] == "ok":
         atomic_write_json(Path(out) / COST_FILE, {"cpu_s": rec["cpu_s"]})

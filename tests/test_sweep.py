@@ -170,3 +170,56 @@ def test_single_point_without_axes(tmp_path):
     s = json.loads((out / "points" / "base" / "summary.json").read_text())
     assert s["u_star_driving_m_per_s"] == 0.45 and math.isfinite(s["u_star_m_per_s"])
     assert not (out / "flux_vs_u_star.png").exists()  # no u* axis, no figure
+
+
+TINY_DEM = ["coupling.mode=alternating", "bed.grains=60", "fluid.cells=20",
+            "coupling.max_iterations=3", "dem.max_time=0.02", "dem.check_interval=0.01",
+            "dem.settle_time=0.05", "output.figures=false", "bed.launch_grains=0"]
+
+
+def test_an_interrupted_point_continues_from_its_checkpoint(tmp_path):
+    """A point stopped midway (what a kill during its last iteration leaves: no summary,
+    the last stage unfinished) continues from its last checkpoint when the sweep is rerun,
+    as `run --resume` does: its first iterations are not recomputed and it ends where the
+    uninterrupted point ended, bit for bit. (It used to start again from zero.)"""
+    import shutil
+    out = tmp_path / "sw"
+    args = ["sweep", "quick", "--out", str(out), "--set", "bed.seed=1,2",
+            *[a for t in TINY_DEM for a in ("--set", t)], "--quiet"]
+    assert main(args) == 0
+    pt = out / "points" / "bed.seed=1"
+    whole = json.loads((pt / "summary.json").read_text())
+    (pt / "summary.json").unlink()
+    shutil.rmtree(pt / "stages" / "iter_03")
+    kept = {p: p.stat().st_mtime_ns for p in (pt / "stages" / "iter_01").rglob("*")
+            if p.is_file()}
+    assert kept
+    assert main(args) == 0
+    again = json.loads((pt / "summary.json").read_text())
+    assert {p: p.stat().st_mtime_ns for p in kept} == kept      # not recomputed
+    assert len(again["segments"]) == 2
+    for k in ("flux_kg_per_m_s", "u_star_m_per_s", "coupling_iterations", "reason", "wind",
+              "grains"):
+        assert again[k] == whole[k], k
+    assert (pt / "stages" / "iter_03" / "done.json").is_file()
+
+
+def test_which_points_are_worth_a_resume(tmp_path):
+    from harness.sweep import interrupted
+    d = tmp_path / "pt"
+    src = tmp_path / "src"
+    src.mkdir()
+    assert not interrupted(d, None)                         # nothing there
+    (d / "stages").mkdir(parents=True)
+    (d / "scene.toml").write_text("name = 'x'\n")
+    assert not interrupted(d, None)                         # no start record: never began
+    (d / "stages" / "start.json").write_text(json.dumps({"from": None}))
+    assert interrupted(d, None)                             # killed: no summary
+    assert not interrupted(d, str(src))                     # it started from rest
+    (d / "stages" / "start.json").write_text(json.dumps({"from": str(src.resolve())}))
+    assert interrupted(d, str(tmp_path / "." / "src"))      # the same run, spelt otherwise
+    assert not interrupted(d, None) and not interrupted(d, str(tmp_path))
+    (d / "summary.json").write_text(json.dumps({"reason": "failed: interrupted by SIGTERM"}))
+    assert interrupted(d, str(src))                         # stopped: resumable
+    (d / "summary.json").write_text(json.dumps({"reason": "converged"}))
+    assert not interrupted(d, str(src))                     # finished: nothing to resume
