@@ -581,6 +581,11 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
         f"({n_total - not_run} of {n_total}; {not_run} not run)")
 
     def args(ch, p):   # a point wider than the one before starts from copies of its state
+        # a point runs for minutes to hours without a line here: say where it reports
+        say(f"  running: seed {p.seed}, u* {p.u_star:g} m/s ({p.branch}"
+            + (f", {p.width_multiple} times the scene's width" if p.width_multiple > 1
+               else "") + ("" if p.from_run is None else ", from the point before")
+            + f"); its progress: {p.dir / 'logs' / 'run.log'}")
         return (ref, str(p.dir), p.overrides, fluid, dem, ranks, machine, p.from_run,
                 p.from_run is not None)
 

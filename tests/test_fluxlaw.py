@@ -50,15 +50,24 @@ def test_fluxlaw_refuses_keys_it_sets_itself(tmp_path):
 
 @pytest.fixture(scope="module")
 def law(tmp_path_factory):
+    import contextlib
+    import io
     out = tmp_path_factory.mktemp("fluxlaw") / "f"
-    rc = main(["fluxlaw", "quick", "--out", str(out), "--u-star", "0.6:0.5:0.1", "--seeds",
-               "1", *SETS])
-    return out, rc
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        rc = main(["fluxlaw", "quick", "--out", str(out), "--u-star", "0.6:0.5:0.1",
+                   "--seeds", "1", *SETS])
+    return out, rc, printed.getvalue()
 
 
 def test_outputs_are_written(law):
-    out, rc = law
+    out, rc, printed = law
     assert rc == 0
+    # a point runs quietly for hours on a real walk: the walk says where each reports
+    for u, how in (("0.6", "(down)"), ("0.5", "(down, from the point before)")):
+        log = out / "points" / "seed_1" / f"ustar_{u}00" / "logs" / "run.log"
+        assert f"running: seed 1, u* {u} m/s {how}; its progress: {log}" in printed
+        assert log.is_file()
     for name in ("fluxlaw.csv", "fluxlaw.json", "columns.json", "fluxlaw.png"):
         assert (out / name).is_file(), name
     assert (out / "fluxlaw.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -87,7 +96,7 @@ def test_outputs_are_written(law):
 
 
 def test_each_point_continues_from_the_one_before(law):
-    out, _ = law
+    out, _, _ = law
     p1 = out / "points" / "seed_1" / "ustar_0.600"
     p2 = out / "points" / "seed_1" / "ustar_0.500"
     s1 = json.loads((p1 / "summary.json").read_text())
@@ -104,7 +113,7 @@ def test_each_point_continues_from_the_one_before(law):
 
 
 def test_rerun_skips_the_finished_points(law, capsys):
-    out, _ = law
+    out, _, _ = law
     before = {p: p.stat().st_mtime_ns for p in (out / "points").rglob("summary.json")}
     assert main(["fluxlaw", "quick", "--out", str(out), "--u-star", "0.6:0.5:0.1", "--seeds",
                  "1", *SETS]) == 0
@@ -188,7 +197,7 @@ def test_cessation_threshold_is_the_lowest_u_star_all_seeds_sustain():
 
 
 def test_report_writes_the_finished_points_and_runs_nothing(law, capsys):
-    out, _ = law
+    out, _, _ = law
     stamps = {p: p.stat().st_mtime_ns for p in (out / "points").rglob("summary.json")}
     (out / "fluxlaw.png").unlink()
     assert main(["fluxlaw", "quick", "--out", str(out), "--u-star", "0.6:0.5:0.1", "--seeds",
