@@ -194,7 +194,7 @@ def _widened(scene_ref: str, overrides: list[str], k: int) -> tuple[str, ...]:
     base = load(scene_ref, list(overrides))
     wide = tuple(overrides) + (f"bed.grains={k * int(base.bed.grains)}",
                                f"bed.width={k * float(base.bed.width)!r}")
-    if pour.floor_grains(load(scene_ref, list(wide))) != k * pour.floor_grains(base):
+    if not pour.floor_tiles(base, load(scene_ref, list(wide)), k):
         raise SceneError(f"--flight: a slab {k} times as wide does not hold {k} times the "
                          f"floor grains of bed.floor = 'grains' (floor(width / d)), so the "
                          "states of a narrower point cannot be tiled into it; use "

@@ -254,7 +254,7 @@ def tile_copies(meta: dict, grains: GrainState, scene: Scene) -> int:
     if int(scene.bed.grains or 0) != k * grains.n:
         return 1
     narrow = replace(scene, bed=replace(scene.bed, width=float(w), grains=grains.n))
-    if pour.floor_grains(scene) != k * pour.floor_grains(narrow):
+    if not pour.floor_tiles(narrow, scene, k):
         return 1
     return k
 

@@ -33,6 +33,12 @@ def floor_grains(scene: Scene) -> int:
     return max(1, int(math.floor(float(scene.bed.width) / scene.sand.diameter)))
 
 
+def floor_tiles(narrow: Scene, wide: Scene, k: int) -> bool:
+    """Whether k copies of the narrow slab's floor make the wide slab's (always true on a
+    flat floor): a state can be tiled into a slab k times as wide only then."""
+    return floor_grains(wide) == k * floor_grains(narrow)
+
+
 def diameters(scene: Scene) -> np.ndarray:
     """Grain diameters (m): uniform d, or uniform in d (1 +- p) drawn from bed.seed; the
     floor grains (bed.floor = "grains") have diameter d."""
