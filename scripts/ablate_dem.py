@@ -117,25 +117,12 @@ PATCH = [
 ]
 
 CHILD = r"""
-import hashlib, json, sys, time
-from pathlib import Path
-sys.path.insert(0, sys.argv[1])
-import numpy as np
-from harness.grains.native import NativeDEM, threads, kernel as K
-from harness.grains.native.engine import Engine
-from harness.scene import contact_parameters, load
-from harness.wind.grid import column
-from harness.wind.loglaw import log_law_wind
+import json, sys, time
+sys.path[:0] = [sys.argv[1], sys.argv[5]]     # the patched copy first, then scripts/
+from benchbed import bench_engine
+from harness.grains.native import threads, kernel as K
 threads.use(1)
-scene = load("paper", ["dem.sleep=false"])
-col = column(scene)
-dem = NativeDEM(scene, col)
-dem.prepare(Path(sys.argv[2]))
-wind = log_law_wind(scene, col, dem.state.y_m.max() - scene.bed.depth - 0.5 * scene.sand.diameter)
-cp = contact_parameters(scene)
-e = Engine(scene, cp, dem.state)
-e.set_wind(wind)
-e.step(int(round(0.02 / cp.time_step_s)))
+scene, cp, st, wind, e = bench_engine("paper", sys.argv[2])
 steps, rounds = int(sys.argv[3]), int(sys.argv[4])
 best = {}
 for _ in range(rounds):
@@ -173,7 +160,8 @@ def main() -> int:
         root = patched_copy(Path(td))
         env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(td) / "numba")}
         out = subprocess.run([sys.executable, "-c", CHILD, str(root), args.workdir,
-                              str(args.steps), str(args.rounds)], env=env, check=True,
+                              str(args.steps), str(args.rounds), str(ROOT / "scripts")],
+                             env=env, check=True,
                              capture_output=True, text=True, cwd=ROOT).stdout
     res = json.loads(out.strip().splitlines()[-1])
     t = res["best_cpu_s"]

@@ -30,24 +30,17 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--workdir", default=str(ROOT / "runs" / "bench_dem"))
     args = ap.parse_args()
-    from harness.grains.native import NativeDEM, threads
+    from benchbed import bench_engine
+    from harness.grains.native import threads
     from harness.grains.native.engine import Engine
-    from harness.scene import contact_parameters, load
-    from harness.wind.grid import column
-    from harness.wind.loglaw import log_law_wind
-    scene = load(args.scene, ["dem.sleep=false"])
-    col = column(scene)
-    dem = NativeDEM(scene, col)
     work = Path(args.workdir)
-    dem.prepare(work if args.scene == "paper" else work / args.scene)
-    wind = log_law_wind(scene, col, dem.state.y_m.max() - scene.bed.depth
-                        - 0.5 * scene.sand.diameter)
-    cp = contact_parameters(scene)
+    scene, cp, settled, wind, _ = bench_engine(
+        args.scene, work if args.scene == "paper" else work / args.scene, spinup_s=0.0)
     wall = {1: [], 2: []}
     for _ in range(args.repeats):
         for nt in (1, 2):
             threads.use(nt)
-            e = Engine(scene, cp, copy.deepcopy(dem.state))
+            e = Engine(scene, cp, copy.deepcopy(settled))
             e.set_wind(wind)
             e.parallel_min_grains = 0
             e.chooser.pick = lambda n: n          # the pool always, no probing
@@ -55,7 +48,7 @@ def main() -> int:
             t = time.perf_counter()
             e.step(args.steps)
             wall[nt].append(time.perf_counter() - t)
-    print(json.dumps({"scene": args.scene, "grains": int(dem.state.n), "steps": args.steps,
+    print(json.dumps({"scene": args.scene, "grains": int(settled.n), "steps": args.steps,
                       "wall_s": wall, "speed_up_two_threads": min(wall[1]) / min(wall[2]),
                       "timing": "wall seconds, best of --repeats, pool forced on"}))
     return 0

@@ -32,22 +32,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def child(args) -> None:
     sys.path.insert(0, str(ROOT))
-    from harness.grains.native import NativeDEM, kernel, threads
-    from harness.grains.native.engine import Engine
-    from harness.scene import contact_parameters, load
-    from harness.wind.grid import column
-    from harness.wind.loglaw import log_law_wind
+    from benchbed import bench_engine
+    from harness.grains.native import kernel, threads
     threads.use(1)
-    scene = load("paper", ["dem.sleep=false"])
-    col = column(scene)
-    dem = NativeDEM(scene, col)
-    dem.prepare(Path(args.workdir))
-    wind = log_law_wind(scene, col, dem.state.y_m.max() - scene.bed.depth
-                        - 0.5 * scene.sand.diameter)
-    cp = contact_parameters(scene)
-    e = Engine(scene, cp, dem.state)
-    e.set_wind(wind)
-    e.step(int(round(0.02 / cp.time_step_s)))
+    _, _, _, _, e = bench_engine("paper", args.workdir)
     t = time.process_time()
     e.step(args.steps)
     cpu = time.process_time() - t
