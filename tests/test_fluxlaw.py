@@ -278,3 +278,28 @@ def test_a_flight_chain_tiles_the_state_into_the_wider_point(tmp_path, monkeypat
     assert rows["bed_width_m"][1] == pytest.approx(2 * rows["bed_width_m"][0])
     assert main(["fluxlaw", "quick", "--out", str(tmp_path / "g"), "--u-star", "0.6",
                  "--seeds", "1", "--flight", "2", *SETS, "--set", "bed.width=0.01"]) == 2
+
+
+def test_a_point_stopped_midway_continues_from_its_checkpoint(law, capsys):
+    """What a walk killed at a wall-time limit leaves (the second point without its summary
+    and its last iteration): the rerun continues that point from its checkpoint, --from
+    the first point as before, and ends where it ended. (Last in the module: it leaves the
+    walk finished again, the second point in two segments.)"""
+    import shutil
+    out, _, _ = law
+    pt = out / "points" / "seed_1" / "ustar_0.500"
+    whole = json.loads((pt / "summary.json").read_text())
+    (pt / "summary.json").unlink()
+    shutil.rmtree(pt / "stages" / "iter_02")
+    kept = {p: p.stat().st_mtime_ns for p in (pt / "stages" / "iter_01").rglob("*")
+            if p.is_file()}
+    assert kept
+    assert main(["fluxlaw", "quick", "--out", str(out), "--u-star", "0.6:0.5:0.1", "--seeds",
+                 "1", *SETS]) == 0
+    assert "1 to run, 1 already done" in capsys.readouterr().out
+    again = json.loads((pt / "summary.json").read_text())
+    assert {p: p.stat().st_mtime_ns for p in kept} == kept
+    assert len(again["segments"]) == 2
+    assert again["start"]["from"] == whole["start"]["from"]
+    for k in ("flux_kg_per_m_s", "coupling_iterations", "reason", "grains"):
+        assert again[k] == whole[k], k
