@@ -311,7 +311,8 @@ def sweep(scene_ref, out, sets=(), *, workers: int = 1, scheduler: str | None = 
     _write_outputs(out, meta, axes, points)
     n_bad = sum(p.status == "failed" for p in points)
     say(f"sandflow sweep '{scene_ref}' -> {out}: {len(points)} points, {len(todo)} to run, "
-        f"{len(points) - len(todo) - n_bad} already done, {n_bad} invalid ({meta['engine']})")
+        f"{len(points) - len(todo) - n_bad} already done, {n_bad} invalid ({meta['engine']})"
+        + (f"; each point's progress: {out / 'points'}/NAME/logs/run.log" if todo else ""))
 
     def finish(pt: Point, rec: dict, i: int) -> None:
         pt.status, pt.error, pt.summary = rec["status"], rec["error"], rec["summary"]

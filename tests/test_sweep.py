@@ -123,6 +123,7 @@ def test_resume_skips_finished_points_and_reruns_failed_ones(tmp_path, capsys):
     assert main(["sweep", "quick", "--out", str(out), "--set", axis, "--set", FIXED]) == 0
     printed = capsys.readouterr().out
     assert "2 to run, 1 already done" in printed
+    assert f"each point's progress: {pts}/NAME/logs/run.log" in printed
     assert kept.stat().st_mtime_ns == mtime and kept.read_text() == before
     for d in (failed, killed):
         s = json.loads((d / "summary.json").read_text())
