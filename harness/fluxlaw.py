@@ -309,7 +309,8 @@ def _record(p: FluxPoint) -> dict:
 QUANTITIES = ("mass_in_flight_kg_per_m2", "grains_in_flight", "saltation_speed_m_per_s",
               "saltation_height_m", "surface_fluid_u_star_m_per_s", "u_star_recovered_m_per_s")
 UNITS = {"u_star_m_per_s": "m/s", "branch": "",
-         "width_multiple": "1 (times the scene's slab; the widest over seeds)",
+         "width_multiple": "1 (times the scene's slab; the widest the seeds ran, or the "
+                           "planned one where no seed finished the point)",
          "bed_width_m": "m", "n_seeds": "1", "n_sustained": "1",
          "n_converged": "1", "flux_mean_kg_per_m_s": "kg/(m s)",
          "flux_std_kg_per_m_s": "kg/(m s)", "flux_sem_kg_per_m_s": "kg/(m s)",
@@ -331,7 +332,8 @@ def table_rows(chains: list[Chain], scene) -> list[dict]:
         ok = [p for p in pts if p.status == "ok"]
         q = np.array([p.derived.get("flux_kg_per_m_s", math.nan) for p in ok], dtype=float)
         q = q[np.isfinite(q)]
-        k = max(p.width_multiple for p in pts)     # (--flight: the seeds' slabs may differ)
+        # --flight: the seeds' slabs may differ; the plan only where no seed ran the point
+        k = max(p.width_multiple for p in (ok or pts))
         row = {"u_star_m_per_s": u, "branch": branch, "width_multiple": k,
                "bed_width_m": k * float(scene.bed.width),
                "n_seeds": len(ok),
