@@ -35,3 +35,18 @@ def run_until(args: list[str], ready, sig: int, timeout_s: float = 120.0,
             proc.kill()
             proc.wait()
     return proc.returncode, proc.stderr.read().decode()
+
+
+def stop_midway(run_dir: Path, last_iteration: int) -> tuple[dict, dict]:
+    """Make a finished run look like one killed during its last coupling iteration (no
+    summary, that iteration's stage gone). Returns (its summary, the mtimes of iteration
+    1's files: a resume must not touch them)."""
+    import json
+    import shutil
+    whole = json.loads((run_dir / "summary.json").read_text())
+    (run_dir / "summary.json").unlink()
+    shutil.rmtree(run_dir / "stages" / f"iter_{last_iteration:02d}")
+    kept = {p: p.stat().st_mtime_ns for p in (run_dir / "stages" / "iter_01").rglob("*")
+            if p.is_file()}
+    assert kept
+    return whole, kept

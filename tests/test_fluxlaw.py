@@ -285,15 +285,10 @@ def test_a_point_stopped_midway_continues_from_its_checkpoint(law, capsys):
     and its last iteration): the rerun continues that point from its checkpoint, --from
     the first point as before, and ends where it ended. (Last in the module: it leaves the
     walk finished again, the second point in two segments.)"""
-    import shutil
+    from killing import stop_midway
     out, _, _ = law
     pt = out / "points" / "seed_1" / "ustar_0.500"
-    whole = json.loads((pt / "summary.json").read_text())
-    (pt / "summary.json").unlink()
-    shutil.rmtree(pt / "stages" / "iter_02")
-    kept = {p: p.stat().st_mtime_ns for p in (pt / "stages" / "iter_01").rglob("*")
-            if p.is_file()}
-    assert kept
+    whole, kept = stop_midway(pt, 2)
     assert main(["fluxlaw", "quick", "--out", str(out), "--u-star", "0.6:0.5:0.1", "--seeds",
                  "1", *SETS]) == 0
     assert "1 to run, 1 already done" in capsys.readouterr().out

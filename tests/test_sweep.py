@@ -183,18 +183,13 @@ def test_an_interrupted_point_continues_from_its_checkpoint(tmp_path):
     the last stage unfinished) continues from its last checkpoint when the sweep is rerun,
     as `run --resume` does: its first iterations are not recomputed and it ends where the
     uninterrupted point ended, bit for bit. (It used to start again from zero.)"""
-    import shutil
+    from killing import stop_midway
     out = tmp_path / "sw"
     args = ["sweep", "quick", "--out", str(out), "--set", "bed.seed=1,2",
             *[a for t in TINY_DEM for a in ("--set", t)], "--quiet"]
     assert main(args) == 0
     pt = out / "points" / "bed.seed=1"
-    whole = json.loads((pt / "summary.json").read_text())
-    (pt / "summary.json").unlink()
-    shutil.rmtree(pt / "stages" / "iter_03")
-    kept = {p: p.stat().st_mtime_ns for p in (pt / "stages" / "iter_01").rglob("*")
-            if p.is_file()}
-    assert kept
+    whole, kept = stop_midway(pt, 3)
     assert main(args) == 0
     again = json.loads((pt / "summary.json").read_text())
     assert {p: p.stat().st_mtime_ns for p in kept} == kept      # not recomputed
