@@ -26,7 +26,6 @@ columns.json (units), fluxlaw.png.
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -35,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .coupling.start import started_from
 from .errors import SceneError
 from .output.rundir import atomic_write_json, atomic_write_text, read_table, table_text
 from .physics import flux as pf
@@ -441,13 +441,6 @@ def _check_out(out: Path) -> None:
                              "another", "--out", str(out))
 
 
-def _start_of(run_dir: Path) -> str | None:
-    try:
-        return json.loads((run_dir / "stages" / "start.json").read_text()).get("from")
-    except (OSError, ValueError):
-        return "?"
-
-
 # ---------------------------------------------------------------------- the command
 def _died(summary: dict) -> bool:
     """The run's transport died out (both couplers' reason starts so)."""
@@ -528,7 +521,7 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
             adapt(ch, p)
             p.from_run = str(ch.previous) if ch.previous is not None else None
             done = None if ch.reran else finished(p.dir, scene_text(p), fluid, dem)
-            if done is not None and _start_of(p.dir) == p.from_run:
+            if done is not None and started_from(p.dir, p.from_run):
                 p.status, p.resumed, p.summary = "ok", True, done
                 p.derived = point_quantities(p.dir, done, scene, p.width_multiple)
                 ch.previous, ch.i = p.dir, ch.i + 1
@@ -582,8 +575,10 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
         f"sandflow fluxlaw '{scene_ref}' -> {out}: report of the finished points "
         f"({n_total - not_run} of {n_total}; {not_run} not run)")
 
-    def args(ch, p):   # a point wider than the one before starts from copies of its state
-        # a point runs for minutes to hours without a line here: say where it reports
+    def starting(ch, p):
+        """run_point's arguments for p, which starts now; said with where it reports (a
+        point runs for minutes to hours without a line here). A point wider than the one
+        before starts from copies of its state."""
         say(f"  running: seed {p.seed}, u* {p.u_star:g} m/s ({p.branch}"
             + (f", {p.width_multiple} times the scene's width" if p.width_multiple > 1
                else "") + ("" if p.from_run is None else ", from the point before")
@@ -595,7 +590,7 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
         for ch in chains:
             p = heads[ch.seed]
             while p is not None:
-                finish(ch, p, run_point(*args(ch, p)))
+                finish(ch, p, run_point(*starting(ch, p)))
                 p = next_point(ch)
     else:
         submit, as_completed, close = engine
@@ -603,7 +598,7 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
             pending = {}
             for ch in chains:
                 if heads[ch.seed] is not None:
-                    pending[submit(run_point, *args(ch, heads[ch.seed]))] = (ch, heads[ch.seed])
+                    pending[submit(run_point, *starting(ch, heads[ch.seed]))] = (ch, heads[ch.seed])
             while pending:
                 fut = next(iter(as_completed(list(pending))))
                 ch, p = pending.pop(fut)
@@ -615,7 +610,7 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
                 finish(ch, p, rec)
                 nxt = next_point(ch)
                 if nxt is not None:
-                    pending[submit(run_point, *args(ch, nxt))] = (ch, nxt)
+                    pending[submit(run_point, *starting(ch, nxt))] = (ch, nxt)
         finally:
             close()
 

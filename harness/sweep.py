@@ -110,7 +110,7 @@ def run_point(scene_ref: str, out: str, overrides, fluid: str, dem: str,
             try:     # continue from its last checkpoint (run --resume), not from zero
                 s = run_scene(scene_ref, out, resume=True, **kw)
             except SceneError:   # another scene or backends: the point starts afresh
-                s = None
+                pass
         if s is None:
             s = run_scene(scene_ref, out, force=True, **kw)
         return {"status": "ok", "summary": s, "error": ""}
@@ -133,6 +133,7 @@ def interrupted(run_dir: Path, from_run: str | None) -> bool:
     by a signal or a failure: a 'failed:' summary) and that started as this point starts
     (from rest, or --from the same run): worth a --resume. Whether its scene and backends
     are the point's is for the resume itself to judge (it refuses, exit 2, otherwise)."""
+    from .coupling.start import started_from
     try:
         if not (run_dir / "scene.toml").is_file():
             return False
@@ -140,12 +141,9 @@ def interrupted(run_dir: Path, from_run: str | None) -> bool:
         if s.is_file() and not str(json.loads(s.read_text()).get("reason", "")).startswith(
                 "failed:"):
             return False
-        start = json.loads((run_dir / "stages" / "start.json").read_text()).get("from")
     except (OSError, ValueError):
         return False
-    if start is None or from_run is None:
-        return start is None and from_run is None
-    return Path(start).expanduser().resolve() == Path(from_run).expanduser().resolve()
+    return started_from(run_dir, from_run)
 
 
 def finished(run_dir: Path, scene_text: str, fluid: str, dem: str) -> dict | None:

@@ -2,6 +2,8 @@
 fault tests of --resume): returns the child's exit code and stderr."""
 from __future__ import annotations
 
+import json
+import shutil
 import subprocess
 import sys
 import time
@@ -41,8 +43,6 @@ def stop_midway(run_dir: Path, last_iteration: int) -> tuple[dict, dict]:
     """Make a finished run look like one killed during its last coupling iteration (no
     summary, that iteration's stage gone). Returns (its summary, the mtimes of iteration
     1's files: a resume must not touch them)."""
-    import json
-    import shutil
     whole = json.loads((run_dir / "summary.json").read_text())
     (run_dir / "summary.json").unlink()
     shutil.rmtree(run_dir / "stages" / f"iter_{last_iteration:02d}")

@@ -298,3 +298,4 @@ def test_a_point_stopped_midway_continues_from_its_checkpoint(law, capsys):
     assert again["start"]["from"] == whole["start"]["from"]
     for k in ("flux_kg_per_m_s", "coupling_iterations", "reason", "grains"):
         assert again[k] == whole[k], k
+

@@ -240,6 +240,18 @@ def tile_state(state: GrainState, copies: int, width_m: float, n_floor: int,
                       history=hist)
 
 
+def started_from(run_dir: Path, from_run) -> bool:
+    """Whether the run in ``run_dir`` started as ``from_run`` says (None: from rest; else
+    --from that run directory), by its START_RECORD; False if it has no readable record."""
+    try:
+        start = json.loads((Path(run_dir) / START_RECORD).read_text()).get("from")
+    except (OSError, ValueError):
+        return False
+    if start is None or from_run is None:
+        return start is None and from_run is None
+    return Path(start).expanduser().resolve() == Path(from_run).expanduser().resolve()
+
+
 def tile_copies(meta: dict, grains: GrainState, scene: Scene) -> int:
     """How many copies of a saved state (its meta and grains) fill the scene's slab: K >= 2
     if the scene is exactly K times as wide with K times the grains (and, on a floor of
