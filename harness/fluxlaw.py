@@ -578,13 +578,14 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
     def starting(ch, p):
         """run_point's arguments for p, which starts now; said with where it reports (a
         point runs for minutes to hours without a line here). A point wider than the one
-        before starts from copies of its state."""
+        before starts from copies of its state; one stopped midway continues from its
+        checkpoint unless a point before it ran now (then its start is not the one it had)."""
         say(f"  running: seed {p.seed}, u* {p.u_star:g} m/s ({p.branch}"
             + (f", {p.width_multiple} times the scene's width" if p.width_multiple > 1
                else "") + ("" if p.from_run is None else ", from the point before")
             + f"); its progress: {p.dir / 'logs' / 'run.log'}")
         return (ref, str(p.dir), p.overrides, fluid, dem, ranks, machine, p.from_run,
-                p.from_run is not None)
+                p.from_run is not None, not ch.reran)
 
     if engine is None:
         for ch in chains:

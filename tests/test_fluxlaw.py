@@ -128,7 +128,7 @@ def _fake_run(fail: set, died: set = frozenset(), calls: list | None = None):
     """A run_point that writes nothing, fails at the (seed, u*) in ``fail`` and ends with
     transport died out at those in ``died``."""
     def run_point(scene_ref, out, overrides, fluid, dem, ranks=None, machine=None,
-                  from_run=None, tile=False):
+                  from_run=None, tile=False, resume=True):
         seed = int(next(o for o in overrides if o.startswith("bed.seed="))[9:])
         u = float(next(o for o in overrides if o.startswith("wind.u_star="))[12:])
         if calls is not None:
@@ -299,3 +299,20 @@ def test_a_point_stopped_midway_continues_from_its_checkpoint(law, capsys):
     for k in ("flux_kg_per_m_s", "coupling_iterations", "reason", "grains"):
         assert again[k] == whole[k], k
 
+
+def test_a_stopped_point_after_a_point_that_ran_again_starts_afresh(law):
+    """If the point before had to run again, a later point stopped midway does not
+    continue: its checkpoints grew from the earlier state of that point. (After the test
+    above; leaves the walk finished.)"""
+    from killing import stop_midway
+    out, _, _ = law
+    pts = out / "points" / "seed_1"
+    stop_midway(pts / "ustar_0.600", 2)
+    _, kept = stop_midway(pts / "ustar_0.500", 2)
+    assert main(["fluxlaw", "quick", "--out", str(out), "--u-star", "0.6:0.5:0.1", "--seeds",
+                 "1", "--quiet", *SETS]) == 0
+    first = json.loads((pts / "ustar_0.600" / "summary.json").read_text())
+    second = json.loads((pts / "ustar_0.500" / "summary.json").read_text())
+    assert len(first["segments"]) == 2                     # the first point continued
+    assert len(second["segments"]) == 1                    # the second started again
+    assert {p: p.stat().st_mtime_ns for p in kept if p.exists()} != kept
