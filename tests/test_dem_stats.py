@@ -97,3 +97,46 @@ def test_convergence_rule():
     rest = summary([1e-6, 2e-6], [100, 100], 1e-9)
     rest2 = summary([-1e-6, 3e-6], [100, 100], -2e-9)
     assert judge([rest, rest2], 0.05, 2)[0]        # a bed at rest has converged
+
+
+@pytest.mark.parametrize("with_drag", [True, False])
+def test_compiled_sample_matches_numpy(geom, with_drag):
+    """The native DEM's compiled sampler gives the NumPy Accumulator's sums: counts
+    exactly, the rest to round-off; grains below the floor and above the top included."""
+    from harness.grains.native import sampling
+    rng = np.random.default_rng(7)
+    n = 500
+    y_floor = rng.uniform(-0.2 * geom.bed_depth_m, geom.top_m + 2 * geom.bed_depth_m, n)
+    y_floor[:50] = rng.uniform(0.0, 3 * D, 50)                     # a dense bed
+    y_floor[50] = geom.column.faces_m[3] + geom.bed_depth_m        # exactly on a face
+    u = rng.normal(1.0, 2.0, n)
+    rad = rng.uniform(0.4 * D, 0.6 * D, n)
+    c = rng.uniform(1e-8, 1e-6, n) if with_drag else None
+    ref, got = Accumulator(geom), Accumulator(geom)
+    for k in range(3):
+        ref.add_sample(y_floor - geom.bed_depth_m, u + k, 2.0 * rad, c)
+        sampling.add_sample(got, y_floor, u + k, rad, c)
+    assert got.samples == ref.samples == 3
+    assert (got.near_top, got.below_floor) == (ref.near_top, ref.below_floor)
+    assert ref.near_top > 0 and ref.below_floor > 0
+    assert np.array_equal(got.count, ref.count)
+    for name in ("volume", "u_sum", "cell_vol", "cell_c", "cell_cu"):
+        assert np.allclose(getattr(got, name), getattr(ref, name), rtol=1e-12, atol=0), name
+    assert got.flux_sum == pytest.approx(ref.flux_sum, rel=1e-12)
+    if not with_drag:
+        assert not got.cell_c.any()
+
+
+def test_accumulator_add_in_place(geom):
+    a, b = Accumulator(geom), Accumulator(geom)
+    a.add_sample([0.5 * D], [1.0], [D], [1e-7])
+    b.add_sample([10.5 * D], [2.0], [D], [2e-7])
+    b.add_onsets([0.5 * D], floor=2)
+    b.add_time(0.25)
+    both = a + b
+    assert a.samples == 1 and b.samples == 1        # + leaves its operands alone
+    a.add(b)
+    for name in ("count", "volume", "u_sum", "onsets", "cell_c", "cell_cu", "cell_vol"):
+        assert np.array_equal(getattr(a, name), getattr(both, name)), name
+    assert (a.samples, a.time_s, a.floor_onsets, a.flux_sum) == (
+        2, 0.25, 2, both.flux_sum)

@@ -57,12 +57,11 @@ class Geometry:
     @property
     def edges_m(self) -> np.ndarray:
         """Bin edges from the floor up; the last bin ends at or above the top."""
-        n = int(math.ceil((self.top_m + self.bed_depth_m) / self.bin_height_m - 1e-9))
-        return -self.bed_depth_m + self.bin_height_m * np.arange(n + 1)
+        return -self.bed_depth_m + self.bin_height_m * np.arange(self.nbins + 1)
 
     @property
     def nbins(self) -> int:
-        return len(self.edges_m) - 1
+        return int(math.ceil((self.top_m + self.bed_depth_m) / self.bin_height_m - 1e-9))
 
     def bin_of(self, y_m) -> np.ndarray:
         """Bin index of heights y (from the initial bed surface), clamped."""
@@ -133,17 +132,21 @@ class Accumulator:
     def add_time(self, seconds: float) -> None:
         self.time_s += float(seconds)
 
-    def __add__(self, other: "Accumulator") -> "Accumulator":
-        out = Accumulator(self.geom)
-        out.samples = self.samples + other.samples
-        out.time_s = self.time_s + other.time_s
-        out.floor_onsets = self.floor_onsets + other.floor_onsets
-        out.flux_sum = self.flux_sum + other.flux_sum
-        out.near_top = self.near_top + other.near_top
-        out.below_floor = self.below_floor + other.below_floor
+    def add(self, other: "Accumulator") -> "Accumulator":
+        """Add ``other``'s sums to this one's, in place (the same samples and onsets fed
+        to both would give the same sums, up to round-off); returns self."""
+        self.samples += other.samples
+        self.time_s += other.time_s
+        self.floor_onsets += other.floor_onsets
+        self.flux_sum += other.flux_sum
+        self.near_top += other.near_top
+        self.below_floor += other.below_floor
         for name in ("count", "volume", "u_sum", "onsets", "cell_c", "cell_cu", "cell_vol"):
-            setattr(out, name, getattr(self, name) + getattr(other, name))
-        return out
+            getattr(self, name)[:] += getattr(other, name)
+        return self
+
+    def __add__(self, other: "Accumulator") -> "Accumulator":
+        return Accumulator(self.geom).add(self).add(other)
 
     # ------------------------------------------------------------------ results
     @property

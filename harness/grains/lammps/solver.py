@@ -195,15 +195,15 @@ class LammpsDEM(GrainSolver):
             counter = OnsetCounter(self.scene.bed.width, depth)
             counter.update(s.state)
             onsets = self._interval_onsets = (s, counter)
+        sums = Accumulator(self.geom)      # sampled once, added to every accumulator
         for smp in s.run(chunks * every, sample_every=every):
             st = smp.state
             heights, nfloor = onsets[1].update(st)
-            for acc in accumulators:
-                acc.add_sample(st.y_m - depth, st.vx_m_per_s, st.diameter_m,
-                               smp.drag_c_kg_per_s)
-                acc.add_onsets(heights, floor=nfloor)
+            sums.add_sample(st.y_m - depth, st.vx_m_per_s, st.diameter_m, smp.drag_c_kg_per_s)
+            sums.add_onsets(heights, floor=nfloor)
+        sums.add_time(chunks * every * dt)
         for acc in accumulators:
-            acc.add_time(chunks * every * dt)
+            acc.add(sums)
         return {"time_s": chunks * every * dt, "steps": chunks * every, "top_wall_hits": 0}
 
     def run_stage(self, wind: WindProfile | None, *, workdir: Path | None = None,

@@ -22,7 +22,7 @@ from ..base import GrainSolver, GrainStageResult, GrainState, Progress, asleep_t
 from ..convergence import StageLog
 from ..stats import Accumulator, Geometry
 from .. import pour
-from . import bed, bed_cache
+from . import bed, bed_cache, sampling
 from .engine import INERTIA_FACTOR, Engine
 from ..state_io import load_state, save_state
 
@@ -165,7 +165,6 @@ class NativeDEM(GrainSolver):
         interval_s = chunks * every * dt
         max_intervals = max(1, int(math.floor(dem.max_time / dem.check_interval * (1 + 1e-9))))
         snap_dt = self.scene.output.snapshot_interval
-        depth = self.scene.bed.depth
         t0, top0, steps0 = e.time_s, e.top_hits, e.step_count
         self._count(e)
         run0, awake0 = e.grain_steps, e.awake_grain_steps
@@ -178,7 +177,7 @@ class NativeDEM(GrainSolver):
             floor0 = e.floor_onsets
             for c in range(chunks):
                 e.step(every, count=True)
-                acc.add_sample(e.y - depth, e.vx, 2.0 * e.rad, e.drag_c)
+                sampling.add_sample(acc, e.y, e.vx, e.rad, e.drag_c)
                 t_in = k * chunks * every * dt + (c + 1) * every * dt
                 if t_in >= next_snap - 1e-12:
                     snapshots = (snapshots + [e.get_state()])[-MAX_SNAPSHOTS:]  # the last ones
@@ -220,18 +219,18 @@ class NativeDEM(GrainSolver):
             raise RuntimeError("NativeDEM.prepare() or load() has not been called")
         every, dt = int(self.scene.dem.sample_every), self.cp.time_step_s
         chunks = max(1, int(round(duration_s / (every * dt))))
-        depth = self.scene.bed.depth
         e.set_wind(wind)
         e.coll[:] = 0.0
         floor0, top0 = e.floor_onsets, e.top_hits
+        sums = Accumulator(self.geom)      # sampled once, added to every accumulator
         for _ in range(chunks):
             e.step(every, count=True)
-            for acc in accumulators:
-                acc.add_sample(e.y - depth, e.vx, 2.0 * e.rad, e.drag_c)
+            sampling.add_sample(sums, e.y, e.vx, e.rad, e.drag_c)
         span = chunks * every * dt
+        sums.add_onset_counts(e.coll, floor=e.floor_onsets - floor0)
+        sums.add_time(span)
         for acc in accumulators:
-            acc.add_onset_counts(e.coll, floor=e.floor_onsets - floor0)
-            acc.add_time(span)
+            acc.add(sums)
         total, awake = self._count(e)
         return {"time_s": span, "steps": chunks * every, "top_wall_hits": e.top_hits - top0,
                 "grain_steps": total, "integrated_grain_steps": awake}
