@@ -612,8 +612,10 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
                 nxt = next_point(ch)
                 if nxt is not None:
                     pending[submit(run_point, *starting(ch, nxt))] = (ch, nxt)
-        finally:
-            close()
+        except BaseException:
+            close(abort=True)
+            raise
+        close()
 
     meta["wall_time_s"] = time.monotonic() - t0
     rec = _write_outputs(out, meta, chains, scene, u_list)

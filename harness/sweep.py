@@ -206,8 +206,10 @@ def run_all(engine, todo: list, func, args_of, finish) -> None:
                 rec = {"status": "failed", "summary": {},
                        "error": f"{type(exc).__name__}: {exc}"}
             finish(futures[fut], rec, i)
-    finally:
-        close()
+    except BaseException:
+        close(abort=True)
+        raise
+    close()
 
 
 def _worker_threads(n: int) -> None:
@@ -228,7 +230,8 @@ def executor(workers: int, scheduler: str | None):
         except (OSError, TimeoutError, ValueError) as exc:
             raise SceneError(f"--scheduler {scheduler}: cannot connect ({exc})",
                              "--scheduler", scheduler) from None
-        return (lambda fn, *a: client.submit(fn, *a, pure=False), as_completed, client.close)
+        return (lambda fn, *a: client.submit(fn, *a, pure=False), as_completed,
+                lambda abort=False: client.close())
     if workers > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -238,8 +241,23 @@ def executor(workers: int, scheduler: str | None):
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
                                    initializer=_worker_threads,
                                    initargs=(max(1, available() // workers),))
-        return (pool.submit, as_completed, pool.shutdown)
+        return (pool.submit, as_completed, _pool_closer(pool))
     return None
+
+
+def _pool_closer(pool):
+    """close(abort=False) of a local process pool: wait for its workers; with abort (the
+    batch was interrupted: SIGTERM, Ctrl-C, an error) stop them at once with SIGTERM, as
+    a scheduler stops a job, so that nothing runs on after the batch has exited and each
+    running point keeps its last checkpoint for the rerun (waiting would have let a
+    signalled walk run its points for up to an hour more)."""
+    def close(abort: bool = False) -> None:
+        if abort:
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                if proc.is_alive():
+                    proc.terminate()
+        pool.shutdown(wait=not abort, cancel_futures=abort)
+    return close
 
 
 def _record(pt: Point, axes_keys) -> dict:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from harness.sweep import grid
 U_STARS = ["0.3", "0.4", "0.5", "0.6", "0.7"]
 AXIS = "wind.u_star=" + ",".join(U_STARS + ["-1"])  # -1: a deliberately broken point
 FIXED = "bed.grains=0"
+REPO = Path(__file__).resolve().parents[1]
 
 
 def _summaries(out):
@@ -219,3 +221,65 @@ def test_which_points_are_worth_a_resume(tmp_path):
     assert interrupted(d, str(src))                         # stopped: resumable
     (d / "summary.json").write_text(json.dumps({"reason": "converged"}))
     assert not interrupted(d, str(src))                     # finished: nothing to resume
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return []
+    return [int(c) for c in text.split()]
+
+
+def _gone(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return True
+    return state in ("Z", "X")
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+def test_a_signalled_pool_sweep_stops_its_workers_at_once(tmp_path):
+    """SIGTERM to a sweep running its points on a process pool: it exits 143 within
+    seconds, its workers are gone with it, and each running point is left resumable (a
+    checkpoint, no finished summary). It used to wait for the running points to finish:
+    an hour for a flux-law point, its workers running on after the job was told to stop."""
+    import signal
+    import subprocess
+    import time
+    from harness.sweep import interrupted
+    out = tmp_path / "sw"
+    long_dem = [t for t in TINY_DEM if not t.startswith(("coupling.max_iterations",
+                                                         "dem.max_time"))]
+    args = ["sweep", "quick", "--out", str(out), "--set", "bed.seed=1,2", "--workers", "2",
+            "--quiet", *[a for t in long_dem + ["coupling.max_iterations=40",
+                                                 "dem.max_time=0.05"]
+                         for a in ("--set", t)]]
+    proc = subprocess.Popen([sys.executable, "-m", "harness", *args], cwd=REPO,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    points = [out / "points" / f"bed.seed={s}" for s in (1, 2)]
+    try:
+        deadline = time.monotonic() + 300
+        while not all((p / "stages" / "iter_01" / "done.json").is_file() for p in points):
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < deadline, "the points did not start in 300 s"
+            time.sleep(0.05)
+        workers = _children(proc.pid)
+        assert workers
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert rc == 143, proc.stderr.read().decode()
+    assert took < 30, took
+    deadline = time.monotonic() + 20
+    while not all(_gone(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert all(_gone(w) for w in workers), [w for w in workers if not _gone(w)]
+    for p in points:
+        assert interrupted(p, None), p          # a rerun continues it from its checkpoint
