@@ -372,12 +372,13 @@ def cessation_threshold(chains: list[Chain], u_stars: list[float]) -> dict:
            "u_star_m_per_s": None, "uncertainty_m_per_s": None,
            "half_step_m_per_s": 0.5 * step if math.isfinite(step) else None,
            "per_chain_lowest_sustained_m_per_s": {}, "chain_mean_m_per_s": None,
-           "chain_sem_m_per_s": None, "below_range": False, "note": ""}
+           "chain_sem_m_per_s": None, "below_range": False, "upper_bound": False,
+           "note": ""}
     down = [p.u_star for p in chains[0].points if p.branch == "down"]
     if not down:
         out["note"] = "--u-star ascends without --up: no descending branch"
         return out
-    lowest = {}
+    lowest, open_seeds = {}, []
     for ch in chains:
         low = None
         for p in ch.points:
@@ -386,10 +387,16 @@ def cessation_threshold(chains: list[Chain], u_stars: list[float]) -> dict:
             if p.status == "ok" and sustained(p.summary, p.derived):
                 low = p.u_star
             else:
+                if p.status == "pending":           # not run (yet): it may sustain
+                    open_seeds.append(ch.seed)
                 break
         lowest[ch.seed] = low
     out["per_chain_lowest_sustained_m_per_s"] = {str(k): v for k, v in lowest.items()}
-    if any(v is None for v in lowest.values()):
+    unstarted = [k for k, v in lowest.items() if v is None and k in open_seeds]
+    if unstarted:
+        out["note"] = ("the first u* of the descending branch not run yet in seed(s) "
+                       + ", ".join(map(str, unstarted)))
+    elif any(v is None for v in lowest.values()):
         out["note"] = ("no sustained transport (a converged run with >= "
                        f"{FLIGHT_FLOOR_GRAINS:g} grain in flight) at the first u* of the "
                        "descending branch in seed(s) "
@@ -405,6 +412,11 @@ def cessation_threshold(chains: list[Chain], u_stars: list[float]) -> dict:
         if out["below_range"]:
             out["note"] = (f"sustained down to the last u* ({down[-1]:g} m/s) in every seed: "
                            "the threshold is at or below it")
+        elif open_seeds:
+            out["upper_bound"] = True
+            out["note"] = (f"seed(s) {', '.join(map(str, open_seeds))}: the points below "
+                           "their lowest sustained u* not run yet, so the threshold is an "
+                           "upper bound")
     return out
 
 
@@ -620,11 +632,6 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
     meta["wall_time_s"] = time.monotonic() - t0
     rec = _write_outputs(out, meta, chains, scene, u_list)
     thr = rec["cessation_threshold"]
-    if report and not_run:
-        thr["note"] = ((thr.get("note") or "") + ("; " if thr.get("note") else "") +
-                       f"{not_run} points not run: the threshold is an upper bound").strip()
-        thr["upper_bound"] = True
-        atomic_write_json(out / "fluxlaw.json", rec)
     from .output.fluxlaw_figure import fluxlaw_figure
     fluxlaw_figure(out / "fluxlaw.png", scene, rec)
     if thr["u_star_m_per_s"] is not None:

@@ -196,6 +196,27 @@ def test_cessation_threshold_is_the_lowest_u_star_all_seeds_sustain():
     assert not fl.sustained({"converged": True}, {"grains_in_flight": 0.99})
 
 
+def test_a_threshold_above_points_not_run_is_an_upper_bound():
+    """A walk still running (or stopped) has chains whose lower points are pending: the
+    threshold so far is only an upper bound, and says so (it read as the threshold)."""
+    u = [0.5, 0.4, 0.3]
+    pending = fl.FluxPoint(2, "down", 0.4, "ustar_0.400", None, ())
+    chains = [fl.Chain(1, [_point(1, 0.5, 9), _point(1, 0.4, 5), _point(1, 0.3, 0.1)]),
+              fl.Chain(2, [_point(2, 0.5, 9), pending,
+                           fl.FluxPoint(2, "down", 0.3, "ustar_0.300", None, ())])]
+    thr = fl.cessation_threshold(chains, u)
+    assert thr["u_star_m_per_s"] == 0.5 and thr["upper_bound"]
+    assert "upper bound" in thr["note"] and "seed(s) 2" in thr["note"]
+    pending.status, pending.summary, pending.derived = "ok", {"converged": True}, {
+        "grains_in_flight": 4}
+    chains[1].points[2].status = "skipped"
+    thr = fl.cessation_threshold(chains, u)
+    assert thr["u_star_m_per_s"] == 0.4 and not thr["upper_bound"]
+    first = fl.Chain(3, [fl.FluxPoint(3, "down", 0.5, "ustar_0.500", None, ())])
+    thr = fl.cessation_threshold(chains + [first], u)
+    assert thr["u_star_m_per_s"] is None and "not run yet in seed(s) 3" in thr["note"]
+
+
 def test_report_writes_the_finished_points_and_runs_nothing(law, capsys):
     out, _, _ = law
     stamps = {p: p.stat().st_mtime_ns for p in (out / "points").rglob("summary.json")}

@@ -1,0 +1,82 @@
+"""A flux-law walk's points as the Markdown table docs/fluxlaw.md shows.
+
+    .venv/bin/python scripts/fluxlaw_table.py FLUXLAW_DIR
+
+Reads FLUXLAW_DIR/fluxlaw.json (run `sandflow fluxlaw ... --report` first to bring it up
+to date) and prints one row per u* and branch: each seed's flux with its run's own
+standard error (kg/(m s)), or what became of it, the mean over the sustained seeds with
+their standard deviation, the grains in flight (range over seeds), the slab's width (in
+the scene's) and the wall time of the points (range over seeds; on a shared machine).
+"""
+from __future__ import annotations
+
+import json
+import math
+import statistics
+import sys
+from pathlib import Path
+
+
+def _cell(p: dict | None) -> str:
+    if p is None or p.get("status") == "pending":
+        return "not run yet"
+    if p.get("status") == "skipped":
+        return "skipped (chain ended)"
+    if p.get("status") != "ok":
+        return "failed"
+    q, e = p.get("flux_kg_per_m_s"), p.get("flux_std_error_kg_per_m_s")
+    text = f"{q:.4f} +- {e:.4f}" if q is not None and e is not None else "?"
+    if str(p.get("reason", "")).startswith("transport died out"):
+        return "died out"
+    if not p.get("converged"):
+        return text + " (not converged)"
+    return text if p.get("sustained") else text + " (not sustained)"
+
+
+def table(rec: dict) -> str:
+    seeds = rec["seeds"]
+    by = {}
+    for p in rec["points"]:
+        by.setdefault((p["branch"], p["u_star_m_per_s"]), {})[p["seed"]] = p
+    head = (["u* (m/s)"] + [f"seed {s}" for s in seeds]
+            + ["mean +- sd", "grains in flight", "slab", "wall time (s)"])
+    lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for (branch, u), pts in by.items():
+        ok = [p for p in pts.values() if p.get("status") == "ok" and p.get("sustained")]
+        qs = [p["flux_kg_per_m_s"] for p in ok]
+        mean = (f"{statistics.mean(qs):.4f} +- {statistics.stdev(qs):.4f}" if len(qs) > 1
+                else f"{qs[0]:.4f} (1 seed)" if qs else "")
+        n = [p["grains_in_flight"] for p in ok if math.isfinite(p.get("grains_in_flight",
+                                                                         math.nan))]
+        flight = f"{min(n):.0f}-{max(n):.0f}" if n else ""
+        widths = sorted({p.get("width_multiple", 1) for p in pts.values()
+                         if p.get("status") == "ok"})
+        walls = [p["wall_time_s"] for p in pts.values() if p.get("status") == "ok"
+                 and p.get("wall_time_s") is not None]
+        label = f"{u:g}" + (" (up)" if branch == "up" else "")
+        lines.append("| " + " | ".join(
+            [label] + [_cell(pts.get(s)) for s in seeds]
+            + [mean, flight, ", ".join(f"{w} x" for w in widths),
+               f"{min(walls):.0f}-{max(walls):.0f}" if walls else ""]) + " |")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    if len(sys.argv) != 2:
+        print(__doc__, file=sys.stderr)
+        return 2
+    path = Path(sys.argv[1]) / "fluxlaw.json"
+    try:
+        rec = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        print(f"fluxlaw_table: {path}: {exc}", file=sys.stderr)
+        return 2
+    print(table(rec))
+    thr = rec.get("cessation_threshold") or {}
+    print(f"\ncessation threshold: {thr.get('u_star_m_per_s')} +- "
+          f"{thr.get('uncertainty_m_per_s')} m/s ({thr.get('note') or 'no note'})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
