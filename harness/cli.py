@@ -59,7 +59,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--tile", action="store_true",
                    help="with --from: a scene exactly K times as wide, with K times the "
                    "grains, starts from K copies of the state side by side (a wider slab "
-                   "for a lower wind; docs/fluxlaw.md)")
+                   "for a lower wind; docs/fluxlaw_runs.md)")
     r.add_argument("--max-cost", type=float, default=None, metavar="SECONDS", dest="max_cost",
                    help="refuse a scene whose worst-case CPU estimate (sandflow check) "
                         "exceeds this; default 1e5 s, 'inf' lifts it")

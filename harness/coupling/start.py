@@ -59,7 +59,7 @@ LAUNCH_ANGLE_DEG = 30.0              # seeded start: launch angle above the hori
 _STALE_HISTORY = ("fx", "fy", "torque", "lammps_restart", "lammps_restart_step")
 #: a tiled start's velocity kick (m/s, standard deviation per component) on every awake
 #: moving grain, to part the periodic copies: far below any grain speed that matters
-#: (creep ~1e-4 m/s, the sleep speed 1e-2 m/s) (docs/fluxlaw.md)
+#: (creep ~1e-4 m/s, the sleep speed 1e-2 m/s) (docs/fluxlaw_runs.md)
 TILE_KICK_M_PER_S = 1e-6
 #: per-grain history arrays a tiled start repeats; x-like ones get the copy's offset
 _PER_GRAIN_HISTORY = ("wall_touch", "wall_shear_x", "awake", "sleep_rest_checks",

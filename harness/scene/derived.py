@@ -164,10 +164,10 @@ def report(scene: Scene) -> dict:
 #: 2009, Ho et al. 2011). Concurrent quick runs at u* = 0.6 m/s measure a mass-weighted
 #: 0.42 m/s for every grain more than 1 d above the bed surface (slow reptating grains
 #: included) and 24 grains in flight where this estimate gives 13: it errs low, on the
-#: safe side (docs/fluxlaw.md)
+#: safe side (docs/fluxlaw_runs.md)
 SALTATION_SPEED_M_PER_S = 1.0
 #: fewer expected grains in flight than this and the saltation of a periodic slab is one
-#: unlucky second from dying out (docs/fluxlaw.md)
+#: unlucky second from dying out (docs/fluxlaw_runs.md)
 MIN_GRAINS_IN_FLIGHT = 10.0
 
 
