@@ -1,6 +1,7 @@
 """What each piece of the native DEM's pair loop costs, by doing it twice; one JSON line.
 
     .venv/bin/python scripts/ablate_dem.py [--steps 2000] [--rounds 3] [--workdir runs/bench_dem]
+    .venv/bin/python scripts/ablate_dem.py --sleep [--spinup 0.05]
 
 A sampling profile (scripts/profile_dem.py) sees functions, and numba inlines the pair
 force, the history lookup and the candidate tests into one function. So this script
@@ -16,7 +17,15 @@ its own cost; the pieces:
 - ``pair_force``: the gran/hooke/history force of a touching pair (inputs nudged by
   an ulp so the compiler cannot reuse the first result);
 - ``candidate_gather``: copying the half stencil's grains into the candidate list;
-- ``binning``: the counting sort into cells.
+- ``binning``: the counting sort into cells;
+
+and with ``--sleep`` (the paper bed with its sleeping rule on, after ``--spinup`` s of wind
+for its grains to fall asleep), also
+
+- ``sleeper_gather``: copying the sleepers of the 3 x 3 cells around an awake grain
+  into its candidate list (the sleepers' own grid);
+- ``sleeper_tests``: the overlap test of those sleeper candidates (a part of
+  ``candidate_tests``, which tests every candidate).
 
 The doubled work never changes the state (the runs stay bit for bit those of the
 kernel). Cost: a fresh compile of the copied kernel (a few minutes) and about
@@ -35,7 +44,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PIECES = ("kernel", "candidate_tests", "slot_lookup", "pair_force", "candidate_gather",
-          "binning")
+          "binning", "sleeper_gather", "sleeper_tests")
+AWAKE_PIECES = 6          # the first six apply to a bed with sleeping off too
 
 # (text in harness/grains/native/kernel.py, its replacement): each must occur once
 PATCH = [
@@ -70,6 +80,26 @@ PATCH = [
                                 cand[tid, nc2 + nc] = order[q]
                                 nc2 += 1
                         dummy += nc2
+                    if abl == 6 and row - 1 < srows:
+                        nc2 = 0
+                        ra0 = row - 1 if row > 0 else 0
+                        ra1 = row + 2 if row + 2 < srows else srows
+                        for rr in range(ra0, ra1):
+                            for dc in range(-1, 2):
+                                cs = rr * nx + (col + dc + nx) % nx
+                                for q in range(s_cell_start[cs], s_cell_start[cs + 1]):
+                                    j = s_order[q]
+                                    if awake[j] == 0:
+                                        cand[tid, nc2 + nc] = j
+                                        nc2 += 1
+                        dummy += nc2
+                    if abl == 7:
+                        for q in range(nawake_cand, nc):
+                            j = cand[tid, q]
+                            lo, hi, delx, dely, rsq = _ordered(i, j, x, y, w, hw)
+                            rs = rad[lo] + rad[hi]
+                            if rsq < rs * rs:
+                                dummy += 1
 """),
     ("""                        s = -1
                         free = -1
@@ -122,16 +152,20 @@ sys.path[:0] = [sys.argv[1], sys.argv[5]]     # the patched copy first, then scr
 from benchbed import bench_engine
 from harness.grains.native import threads, kernel as K
 threads.use(1)
-scene, cp, st, wind, e = bench_engine("paper", sys.argv[2])
+npieces, spinup = int(sys.argv[6]), float(sys.argv[7])
+scene, cp, st, wind, e = bench_engine("paper", sys.argv[2], spinup, sleep=npieces > 6)
 steps, rounds = int(sys.argv[3]), int(sys.argv[4])
 best = {}
+work0 = (e.grain_steps, e.awake_grain_steps)
 for _ in range(rounds):
-    for k in range(6):
+    for k in range(npieces):
         e.cnt[K.C_ABL] = k
         t = time.process_time()
         e.step(steps)
         best[k] = min(best.get(k, 1e9), time.process_time() - t)
-print(json.dumps({"grains": e.n, "best_cpu_s": [best[k] for k in range(6)]}))
+total, awake = e.grain_steps - work0[0], e.awake_grain_steps - work0[1]
+print(json.dumps({"grains": e.n, "best_cpu_s": [best[k] for k in range(npieces)],
+                  "awake_share": awake / total if total else 1.0}))
 """
 
 
@@ -155,12 +189,19 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--workdir", default=str(ROOT / "runs" / "bench_dem"))
+    ap.add_argument("--sleep", action="store_true",
+                    help="the paper bed with sleeping on; adds the sleepers' pieces")
+    ap.add_argument("--spinup", type=float, default=None,
+                    help="s of wind before timing (default 0.02; 0.05 with --sleep)")
     args = ap.parse_args()
+    npieces = len(PIECES) if args.sleep else AWAKE_PIECES
+    spinup = args.spinup if args.spinup is not None else (0.05 if args.sleep else 0.02)
     with tempfile.TemporaryDirectory(prefix="sandflow-ablate-") as td:
         root = patched_copy(Path(td))
         env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(td) / "numba")}
         out = subprocess.run([sys.executable, "-c", CHILD, str(root), args.workdir,
-                              str(args.steps), str(args.rounds), str(ROOT / "scripts")],
+                              str(args.steps), str(args.rounds), str(ROOT / "scripts"),
+                              str(npieces), str(spinup)],
                              env=env, check=True,
                              capture_output=True, text=True, cwd=ROOT).stdout
     res = json.loads(out.strip().splitlines()[-1])
@@ -169,9 +210,12 @@ def main() -> int:
     print(json.dumps({
         "grains": res["grains"], "steps": args.steps, "rounds": args.rounds,
         "cpu_s_per_step": base / args.steps,
-        "share_of_step": {PIECES[k]: round((t[k] - base) / base, 3) for k in range(1, 6)},
+        "share_of_step": {PIECES[k]: round((t[k] - base) / base, 3)
+                          for k in range(1, npieces)},
+        "awake_share_of_grain_steps": round(res["awake_share"], 3),
         "note": "extra CPU time when the piece runs twice, over the kernel's own; best of "
-                "--rounds, one process, one thread, sleeping off"}))
+                "--rounds, one process, one thread, sleeping "
+                + ("on" if args.sleep else "off")}))
     return 0
 
 

@@ -11,16 +11,17 @@ from pathlib import Path
 
 
 def bench_engine(scene_name: str = "paper", workdir: str | Path = "runs/bench_dem",
-                 spinup_s: float = 0.02):
+                 spinup_s: float = 0.02, sleep: bool = False):
     """(scene, contact parameters, the settled GrainState, the wind, an Engine after
     ``spinup_s`` of wind). Imports harness from sys.path, so a caller that put a copy of
-    the package first gets that copy."""
+    the package first gets that copy. ``sleep``: with the scene's sleeping rule on (the
+    bed settles the same; its grains fall asleep during the spin-up)."""
     from harness.grains.native import NativeDEM
     from harness.grains.native.engine import Engine
     from harness.scene import contact_parameters, load
     from harness.wind.grid import column
     from harness.wind.loglaw import log_law_wind
-    scene = load(scene_name, ["dem.sleep=false"])
+    scene = load(scene_name, [f"dem.sleep={str(bool(sleep)).lower()}"])
     col = column(scene)
     dem = NativeDEM(scene, col)
     dem.prepare(Path(workdir))
