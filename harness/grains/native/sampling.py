@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from ..stats import Accumulator
@@ -38,14 +39,7 @@ def _sample(y, depth_m, vx, rad, drag_c, with_drag, bin_h_m, nbins, top_m, faces
         volume[b] += vol
         u_sum[b] += u
         flux += density_kg_m3 * vol * u
-        lo, hi = 0, faces_m.size           # first face above yi (searchsorted, right)
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if faces_m[mid] <= yi:
-                lo = mid + 1
-            else:
-                hi = mid
-        c = min(max(lo - 1, 0), ncell - 1)
+        c = min(max(np.searchsorted(faces_m, yi, side="right") - 1, 0), ncell - 1)
         cell_vol[c] += vol
         if with_drag:
             cell_c[c] += drag_c[i]
