@@ -122,7 +122,7 @@ def _resume_check(out, scene, fluid: str, dem: str, force: bool) -> dict | None:
     s = p / "summary.json"
     if s.is_file():
         summary = json.loads(s.read_text())
-        if not str(summary.get("reason", "")).startswith("failed:"):
+        if not failed(summary):
             return summary
     return None
 
@@ -409,19 +409,28 @@ def _threads(n: int | None) -> int:
         raise SceneError(f"--threads {n}: {exc}", "--threads", n) from None
 
 
+FAILED = "failed: "   # how the reason of a failed (maybe resumable) run's summary begins
+
+
+def failed(summary: dict) -> bool:
+    """Whether a summary.json is a failed run's (stopped by a signal or an error), not a
+    finished run's verdict: --resume, a rerun batch and the walk's archive redo such runs."""
+    return str(summary.get("reason", "")).startswith(FAILED.strip())
+
+
 def _write_failure(rd, scene, coupler, exc, t_start, fluid, dem, vers, parallel,
                    start_record) -> None:
     """The failed summary.json and logs/traceback.txt; never raises (a full disk or a
     read-only directory must not hide the original error)."""
     import traceback
     if isinstance(exc, KeyboardInterrupt):
-        reason = "failed: interrupted (SIGINT); resumable with --resume"
+        reason = FAILED + "interrupted (SIGINT); resumable with --resume"
     elif isinstance(exc, Interrupted):
-        reason = f"failed: {exc}; resumable with --resume"
+        reason = f"{FAILED}{exc}; resumable with --resume"
     elif isinstance(exc, SandflowError):
-        reason = f"failed: {exc}"
+        reason = f"{FAILED}{exc}"
     else:
-        reason = f"failed: internal error: {type(exc).__name__}: {exc}"
+        reason = f"{FAILED}internal error: {type(exc).__name__}: {exc}"
     try:
         rd.write_text(TRACEBACK_FILE, "".join(traceback.format_exception(exc)))
         tables.write_history(rd, coupler.history)

@@ -26,6 +26,7 @@ import numpy as np
 
 from .backends import DEM, FLUID
 from .errors import SandflowError, SceneError
+from .runner import failed
 from .output.rundir import atomic_write_json, atomic_write_text, table_text
 from .scene import dumps, load
 from .scene.loader import BUILTIN, parse_override
@@ -138,8 +139,7 @@ def interrupted(run_dir: Path, from_run: str | None) -> bool:
         if not (run_dir / "scene.toml").is_file():
             return False
         s = run_dir / "summary.json"
-        if s.is_file() and not str(json.loads(s.read_text()).get("reason", "")).startswith(
-                "failed:"):
+        if s.is_file() and not failed(json.loads(s.read_text())):
             return False
     except (OSError, ValueError):
         return False
@@ -153,7 +153,7 @@ def finished(run_dir: Path, scene_text: str, fluid: str, dem: str) -> dict | Non
         same = (run_dir / "scene.toml").read_text() == scene_text
     except (OSError, ValueError):
         return None
-    if not same or str(s.get("reason", "")).startswith("failed"):
+    if not same or failed(s):
         return None
     if s.get("backends") != {"fluid": fluid, "dem": dem}:
         return None

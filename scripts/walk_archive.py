@@ -26,6 +26,8 @@ import sys
 import tarfile
 from pathlib import Path
 
+from harness.runner import failed
+
 FILES = ("summary.json", "scene.toml", "grain_profile.csv", "wind_profile.csv",
          "history.csv")
 START = "stages/start.json"
@@ -37,7 +39,7 @@ def _finished(point: Path) -> bool:
         s = json.loads((point / "summary.json").read_text())
     except (OSError, ValueError):
         return False
-    return not str(s.get("reason", "")).startswith("failed")
+    return not failed(s)
 
 
 def pack(walk: Path, archive: Path) -> list[str]:
