@@ -10,12 +10,18 @@ rewritten once there, so a version-controlled archive grows by the new points on
 holding what the walk and its report need of it: summary.json, scene.toml,
 grain_profile.csv, wind_profile.csv, history.csv, stages/start.json (its start, the
 ``from`` path made relative to the walk) and state/ (the final state the next point
-starts from). About 100-150 kB a point on `quick`'s slab. Points stopped midway are not
-packed (their checkpoints are the machine's); a rerun starts them again.
+starts from). About 100-150 kB a point on `quick`'s slab.
+
+A point stopped midway (its job ended with the machine's time: a checkpoint and no
+finished summary) goes whole but for vtk/ and figures/ to ARCHIVE_DIR/stopped/seed_S/
+NAME.tar.xz, about 1-2 MB on a slab 4 times `quick`'s; a later pack replaces it, and
+removes it once the point has finished and is packed.
 
 ``unpack`` extracts them under FLUXLAW_DIR/points/ and makes each ``from`` absolute again
-there. Then the same ``sandflow fluxlaw SCENE --out FLUXLAW_DIR ...`` command continues
-the walk after its finished points, and ``--report`` draws the table and chart of them.
+there; a stopped point only where the point has no checkpoint of its own. Then the same
+``sandflow fluxlaw SCENE --out FLUXLAW_DIR ...`` command continues the walk after its
+finished points, resuming the stopped ones from their checkpoints (--resume's bit-for-bit
+continuation), and ``--report`` draws the table and chart of the finished ones.
 """
 from __future__ import annotations
 
@@ -31,7 +37,10 @@ from harness.runner import failed
 FILES = ("summary.json", "scene.toml", "grain_profile.csv", "wind_profile.csv",
          "history.csv")
 START = "stages/start.json"
+START_META = "stages/start/meta.json"   # its "copied_from": where the start was read
 STATE = "state"
+STOPPED = "stopped"                     # ARCHIVE/stopped/: points stopped midway
+LEFT_OUT = ("vtk", "figures")           # of a stopped point: rewritten when it finishes
 
 
 def _finished(point: Path) -> bool:
@@ -42,33 +51,74 @@ def _finished(point: Path) -> bool:
     return not failed(s)
 
 
+def _checkpointed(point: Path) -> bool:
+    """A point some run of which wrote a checkpoint (its stages' checkpoint.npz)."""
+    return any(point.glob("stages/*/checkpoint.npz"))
+
+
+def _add_json(tar: tarfile.TarFile, arcname: str, doc: dict) -> None:
+    data = json.dumps(doc, indent=2).encode()
+    info = tarfile.TarInfo(arcname)
+    info.size = len(data)
+    tar.addfile(info, io.BytesIO(data))
+
+
+def _add_start(tar: tarfile.TarFile, point: Path, walk: Path) -> None:
+    """The start record (and the start copy's meta) with their paths relative to ``walk``."""
+    start = json.loads((point / START).read_text())
+    if start.get("from") is not None:
+        start["from"] = str(Path(start["from"]).resolve().relative_to(walk.resolve()))
+    _add_json(tar, START, start)
+    if (point / START_META).is_file():
+        meta = json.loads((point / START_META).read_text())
+        if meta.get("copied_from"):
+            meta["copied_from"] = str(Path(meta["copied_from"]).resolve().relative_to(
+                walk.resolve()))
+        _add_json(tar, START_META, meta)
+
+
+def _write(dest: Path, fill) -> None:
+    """The archive ``dest`` written whole or not at all (``fill(tar)`` adds its members)."""
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_suffix(".part")
+    with tarfile.open(tmp, "w:xz") as tar:
+        fill(tar)
+    tmp.replace(dest)
+
+
 def pack(walk: Path, archive: Path) -> list[str]:
-    """Archive every finished point of ``walk`` not yet in ``archive``; their names."""
+    """Archive every finished point of ``walk`` not yet in ``archive``, and every point
+    stopped midway (replacing its older archive); their names, a stopped one's with
+    " (stopped)"."""
     done = []
     for point in sorted(walk.glob("points/seed_*/*")):
-        if not point.is_dir() or not _finished(point):
+        if not point.is_dir():
             continue
         rel = point.relative_to(walk)
         dest = archive / rel.parent / f"{rel.name}.tar.xz"
-        if dest.exists():
-            continue
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        tmp = dest.with_suffix(".part")
-        with tarfile.open(tmp, "w:xz") as tar:
-            for name in FILES:
-                if (point / name).is_file():
-                    tar.add(point / name, arcname=name)
-            start = json.loads((point / START).read_text())
-            if start.get("from") is not None:
-                start["from"] = str(Path(start["from"]).resolve().relative_to(walk.resolve()))
-            data = json.dumps(start, indent=2).encode()
-            info = tarfile.TarInfo(START)
-            info.size = len(data)
-            tar.addfile(info, io.BytesIO(data))
-            if (point / STATE).is_dir():
-                tar.add(point / STATE, arcname=STATE)
-        tmp.rename(dest)
-        done.append(str(rel))
+        stopped = archive / STOPPED / rel.relative_to("points").parent / f"{rel.name}.tar.xz"
+        if _finished(point):
+            if not dest.exists():
+                def fill(tar, point=point):
+                    for name in FILES:
+                        if (point / name).is_file():
+                            tar.add(point / name, arcname=name)
+                    _add_start(tar, point, walk)
+                    if (point / STATE).is_dir():
+                        tar.add(point / STATE, arcname=STATE)
+                _write(dest, fill)
+                done.append(str(rel))
+            stopped.unlink(missing_ok=True)
+        elif _checkpointed(point) and (point / START).is_file():
+            def fill(tar, point=point):
+                for f in sorted(point.rglob("*")):
+                    r = f.relative_to(point)
+                    if (f.is_file() and r.parts[0] not in LEFT_OUT
+                            and str(r) not in (START, START_META)):
+                        tar.add(f, arcname=str(r))
+                _add_start(tar, point, walk)
+            _write(stopped, fill)
+            done.append(f"{rel} (stopped)")
     return done
 
 
@@ -76,19 +126,25 @@ def unpack(archive: Path, walk: Path) -> list[str]:
     """Extract every archived point into ``walk`` (an existing point directory is left
     alone); their names."""
     done = []
-    for tarpath in sorted(archive.glob("points/seed_*/*.tar.xz")):
+    finished = sorted(archive.glob("points/seed_*/*.tar.xz"))
+    for tarpath in finished + sorted(archive.glob(f"{STOPPED}/seed_*/*.tar.xz")):
         rel = tarpath.relative_to(archive)
-        point = walk / rel.parent / rel.name[:-len(".tar.xz")]
-        if (point / "summary.json").exists():
+        is_stopped = rel.parts[0] == STOPPED
+        point = walk / "points" / rel.relative_to(rel.parts[0]).parent / rel.name[
+            :-len(".tar.xz")]
+        if (point / "summary.json").exists() or (is_stopped and _checkpointed(point)):
             continue
         point.mkdir(parents=True, exist_ok=True)
         with tarfile.open(tarpath, "r:xz") as tar:
             tar.extractall(point, filter="data")
-        start = json.loads((point / START).read_text())
-        if start.get("from") is not None:
-            start["from"] = str((walk / start["from"]).resolve())
-            (point / START).write_text(json.dumps(start, indent=2))
-        done.append(str(point.relative_to(walk)))
+        for name, key in ((START, "from"), (START_META, "copied_from")):
+            if not (point / name).is_file():
+                continue
+            doc = json.loads((point / name).read_text())
+            if doc.get(key):
+                doc[key] = str((walk / doc[key]).resolve())
+                (point / name).write_text(json.dumps(doc, indent=2))
+        done.append(str(point.relative_to(walk)) + (" (stopped)" if is_stopped else ""))
     return done
 
 

@@ -1,6 +1,6 @@
 """scripts/walk_archive.py: a walk's finished points packed on one machine and unpacked on
-another are the walk's finished points there (the next point's start found, the stopped
-point left out)."""
+another are the walk's finished points there (the next point's start found), and a point
+stopped midway with its checkpoint resumes there; one never started is left out."""
 from __future__ import annotations
 
 import json
@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from harness.coupling.start import started_from
-from harness.sweep import finished
+from harness.sweep import finished, interrupted
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "walk_archive.py"
 SCENE = "name = 'x'\n"
@@ -57,3 +57,39 @@ def test_pack_and_unpack_carry_the_finished_points(tmp_path):
     assert started_from(first, None)
     assert started_from(second, str(first))                  # the chain's link, moved along
     assert not (there / "points" / "seed_1" / "ustar_0.700").exists()
+
+
+def test_a_stopped_point_is_carried_whole_and_resumes_there(tmp_path):
+    """A point stopped midway goes to stopped/ with its checkpoint (its vtk/ left out),
+    is replaced by a later pack, resumes on the other machine (its start's link moved
+    along) and leaves stopped/ once it has finished and been packed."""
+    ok = {"reason": "statistically steady", "backends": {"fluid": "native", "dem": "native"}}
+    walk = tmp_path / "here"
+    a = _point(walk, "ustar_0.800", None, ok)
+    b = _point(walk, "ustar_0.750", a, {"reason": "failed: interrupted (SIGTERM)"})
+    (b / "stages" / "concurrent").mkdir()
+    (b / "stages" / "concurrent" / "checkpoint.npz").write_bytes(b"block 10")
+    (b / "stages" / "start").mkdir()
+    (b / "stages" / "start" / "meta.json").write_text(json.dumps({"copied_from": str(a)}))
+    arch = tmp_path / "archive"
+    assert _run("pack", walk, arch)["points"] == ["points/seed_1/ustar_0.750 (stopped)",
+                                                  "points/seed_1/ustar_0.800"]
+    (b / "stages" / "concurrent" / "checkpoint.npz").write_bytes(b"block 20")
+    assert _run("pack", walk, arch)["points"] == ["points/seed_1/ustar_0.750 (stopped)"]
+    there = tmp_path / "there"
+    assert _run("unpack", arch, there)["points"] == ["points/seed_1/ustar_0.800",
+                                                     "points/seed_1/ustar_0.750 (stopped)"]
+    first, second = (there / "points" / "seed_1" / n for n in ("ustar_0.800", "ustar_0.750"))
+    assert (second / "stages" / "concurrent" / "checkpoint.npz").read_bytes() == b"block 20"
+    assert not (second / "vtk").exists()
+    assert interrupted(second, str(first))                   # a rerun resumes it there
+    meta = json.loads((second / "stages" / "start" / "meta.json").read_text())
+    assert Path(meta["copied_from"]) == first.resolve()
+    # a point with a checkpoint of its own there is not overwritten
+    (second / "stages" / "concurrent" / "checkpoint.npz").write_bytes(b"block 30")
+    assert _run("unpack", arch, there)["points"] == []
+    assert (second / "stages" / "concurrent" / "checkpoint.npz").read_bytes() == b"block 30"
+    # finished and packed: stopped/ no longer holds it
+    (b / "summary.json").write_text(json.dumps(ok))
+    assert _run("pack", walk, arch)["points"] == ["points/seed_1/ustar_0.750"]
+    assert not list((arch / "stopped").rglob("*.tar.xz"))
