@@ -15,7 +15,9 @@ starts from). About 100-150 kB a point on `quick`'s slab.
 A point stopped midway (its job ended with the machine's time: a checkpoint and no
 finished summary) goes whole but for vtk/ and figures/ to ARCHIVE_DIR/stopped/seed_S/
 NAME.tar.xz, about 1-2 MB on a slab 4 times `quick`'s; a later pack replaces it, and
-removes it once the point has finished and is packed.
+removes it once the point has finished and is packed. Stop the walk first (SIGTERM: each
+running point writes its checkpoint and a failed summary), so that no checkpoint is
+being written while it is packed.
 
 ``unpack`` extracts them under FLUXLAW_DIR/points/ and makes each ``from`` absolute again
 there; a stopped point only where the point has no checkpoint of its own. Then the same
