@@ -1,6 +1,6 @@
 """Carry a flux-law walk's finished points from one machine to another, small enough to keep.
 
-    .venv/bin/python scripts/walk_archive.py pack FLUXLAW_DIR ARCHIVE_DIR
+    .venv/bin/python scripts/walk_archive.py pack FLUXLAW_DIR ARCHIVE_DIR [--stopped]
     .venv/bin/python scripts/walk_archive.py unpack ARCHIVE_DIR FLUXLAW_DIR
 
 A walk (`sandflow fluxlaw`) takes tens of CPU-hours; a machine whose disk is not kept
@@ -12,12 +12,12 @@ grain_profile.csv, wind_profile.csv, history.csv, stages/start.json (its start, 
 ``from`` path made relative to the walk) and state/ (the final state the next point
 starts from). About 100-150 kB a point on `quick`'s slab.
 
-A point stopped midway (its job ended with the machine's time: a checkpoint and no
-finished summary) goes whole but for vtk/ and figures/ to ARCHIVE_DIR/stopped/seed_S/
+With ``--stopped``, a point stopped midway (its job ended with the machine's time: a
+checkpoint and no finished summary) goes too, whole but for vtk/ and figures/ to ARCHIVE_DIR/stopped/seed_S/
 NAME.tar.xz, about 1-2 MB on a slab 4 times `quick`'s; a later pack replaces it, and
 removes it once the point has finished and is packed. Stop the walk first (SIGTERM: each
-running point writes its checkpoint and a failed summary), so that no checkpoint is
-being written while it is packed.
+running point keeps its last checkpoint and writes a failed summary): a running point's
+checkpoint is rewritten after every block and could be packed half old, half new.
 
 ``unpack`` extracts them under FLUXLAW_DIR/points/ and makes each ``from`` absolute again
 there; a stopped point only where the point has no checkpoint of its own. Then the same
@@ -88,10 +88,10 @@ def _write(dest: Path, fill) -> None:
     tmp.replace(dest)
 
 
-def pack(walk: Path, archive: Path) -> list[str]:
-    """Archive every finished point of ``walk`` not yet in ``archive``, and every point
-    stopped midway (replacing its older archive); their names, a stopped one's with
-    " (stopped)"."""
+def pack(walk: Path, archive: Path, stopped_too: bool = False) -> list[str]:
+    """Archive every finished point of ``walk`` not yet in ``archive`` and, with
+    ``stopped_too``, every point stopped midway (replacing its older archive); their names,
+    a stopped one's with " (stopped)"."""
     done = []
     for point in sorted(walk.glob("points/seed_*/*")):
         if not point.is_dir():
@@ -111,7 +111,7 @@ def pack(walk: Path, archive: Path) -> list[str]:
                 _write(dest, fill)
                 done.append(str(rel))
             stopped.unlink(missing_ok=True)
-        elif _checkpointed(point) and (point / START).is_file():
+        elif stopped_too and _checkpointed(point) and (point / START).is_file():
             def fill(tar, point=point):
                 for f in sorted(point.rglob("*")):
                     r = f.relative_to(point)
@@ -155,11 +155,15 @@ def main() -> int:
     ap.add_argument("action", choices=("pack", "unpack"))
     ap.add_argument("source", type=Path)
     ap.add_argument("dest", type=Path)
+    ap.add_argument("--stopped", action="store_true",
+                    help="pack: the points stopped midway too, with their checkpoints "
+                         "(stop the walk first)")
     a = ap.parse_args()
     if not a.source.is_dir():
         print(f"walk_archive: {a.source}: not a directory", file=sys.stderr)
         return 2
-    names = (pack if a.action == "pack" else unpack)(a.source, a.dest)
+    names = (pack(a.source, a.dest, a.stopped) if a.action == "pack"
+             else unpack(a.source, a.dest))
     print(json.dumps({"action": a.action, "points": names}))
     return 0
 

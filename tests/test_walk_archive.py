@@ -72,10 +72,12 @@ def test_a_stopped_point_is_carried_whole_and_resumes_there(tmp_path):
     (b / "stages" / "start").mkdir()
     (b / "stages" / "start" / "meta.json").write_text(json.dumps({"copied_from": str(a)}))
     arch = tmp_path / "archive"
-    assert _run("pack", walk, arch)["points"] == ["points/seed_1/ustar_0.750 (stopped)",
-                                                  "points/seed_1/ustar_0.800"]
+    assert _run("pack", walk, arch)["points"] == ["points/seed_1/ustar_0.800"]  # not asked
+    assert _run("pack", walk, arch, "--stopped")["points"] == [
+        "points/seed_1/ustar_0.750 (stopped)"]
     (b / "stages" / "concurrent" / "checkpoint.npz").write_bytes(b"block 20")
-    assert _run("pack", walk, arch)["points"] == ["points/seed_1/ustar_0.750 (stopped)"]
+    assert _run("pack", walk, arch, "--stopped")["points"] == [
+        "points/seed_1/ustar_0.750 (stopped)"]
     there = tmp_path / "there"
     assert _run("unpack", arch, there)["points"] == ["points/seed_1/ustar_0.800",
                                                      "points/seed_1/ustar_0.750 (stopped)"]
@@ -91,5 +93,5 @@ def test_a_stopped_point_is_carried_whole_and_resumes_there(tmp_path):
     assert (second / "stages" / "concurrent" / "checkpoint.npz").read_bytes() == b"block 30"
     # finished and packed: stopped/ no longer holds it
     (b / "summary.json").write_text(json.dumps(ok))
-    assert _run("pack", walk, arch)["points"] == ["points/seed_1/ustar_0.750"]
+    assert _run("pack", walk, arch, "--stopped")["points"] == ["points/seed_1/ustar_0.750"]
     assert not list((arch / "stopped").rglob("*.tar.xz"))
