@@ -11,6 +11,7 @@ import sys
 
 from . import __version__
 from .errors import SandflowError, SceneError
+from .scene.loader import BUILTIN
 
 
 class _Parser(argparse.ArgumentParser):
@@ -34,7 +35,7 @@ def _parser() -> argparse.ArgumentParser:
                         "default $SANDFLOW_MACHINE, else local mpirun (harness/machine.py)")
 
     def scene_args(sp):
-        sp.add_argument("scene", help="built-in scene name (paper, quick) or a TOML file")
+        sp.add_argument("scene", help=f"built-in scene name ({', '.join(BUILTIN)}) or a TOML file")
         sp.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="SECTION.KEY=VALUE", help="override a scene key (repeatable)")
 
@@ -79,7 +80,7 @@ def _parser() -> argparse.ArgumentParser:
     mpi_args(rr)
 
     w = sub.add_parser("sweep", help="run a parameter grid: one run directory per point")
-    w.add_argument("scene", help="built-in scene name (paper, quick) or a TOML file")
+    w.add_argument("scene", help=f"built-in scene name ({', '.join(BUILTIN)}) or a TOML file")
     w.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="SECTION.KEY=V1[,V2,...]",
                    help="a scene key; comma-separated values make a sweep axis (repeatable; "

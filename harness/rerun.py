@@ -66,6 +66,12 @@ def rerun_iteration(run_dir, iteration: int, out=None, *, force: bool = False,
         raise SceneError(f"{run_dir}: a wind-only run has no coupling iterations to rerun "
                          "(rerun its wind case by hand: stages/iter_00/wind)", "RUN_DIR",
                          str(run_dir))
+    if scene.coupling.mode != "alternating":
+        raise SceneError(f"{run_dir}: rerun repeats a coupling iteration of the alternating "
+                         f"mode; this run used coupling.mode = '{scene.coupling.mode}', which "
+                         "has blocks and one rolling checkpoint, no iterations "
+                         "(sandflow run ... --resume continues it bit for bit)",
+                         "coupling.mode", scene.coupling.mode)
     it = int(iteration)
     if it < 1 or it > scene.coupling.max_iterations:
         raise SceneError(f"iteration {it}: must be between 1 and coupling.max_iterations "

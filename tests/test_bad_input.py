@@ -110,3 +110,15 @@ def test_run_refuses_what_would_cost_too_much_or_not_fit(tmp_path, monkeypatch):
     rc, err = _main(["run", "quick", "--out", str(out)])
     assert rc == 2 and "GB available" in err, err
     assert not out.exists()
+
+
+def test_rerun_refuses_a_concurrent_run_and_says_why(tmp_path):
+    """rerun repeats an alternating iteration: a concurrent run (quick's default) has none,
+    so it is refused with exit 2 naming the mode, not a missing-bed error or a stage run."""
+    from harness.scene import dumps, load
+    (tmp_path / "scene.toml").write_text(dumps(load("quick")))
+    err = io.StringIO()
+    with redirect_stderr(err):
+        rc = main(["rerun", str(tmp_path), "1", "--quiet"])
+    assert rc == 2
+    assert "coupling.mode = 'concurrent'" in err.getvalue() and "--resume" in err.getvalue()

@@ -58,3 +58,23 @@ def test_a_bounce_on_the_floor_is_a_rebound_with_its_horizontal_ratio():
     assert s["rebounds"]["hops"] == len(h["grain"]) - 1
     assert s["rebounds"]["flux_kg_per_m_s"] > 0
     assert s["rebounds"]["stress_m2_per_s2"] == pytest.approx(0.0, abs=1e-12)   # no wind
+
+
+def test_the_last_state_is_an_alternating_runs_last_stage_else_the_final_state(tmp_path):
+    """A concurrent run has no stages/iter_*/dem: hops continue its final state/grains.npz;
+    an alternating run's last stage wins over it; a run with neither is refused (exit 2)."""
+    from harness.errors import SceneError
+    from harness.grains.state_io import save_state
+    f = lambda v: np.array([float(v)])
+    st = lambda y: GrainState(x_m=f(1e-3), y_m=f(y), vx_m_per_s=f(0), vy_m_per_s=f(0),
+                              omega_rad_per_s=f(0), diameter_m=f(D))
+    with pytest.raises(SceneError) as exc:
+        hops.last_state(tmp_path)
+    assert exc.value.exit_code == 2 and "state/grains.npz" in str(exc.value)
+    save_state(tmp_path / "state" / "grains.npz", st(1e-3))
+    s, path = hops.last_state(tmp_path)
+    assert path == tmp_path / "state" / "grains.npz" and s.y_m[0] == 1e-3
+    for it, y in ((1, 2e-3), (2, 3e-3)):
+        save_state(tmp_path / "stages" / f"iter_{it:02d}" / "dem" / "dem_state.npz", st(y))
+    s, path = hops.last_state(tmp_path)
+    assert path.parent.parent.name == "iter_02" and s.y_m[0] == 3e-3

@@ -22,12 +22,16 @@ from ..grains.state_io import load_state
 
 
 def last_state(run: Path):
-    """The last DEM state a native alternating run saved, and its path."""
+    """The last DEM state a native run saved, and its path: an alternating run's last
+    stage (stages/iter_*/dem/dem_state.npz), else the run's final state (state/grains.npz,
+    what either mode leaves for run --from)."""
     states = sorted(run.glob("stages/iter_*/dem/dem_state.npz"))
-    if not states:
-        raise SceneError(f"{run}: no stages/iter_*/dem/dem_state.npz (a native DEM run?)",
-                         "RUN_DIR", str(run))
-    return load_state(states[-1])[0], states[-1]
+    final = run / "state" / "grains.npz"
+    if not states and not final.is_file():
+        raise SceneError(f"{run}: neither stages/iter_*/dem/dem_state.npz nor state/grains.npz "
+                         "(a finished native DEM run?)", "RUN_DIR", str(run))
+    path = states[-1] if states else final
+    return load_state(path)[0], path
 
 
 def follow(e: Engine, level_m: float, duration_s: float, every: int, window_s: float,
