@@ -607,11 +607,21 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
                 p = next_point(ch)
     else:
         submit, as_completed, close = engine
+        # a local pool gets a point only when a worker is free (so "running" is true), the
+        # chain least far along first: every seed reaches a u* before any goes below it,
+        # and the threshold needs them all; a Dask cluster queues every chain's head
+        slots = len(chains) if scheduler else max(1, int(workers))
+        ready = [(ch, heads[ch.seed]) for ch in chains if heads[ch.seed] is not None]
+        pending = {}
+
+        def launch() -> None:
+            while ready and len(pending) < slots:
+                ch, p = ready.pop(min(range(len(ready)), key=lambda j: (
+                    ready[j][0].i, chains.index(ready[j][0]))))
+                pending[submit(run_point, *starting(ch, p))] = (ch, p)
+
         try:
-            pending = {}
-            for ch in chains:
-                if heads[ch.seed] is not None:
-                    pending[submit(run_point, *starting(ch, heads[ch.seed]))] = (ch, heads[ch.seed])
+            launch()
             while pending:
                 fut = next(iter(as_completed(list(pending))))
                 ch, p = pending.pop(fut)
@@ -623,7 +633,8 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
                 finish(ch, p, rec)
                 nxt = next_point(ch)
                 if nxt is not None:
-                    pending[submit(run_point, *starting(ch, nxt))] = (ch, nxt)
+                    ready.append((ch, nxt))
+                launch()
         except BaseException:
             close(abort=True)
             raise

@@ -171,6 +171,40 @@ def test_a_failed_point_ends_its_chain_only(tmp_path, monkeypatch):
     assert list(rows["n_seeds"]) == [2, 1, 1]
 
 
+def _fifo_engine(outstanding: list):
+    """executor()'s (submit, as_completed, close) run in this process: a point runs when
+    as_completed reaches it, first submitted first; ``outstanding`` records how many points
+    were submitted and not yet finished at each submission."""
+    from concurrent.futures import Future
+    queue = []
+
+    def submit(fn, *args):
+        f = Future()
+        queue.append((f, fn, args))
+        outstanding.append(sum(not q.done() for q, _, _ in queue))
+        return f
+
+    def as_completed(futures):
+        f, fn, args = next(q for q in queue if not q[0].done() and q[0] in futures)
+        f.set_result(fn(*args))
+        yield f
+
+    return submit, as_completed, lambda abort=False: None
+
+
+def test_a_pool_gets_a_point_per_free_worker_the_chain_least_far_along_first(
+        tmp_path, monkeypatch):
+    """2 workers, 3 chains: never more than 2 points handed out (a third would wait in the
+    pool's queue while announced as running), and every seed runs a u* before any seed
+    goes below it."""
+    calls, outstanding = [], []
+    monkeypatch.setattr(fl, "run_point", _fake_run(set(), calls=calls))
+    monkeypatch.setattr(fl, "executor", lambda workers, scheduler: _fifo_engine(outstanding))
+    fl.fluxlaw("quick", tmp_path / "f", "0.6:0.4:0.1", "1,2,3", TINY, quiet=True, workers=2)
+    assert max(outstanding) == 2 and len(outstanding) == 9
+    assert calls == [(s, u) for u in (0.6, 0.5, 0.4) for s in (1, 2, 3)]
+
+
 def _point(seed, u, grains_in_flight, converged=True, branch="down"):
     p = fl.FluxPoint(seed, branch, u, f"ustar_{u:.3f}", None, ())
     p.status, p.summary = "ok", {"converged": converged}
