@@ -361,6 +361,49 @@ def table_rows(chains: list[Chain], scene) -> list[dict]:
     return rows
 
 
+MONOTONIC_Z = 2.0   # a rise of the flux as u* falls counts beyond this many standard errors
+
+
+def _row_error(row: dict) -> float:
+    """A row's mean flux's standard error, kg/(m s): over seeds (sd / sqrt n) or, with
+    one seed, that run's own."""
+    sem = row.get("flux_sem_kg_per_m_s", math.nan)
+    if math.isfinite(sem):
+        return sem
+    own = [v for k, v in row.items() if k.startswith("flux_std_error_seed_")
+           and isinstance(v, float) and math.isfinite(v)]
+    return own[0] if row.get("n_seeds") == 1 and own else math.nan
+
+
+def monotonicity(rows: list[dict]) -> dict:
+    """Whether the mean flux falls with u* within its scatter, each branch on its own:
+    for every two neighbouring u* with a flux, the gap (higher u* minus lower), its
+    standard error (the two means' combined) and z = gap / error. ``monotonic``: no step
+    where the flux rises as u* falls by more than MONOTONIC_Z errors; ``strict``: every
+    gap positive."""
+    out = {"rule": f"neighbouring u* of a branch: flux(higher) - flux(lower) > -{MONOTONIC_Z:g} "
+                   "combined standard errors (each mean's: sd over seeds / sqrt n, or the "
+                   "one seed's own)", "branches": {}}
+    for branch in dict.fromkeys(r["branch"] for r in rows):
+        pts = sorted(((r["u_star_m_per_s"], r["flux_mean_kg_per_m_s"], _row_error(r))
+                      for r in rows if r["branch"] == branch
+                      and math.isfinite(r.get("flux_mean_kg_per_m_s", math.nan))),
+                     reverse=True)
+        steps = []
+        for (u_hi, q_hi, e_hi), (u_lo, q_lo, e_lo) in zip(pts, pts[1:]):
+            err = math.hypot(e_hi, e_lo)
+            steps.append({"u_star_high_m_per_s": u_hi, "u_star_low_m_per_s": u_lo,
+                          "gap_kg_per_m_s": q_hi - q_lo, "gap_std_error_kg_per_m_s": err,
+                          "z": (q_hi - q_lo) / err if err > 0 else math.nan})
+        zs = [s["z"] for s in steps if math.isfinite(s["z"])]
+        out["branches"][branch] = {
+            "points": len(pts), "steps": steps,
+            "monotonic": bool(steps) and all(z > -MONOTONIC_Z for z in zs),
+            "strict": bool(steps) and all(s["gap_kg_per_m_s"] > 0 for s in steps),
+            "smallest_z": min(zs) if zs else None}
+    return out
+
+
 def cessation_threshold(chains: list[Chain], u_stars: list[float]) -> dict:
     """The lowest u* of the descending branch with transport sustained in every seed
     there and at every higher u*; uncertainty from half the step and the chains' own
@@ -405,6 +448,7 @@ def cessation_threshold(chains: list[Chain], u_stars: list[float]) -> dict:
         thr = max(lowest.values())   # every seed sustained there and above
         vals = np.array(list(lowest.values()), dtype=float)
         sem = float(np.std(vals, ddof=1) / math.sqrt(vals.size)) if vals.size > 1 else 0.0
+        sem = 0.0 if sem < 1e-9 * float(vals.mean()) else sem   # equal u*: round-off, not scatter
         half = 0.5 * step if math.isfinite(step) else 0.0
         out.update(u_star_m_per_s=thr, uncertainty_m_per_s=math.hypot(half, sem),
                    chain_mean_m_per_s=float(vals.mean()), chain_sem_m_per_s=sem,
@@ -438,7 +482,7 @@ def _write_outputs(out: Path, meta: dict, chains: list[Chain], scene, u_stars) -
                        "lowest_sustained_u_star_m_per_s":
                            thr["per_chain_lowest_sustained_m_per_s"].get(str(ch.seed))}
                       for ch in chains],
-           "table": rows, "cessation_threshold": thr}
+           "table": rows, "cessation_threshold": thr, "monotonicity": monotonicity(rows)}
     atomic_write_json(out / "fluxlaw.json", rec)
     return rec
 
@@ -653,6 +697,15 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
             f"{out / 'fluxlaw.csv'}" + (f" ({thr['note']})" if thr["note"] else ""))
     else:
         say(f"cessation threshold: undetermined ({thr['note']}); see {out / 'fluxlaw.csv'}")
+    for branch, m in rec["monotonicity"]["branches"].items():
+        if m["steps"]:
+            say(f"flux against u* ({branch}, {m['points']} u*): "
+                + ("every step down in u* lowers it" if m["strict"] else
+                   "monotonic within its scatter" if m["monotonic"] else
+                   f"NOT monotonic: rises by more than {MONOTONIC_Z:g} standard errors as "
+                   "u* falls")
+                + (f" (smallest gap {m['smallest_z']:.2g} combined standard errors)"
+                   if m["smallest_z"] is not None else " (no errors to weigh the gaps)"))
     return rec
 
 

@@ -371,3 +371,27 @@ def test_a_stopped_point_after_a_point_that_ran_again_starts_afresh(law):
     assert len(first["segments"]) == 2                     # the first point continued
     assert len(second["segments"]) == 1                    # the second started again
     assert {p: p.stat().st_mtime_ns for p in kept if p.exists()} != kept
+
+
+def test_monotonicity_weighs_each_step_by_its_combined_standard_error():
+    """A flux that falls with u* is monotonic (strict); a rise of 1 combined error as u*
+    falls is within the scatter (monotonic, not strict); one of 3 is flagged."""
+    def row(u, q, sem, n=3, branch="down"):
+        return {"u_star_m_per_s": u, "branch": branch, "flux_mean_kg_per_m_s": q,
+                "flux_sem_kg_per_m_s": sem, "n_seeds": n}
+    falls = [row(0.6, 0.04, 0.002), row(0.5, 0.03, 0.002), row(0.4, 0.02, 0.001)]
+    m = fl.monotonicity(falls)["branches"]["down"]
+    assert m["monotonic"] and m["strict"] and m["points"] == 3
+    assert m["smallest_z"] == pytest.approx(0.01 / math.hypot(0.002, 0.002))   # 0.6 -> 0.5
+    e = math.hypot(0.002, 0.002)
+    within = [row(0.6, 0.03, 0.002), row(0.5, 0.03 + e, 0.002)]
+    m = fl.monotonicity(within)["branches"]["down"]
+    assert m["monotonic"] and not m["strict"] and m["smallest_z"] == pytest.approx(-1.0)
+    beyond = [row(0.6, 0.03, 0.002), row(0.5, 0.03 + 3 * e, 0.002)]
+    assert not fl.monotonicity(beyond)["branches"]["down"]["monotonic"]
+    # one seed: its own error; a row without a flux (not run) is left out
+    one = [row(0.6, 0.04, math.nan, n=1) | {"flux_std_error_seed_1_kg_per_m_s": 0.003},
+           row(0.5, math.nan, math.nan, n=0), row(0.4, 0.02, 0.001)]
+    m = fl.monotonicity(one)["branches"]["down"]
+    assert m["points"] == 2 and m["steps"][0]["gap_std_error_kg_per_m_s"] == pytest.approx(
+        math.hypot(0.003, 0.001))
