@@ -75,6 +75,9 @@ def main() -> int:
     thr = rec.get("cessation_threshold") or {}
     print(f"\ncessation threshold: {thr.get('u_star_m_per_s')} +- "
           f"{thr.get('uncertainty_m_per_s')} m/s ({thr.get('note') or 'no note'})")
+    for branch, m in ((rec.get("monotonicity") or {}).get("branches") or {}).items():
+        print(f"monotonic ({branch}): {m['monotonic']}, strict: {m['strict']}, smallest gap "
+              f"{m['smallest_z']} combined standard errors")
     return 0
 
 
