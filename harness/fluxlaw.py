@@ -365,25 +365,30 @@ MONOTONIC_Z = 2.0   # a rise of the flux as u* falls counts beyond this many sta
 
 
 def _row_error(row: dict) -> float:
-    """A row's mean flux's standard error, kg/(m s): over seeds (sd / sqrt n) or, with
-    one seed, that run's own."""
+    """A row's mean flux's standard error, kg/(m s): over seeds (sd / sqrt n) or, when
+    one seed's flux made the mean, that run's own (NaN if it has none)."""
     sem = row.get("flux_sem_kg_per_m_s", math.nan)
     if math.isfinite(sem):
         return sem
-    own = [v for k, v in row.items() if k.startswith("flux_std_error_seed_")
-           and isinstance(v, float) and math.isfinite(v)]
-    return own[0] if row.get("n_seeds") == 1 and own else math.nan
+    seeds = [k[len("flux_seed_"):-len("_kg_per_m_s")] for k, v in row.items()
+             if k.startswith("flux_seed_") and math.isfinite(_num(v))]
+    if len(seeds) != 1:
+        return math.nan
+    return _num(row.get(f"flux_std_error_seed_{seeds[0]}_kg_per_m_s"))
 
 
 def monotonicity(rows: list[dict]) -> dict:
     """Whether the mean flux falls with u* within its scatter, each branch on its own:
     for every two neighbouring u* with a flux, the gap (higher u* minus lower), its
     standard error (the two means' combined) and z = gap / error. ``monotonic``: no step
-    where the flux rises as u* falls by more than MONOTONIC_Z errors; ``strict``: every
-    gap positive."""
+    where the flux rises as u* falls by more than MONOTONIC_Z errors (None: fewer than
+    two u*, or a rise whose error is unknown); ``strict``: every gap positive (None: no
+    step)."""
     out = {"rule": f"neighbouring u* of a branch: flux(higher) - flux(lower) > -{MONOTONIC_Z:g} "
                    "combined standard errors (each mean's: sd over seeds / sqrt n, or the "
-                   "one seed's own)", "branches": {}}
+                   "one seed's own); each mean is over the seeds whose point finished there, "
+                   "so a seed whose transport died at a u* counts there and not below",
+           "branches": {}}
     for branch in dict.fromkeys(r["branch"] for r in rows):
         pts = sorted(((r["u_star_m_per_s"], r["flux_mean_kg_per_m_s"], _row_error(r))
                       for r in rows if r["branch"] == branch
@@ -396,10 +401,14 @@ def monotonicity(rows: list[dict]) -> dict:
                           "gap_kg_per_m_s": q_hi - q_lo, "gap_std_error_kg_per_m_s": err,
                           "z": (q_hi - q_lo) / err if err > 0 else math.nan})
         zs = [s["z"] for s in steps if math.isfinite(s["z"])]
+        unweighed_rise = any(not math.isfinite(s["z"]) and s["gap_kg_per_m_s"] < 0
+                             for s in steps)
+        monotonic = (None if not steps or (unweighed_rise and min(zs, default=0.0)
+                                           > -MONOTONIC_Z)
+                     else all(z > -MONOTONIC_Z for z in zs))
         out["branches"][branch] = {
-            "points": len(pts), "steps": steps,
-            "monotonic": bool(steps) and all(z > -MONOTONIC_Z for z in zs),
-            "strict": bool(steps) and all(s["gap_kg_per_m_s"] > 0 for s in steps),
+            "points": len(pts), "steps": steps, "monotonic": monotonic,
+            "strict": all(s["gap_kg_per_m_s"] > 0 for s in steps) if steps else None,
             "smallest_z": min(zs) if zs else None}
     return out
 
@@ -702,6 +711,8 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
             say(f"flux against u* ({branch}, {m['points']} u*): "
                 + ("every step down in u* lowers it" if m["strict"] else
                    "monotonic within its scatter" if m["monotonic"] else
+                   "undetermined: it rises as u* falls where the error is unknown"
+                   if m["monotonic"] is None else
                    f"NOT monotonic: rises by more than {MONOTONIC_Z:g} standard errors as "
                    "u* falls")
                 + (f" (smallest gap {m['smallest_z']:.2g} combined standard errors)"

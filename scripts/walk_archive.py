@@ -15,7 +15,8 @@ starts from). About 100-150 kB a point on `quick`'s slab.
 With ``--stopped``, a point stopped midway (its job ended with the machine's time: a
 checkpoint and no finished summary) goes too, whole but for vtk/ and figures/ to ARCHIVE_DIR/stopped/seed_S/
 NAME.tar.xz, about 1-2 MB on a slab 4 times `quick`'s; a later pack replaces it, and
-removes it once the point has finished and is packed. Stop the walk first (SIGTERM: each
+removes it once the point has finished and is packed (its vtk/ series, left out, then
+holds the frames after the resume only). Stop the walk first (SIGTERM: each
 running point keeps its last checkpoint and writes a failed summary): a running point's
 checkpoint is rewritten after every block and could be packed half old, half new.
 
@@ -65,17 +66,30 @@ def _add_json(tar: tarfile.TarFile, arcname: str, doc: dict) -> None:
     tar.addfile(info, io.BytesIO(data))
 
 
-def _add_start(tar: tarfile.TarFile, point: Path, walk: Path) -> None:
-    """The start record (and the start copy's meta) with their paths relative to ``walk``."""
+class PackError(Exception):
+    """A point that cannot be carried as it is (exit 2, nothing half written)."""
+
+
+def _relative(path: str, walk: Path, point: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(walk.resolve()))
+    except ValueError:
+        raise PackError(f"{point}: it started from {path}, outside the walk {walk} (moved "
+                        "since it ran?), so the link cannot be carried; pack the walk where "
+                        "it ran") from None
+
+
+def _add_start(tar: tarfile.TarFile, point: Path, walk: Path, with_meta: bool) -> None:
+    """The start record (and, ``with_meta``, the start copy's meta, as a stopped point
+    carries its copy) with their paths relative to ``walk``."""
     start = json.loads((point / START).read_text())
     if start.get("from") is not None:
-        start["from"] = str(Path(start["from"]).resolve().relative_to(walk.resolve()))
+        start["from"] = _relative(start["from"], walk, point)
     _add_json(tar, START, start)
-    if (point / START_META).is_file():
+    if with_meta and (point / START_META).is_file():
         meta = json.loads((point / START_META).read_text())
         if meta.get("copied_from"):
-            meta["copied_from"] = str(Path(meta["copied_from"]).resolve().relative_to(
-                walk.resolve()))
+            meta["copied_from"] = _relative(meta["copied_from"], walk, point)
         _add_json(tar, START_META, meta)
 
 
@@ -83,8 +97,12 @@ def _write(dest: Path, fill) -> None:
     """The archive ``dest`` written whole or not at all (``fill(tar)`` adds its members)."""
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = dest.with_suffix(".part")
-    with tarfile.open(tmp, "w:xz") as tar:
-        fill(tar)
+    try:
+        with tarfile.open(tmp, "w:xz") as tar:
+            fill(tar)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     tmp.replace(dest)
 
 
@@ -105,28 +123,33 @@ def pack(walk: Path, archive: Path, stopped_too: bool = False) -> list[str]:
                     for name in FILES:
                         if (point / name).is_file():
                             tar.add(point / name, arcname=name)
-                    _add_start(tar, point, walk)
+                    _add_start(tar, point, walk, with_meta=False)
                     if (point / STATE).is_dir():
                         tar.add(point / STATE, arcname=STATE)
                 _write(dest, fill)
                 done.append(str(rel))
             stopped.unlink(missing_ok=True)
         elif stopped_too and _checkpointed(point) and (point / START).is_file():
+            if not (point / "summary.json").is_file():
+                print(f"walk_archive: warning: {rel} has no summary (killed, or still "
+                      "running? a running point's checkpoint may be packed half old, half "
+                      "new: stop the walk first)", file=sys.stderr)
+
             def fill(tar, point=point):
                 for f in sorted(point.rglob("*")):
                     r = f.relative_to(point)
                     if (f.is_file() and r.parts[0] not in LEFT_OUT
                             and str(r) not in (START, START_META)):
                         tar.add(f, arcname=str(r))
-                _add_start(tar, point, walk)
+                _add_start(tar, point, walk, with_meta=True)
             _write(stopped, fill)
             done.append(f"{rel} (stopped)")
     return done
 
 
 def unpack(archive: Path, walk: Path) -> list[str]:
-    """Extract every archived point into ``walk`` (an existing point directory is left
-    alone); their names."""
+    """Extract every archived point into ``walk``, but not over a point finished there
+    nor a stopped one over a point with a checkpoint of its own; their names."""
     done = []
     finished = sorted(archive.glob("points/seed_*/*.tar.xz"))
     for tarpath in finished + sorted(archive.glob(f"{STOPPED}/seed_*/*.tar.xz")):
@@ -134,7 +157,7 @@ def unpack(archive: Path, walk: Path) -> list[str]:
         is_stopped = rel.parts[0] == STOPPED
         point = walk / "points" / rel.relative_to(rel.parts[0]).parent / rel.name[
             :-len(".tar.xz")]
-        if (point / "summary.json").exists() or (is_stopped and _checkpointed(point)):
+        if _finished(point) or (is_stopped and _checkpointed(point)):
             continue
         point.mkdir(parents=True, exist_ok=True)
         with tarfile.open(tarpath, "r:xz") as tar:
@@ -162,8 +185,12 @@ def main() -> int:
     if not a.source.is_dir():
         print(f"walk_archive: {a.source}: not a directory", file=sys.stderr)
         return 2
-    names = (pack(a.source, a.dest, a.stopped) if a.action == "pack"
-             else unpack(a.source, a.dest))
+    try:
+        names = (pack(a.source, a.dest, a.stopped) if a.action == "pack"
+                 else unpack(a.source, a.dest))
+    except PackError as exc:
+        print(f"walk_archive: {exc}", file=sys.stderr)
+        return 2
     print(json.dumps({"action": a.action, "points": names}))
     return 0
 

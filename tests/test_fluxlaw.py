@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 
@@ -192,17 +193,45 @@ def _fifo_engine(outstanding: list):
     return submit, as_completed, lambda abort=False: None
 
 
+def _writing_run(calls: list, fail: set = frozenset()):
+    """A run_point that leaves what a finished (or, at ``fail``, a failed) point leaves for
+    a rerun to find: scene.toml, summary.json and its start record."""
+    from harness.scene import dumps, load
+
+    def run_point(scene_ref, out, overrides, fluid, dem, ranks=None, machine=None,
+                  from_run=None, tile=False, resume=True):
+        seed = int(next(o for o in overrides if o.startswith("bed.seed="))[9:])
+        u = float(next(o for o in overrides if o.startswith("wind.u_star="))[12:])
+        calls.append((seed, u))
+        d = Path(out)
+        (d / "stages").mkdir(parents=True, exist_ok=True)
+        (d / "scene.toml").write_text(dumps(load(scene_ref, list(overrides))))
+        (d / "stages" / "start.json").write_text(json.dumps({"from": from_run}))
+        s = ({"reason": "failed: boom"} if (seed, u) in fail else
+             {"converged": True, "flux_kg_per_m_s": u / 10, "reason": "steady",
+              "backends": {"fluid": fluid, "dem": dem}})
+        (d / "summary.json").write_text(json.dumps(s))
+        return ({"status": "failed", "summary": s, "error": "SolverError: boom"}
+                if (seed, u) in fail else {"status": "ok", "error": "", "summary": s})
+    return run_point
+
+
 def test_a_pool_gets_a_point_per_free_worker_the_chain_least_far_along_first(
         tmp_path, monkeypatch):
-    """2 workers, 3 chains: never more than 2 points handed out (a third would wait in the
-    pool's queue while announced as running), and every seed runs a u* before any seed
-    goes below it."""
+    """2 workers, 3 chains, seed 1 already two points further than seeds 2 and 3: never
+    more than 2 points handed out (a third would wait in the pool's queue while announced
+    as running), and a free worker takes the chain least far along, so seeds 2 and 3
+    catch up before seed 1 goes on."""
     calls, outstanding = [], []
-    monkeypatch.setattr(fl, "run_point", _fake_run(set(), calls=calls))
+    monkeypatch.setattr(fl, "run_point", _writing_run(calls, fail={(1, 0.4)}))
+    fl.fluxlaw("quick", tmp_path / "f", "0.6:0.4:0.1", "1", TINY, quiet=True)
+    assert calls == [(1, 0.6), (1, 0.5), (1, 0.4)]          # 0.4 failed: rerun below
+    calls.clear()
+    monkeypatch.setattr(fl, "run_point", _writing_run(calls))
     monkeypatch.setattr(fl, "executor", lambda workers, scheduler: _fifo_engine(outstanding))
     fl.fluxlaw("quick", tmp_path / "f", "0.6:0.4:0.1", "1,2,3", TINY, quiet=True, workers=2)
-    assert max(outstanding) == 2 and len(outstanding) == 9
-    assert calls == [(s, u) for u in (0.6, 0.5, 0.4) for s in (1, 2, 3)]
+    assert max(outstanding) == 2 and len(outstanding) == 7
+    assert calls == [(2, 0.6), (3, 0.6), (2, 0.5), (3, 0.5), (1, 0.4), (2, 0.4), (3, 0.4)]
 
 
 def _point(seed, u, grains_in_flight, converged=True, branch="down"):
@@ -390,8 +419,15 @@ def test_monotonicity_weighs_each_step_by_its_combined_standard_error():
     beyond = [row(0.6, 0.03, 0.002), row(0.5, 0.03 + 3 * e, 0.002)]
     assert not fl.monotonicity(beyond)["branches"]["down"]["monotonic"]
     # one seed: its own error; a row without a flux (not run) is left out
-    one = [row(0.6, 0.04, math.nan, n=1) | {"flux_std_error_seed_1_kg_per_m_s": 0.003},
+    one = [row(0.6, 0.04, math.nan, n=1) | {"flux_seed_1_kg_per_m_s": 0.04,
+                                           "flux_seed_2_kg_per_m_s": math.nan,
+                                           "flux_std_error_seed_1_kg_per_m_s": 0.003},
            row(0.5, math.nan, math.nan, n=0), row(0.4, 0.02, 0.001)]
     m = fl.monotonicity(one)["branches"]["down"]
     assert m["points"] == 2 and m["steps"][0]["gap_std_error_kg_per_m_s"] == pytest.approx(
         math.hypot(0.003, 0.001))
+    # a rise of unknown error is not called monotonic; one u* is no verdict at all
+    blind = [row(0.6, 0.01, math.nan, n=1), row(0.5, 0.05, math.nan, n=1)]
+    assert fl.monotonicity(blind)["branches"]["down"]["monotonic"] is None
+    single = fl.monotonicity([row(0.6, 0.01, 0.001)])["branches"]["down"]
+    assert single["monotonic"] is None and single["strict"] is None

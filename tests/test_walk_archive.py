@@ -87,7 +87,8 @@ def test_a_stopped_point_is_carried_whole_and_resumes_there(tmp_path):
     assert interrupted(second, str(first))                   # a rerun resumes it there
     meta = json.loads((second / "stages" / "start" / "meta.json").read_text())
     assert Path(meta["copied_from"]) == first.resolve()
-    # a point with a checkpoint of its own there is not overwritten
+    # a point with a checkpoint of its own there (killed: no summary) is not overwritten
+    (second / "summary.json").unlink()
     (second / "stages" / "concurrent" / "checkpoint.npz").write_bytes(b"block 30")
     assert _run("unpack", arch, there)["points"] == []
     assert (second / "stages" / "concurrent" / "checkpoint.npz").read_bytes() == b"block 30"
@@ -95,3 +96,14 @@ def test_a_stopped_point_is_carried_whole_and_resumes_there(tmp_path):
     (b / "summary.json").write_text(json.dumps(ok))
     assert _run("pack", walk, arch, "--stopped")["points"] == ["points/seed_1/ustar_0.750"]
     assert not list((arch / "stopped").rglob("*.tar.xz"))
+
+
+def test_a_point_started_outside_the_walk_is_refused_with_nothing_half_written(tmp_path):
+    ok = {"reason": "statistically steady", "backends": {"fluid": "native", "dem": "native"}}
+    walk = tmp_path / "here"
+    _point(walk, "ustar_0.750", tmp_path / "elsewhere" / "ustar_0.800", ok)
+    arch = tmp_path / "archive"
+    out = subprocess.run([sys.executable, str(SCRIPT), "pack", str(walk), str(arch)],
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and "outside the walk" in out.stderr
+    assert not [p for p in arch.rglob("*") if p.is_file()]
