@@ -403,9 +403,12 @@ def monotonicity(rows: list[dict]) -> dict:
         zs = [s["z"] for s in steps if math.isfinite(s["z"])]
         unweighed_rise = any(not math.isfinite(s["z"]) and s["gap_kg_per_m_s"] < 0
                              for s in steps)
-        monotonic = (None if not steps or (unweighed_rise and min(zs, default=0.0)
-                                           > -MONOTONIC_Z)
-                     else all(z > -MONOTONIC_Z for z in zs))
+        if not steps:
+            monotonic = None
+        elif any(z <= -MONOTONIC_Z for z in zs):
+            monotonic = False
+        else:
+            monotonic = None if unweighed_rise else True
         out["branches"][branch] = {
             "points": len(pts), "steps": steps, "monotonic": monotonic,
             "strict": all(s["gap_kg_per_m_s"] > 0 for s in steps) if steps else None,

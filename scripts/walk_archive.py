@@ -16,9 +16,10 @@ With ``--stopped``, a point stopped midway (its job ended with the machine's tim
 checkpoint and no finished summary) goes too, whole but for vtk/ and figures/ to ARCHIVE_DIR/stopped/seed_S/
 NAME.tar.xz, about 1-2 MB on a slab 4 times `quick`'s; a later pack replaces it, and
 removes it once the point has finished and is packed (its vtk/ series, left out, then
-holds the frames after the resume only). Stop the walk first (SIGTERM: each
-running point keeps its last checkpoint and writes a failed summary): a running point's
-checkpoint is rewritten after every block and could be packed half old, half new.
+holds the frames after the resume only). Stop the walk first (SIGTERM: each running
+point keeps its last checkpoint; a point run on the batch's process pool is killed and
+writes no summary, so pack warns of it): a running point's checkpoint is rewritten after
+every block and could be packed half old, half new.
 
 ``unpack`` extracts them under FLUXLAW_DIR/points/ and makes each ``from`` absolute again
 there; a stopped point only where the point has no checkpoint of its own. Then the same
@@ -35,13 +36,15 @@ import sys
 import tarfile
 from pathlib import Path
 
+from harness.coupling.coupler import CHECKPOINT_STEM
+from harness.coupling.start import META_FILE, START_COPY_DIR, START_RECORD, STATE_DIR
 from harness.runner import failed
 
 FILES = ("summary.json", "scene.toml", "grain_profile.csv", "wind_profile.csv",
          "history.csv")
-START = "stages/start.json"
-START_META = "stages/start/meta.json"   # its "copied_from": where the start was read
-STATE = "state"
+START = START_RECORD
+START_META = f"{START_COPY_DIR}/{META_FILE}"   # its "copied_from": where the start was read
+STATE = STATE_DIR
 STOPPED = "stopped"                     # ARCHIVE/stopped/: points stopped midway
 LEFT_OUT = ("vtk", "figures")           # of a stopped point: rewritten when it finishes
 
@@ -56,7 +59,7 @@ def _finished(point: Path) -> bool:
 
 def _checkpointed(point: Path) -> bool:
     """A point some run of which wrote a checkpoint (its stages' checkpoint.npz)."""
-    return any(point.glob("stages/*/checkpoint.npz"))
+    return any(point.glob(f"stages/*/{CHECKPOINT_STEM}.npz"))
 
 
 def _add_json(tar: tarfile.TarFile, arcname: str, doc: dict) -> None:

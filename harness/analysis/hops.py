@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..coupling.start import GRAINS_FILE, STATE_DIR
 from ..errors import SceneError
 from ..grains.native.engine import Engine
 from ..grains.state_io import load_state
@@ -26,7 +27,7 @@ def last_state(run: Path):
     stage (stages/iter_*/dem/dem_state.npz), else the run's final state (state/grains.npz,
     what either mode leaves for run --from)."""
     states = sorted(run.glob("stages/iter_*/dem/dem_state.npz"))
-    final = run / "state" / "grains.npz"
+    final = run / STATE_DIR / GRAINS_FILE
     if not states and not final.is_file():
         raise SceneError(f"{run}: neither stages/iter_*/dem/dem_state.npz nor state/grains.npz "
                          "(a finished native DEM run?)", "RUN_DIR", str(run))
