@@ -2,7 +2,8 @@
 
 - the time-stepped column relaxes to the steady solver's answer under frozen sources;
 - each exchange hands the wind the drag averaged over that exchange interval;
-- a run killed after a block and resumed ends bit-identical to an uninterrupted one;
+- a run killed after a block and resumed ends bit-identical to an uninterrupted one, also
+  when the kill left checkpoint.json a block behind checkpoint.npz;
 - the combinations that cannot run concurrently are refused with exit 2 and the reason;
 - a concurrent run writes what an alternating run writes, and the flux's standard error.
 """
@@ -17,8 +18,8 @@ import numpy as np
 import pytest
 
 from harness.cli import main
-from harness.coupling.concurrent import (CHECKPOINT_DIR, CHECKPOINT_JSON, ConcurrentCoupler,
-                                        died_out)
+from harness.coupling.concurrent import (CHECKPOINT_DIR, CHECKPOINT_JSON, CHECKPOINT_NPZ,
+                                        META_KEY, ConcurrentCoupler, died_out)
 from harness.grains.native import NativeDEM
 from harness.scene import load
 from harness.wind.base import GrainSources
@@ -128,7 +129,12 @@ def _numbers(summary: dict) -> dict:
                                     "flux_std_error_kg_per_m_s")}
 
 
-def test_concurrent_run_resumed_after_a_kill_is_bit_identical(tmp_path):
+@pytest.mark.parametrize("damage", ["stale json", "record only in json"])
+def test_concurrent_run_resumed_after_a_kill_is_bit_identical(tmp_path, damage):
+    """Killed and resumed, a run ends as an uninterrupted one, bit for bit: when the kill
+    left checkpoint.json a block behind checkpoint.npz (the resume goes by the record in
+    the .npz), and from a checkpoint of the format before that record was kept there (the
+    walks carried in docs/data hold such checkpoints)."""
     sets = _sets(TINY + ["coupling.max_time=0.12"])
     straight = tmp_path / "straight"
     assert main(["run", "quick", "--out", str(straight), "--quiet", *sets]) == 0
@@ -139,6 +145,18 @@ def test_concurrent_run_resumed_after_a_kill_is_bit_identical(tmp_path):
                       signal.SIGKILL)
     assert rc == -signal.SIGKILL
     assert not (out / "summary.json").exists()
+    meta = json.loads(marker.read_text())
+    if damage == "stale json":
+        stale = dict(meta, block=meta["block"] - 1, t_s=meta["t_s"] - 0.01,
+                     series=meta["series"][:-1], steps=meta["steps"] // 2)
+        marker.write_text(json.dumps(stale))
+    else:
+        npz = marker.with_name(CHECKPOINT_NPZ)
+        with np.load(npz, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files if k != META_KEY}
+        assert len(arrays) == len(z.files) - 1
+        with open(npz, "wb") as fh:
+            np.savez(fh, **arrays)
     assert main(["run", "quick", "--out", str(out), "--quiet", "--resume", *sets]) == 0
     a = json.loads((straight / "summary.json").read_text())
     b = json.loads((out / "summary.json").read_text())

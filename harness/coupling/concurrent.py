@@ -39,8 +39,10 @@ kept in the wind's extra as U_time_mean_m_per_s), the flux with its standard err
 
 Restart: after every block the state (grains, wind, window sums, series) goes to one
 rolling checkpoint, stages/concurrent/checkpoint.npz (arrays, read with
-allow_pickle=False) and checkpoint.json, written atomically, the JSON last. ``resume``
-continues from it: the same arithmetic as an uninterrupted run, bit for bit with the
+allow_pickle=False, and the record of the block as a JSON text inside it, so that one
+atomic replace moves both), then a copy of that record as checkpoint.json for people and
+scripts to read. ``resume`` trusts the .npz alone (a kill between the two replaces leaves
+the JSON a block behind) and continues from it: the same arithmetic as an uninterrupted run, bit for bit with the
 native backends.
 """
 from __future__ import annotations
@@ -72,6 +74,7 @@ MAX_SNAPSHOTS = 12
 CHECKPOINT_DIR = "stages/concurrent"
 CHECKPOINT_NPZ = "checkpoint.npz"
 CHECKPOINT_JSON = "checkpoint.json"
+META_KEY = "meta_json"    # the block's record inside checkpoint.npz (UTF-8 JSON bytes)
 _ACC_ARRAYS = ("count", "volume", "u_sum", "onsets", "cell_c", "cell_cu", "cell_vol")
 _ACC_SCALARS = ("samples", "time_s", "floor_onsets", "flux_sum", "near_top", "below_floor")
 _STATE_FIELDS = ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s", "diameter_m")
@@ -359,39 +362,47 @@ class ConcurrentCoupler:
             return
         folder = self.checkpoint_dir
         folder.mkdir(parents=True, exist_ok=True)
+        meta = json.dumps(_plain({
+            "identity": self.identity, "block": st.block, "t_s": st.t,
+            "next_snap_s": st.next_snap, "n_wind": st.n_wind, "top_hits": st.top_hits,
+            "steps": st.steps, "history": self.history, "series": st.series,
+            "snapshots": len(st.snapshots), "launched": self.launched}))
         arrays = st.arrays(self.grains.state)
         arrays.update({"wind_U": wind.U_m_per_s, "wind_k": wind.k_m2_per_s2,
-                       "wind_eps": wind.epsilon_m2_per_s3, "wind_nu_t": wind.nu_t_m2_per_s})
+                       "wind_eps": wind.epsilon_m2_per_s3, "wind_nu_t": wind.nu_t_m2_per_s,
+                       META_KEY: np.frombuffer(meta.encode(), dtype=np.uint8)})
         tmp = folder / f".{CHECKPOINT_NPZ}.tmp"
         with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, folder / CHECKPOINT_NPZ)
-        meta = {"identity": self.identity, "block": st.block, "t_s": st.t, "next_snap_s": st.next_snap,
-                "n_wind": st.n_wind, "top_hits": st.top_hits, "steps": st.steps,
-                "history": self.history, "series": st.series,
-                "snapshots": len(st.snapshots), "launched": self.launched}
         tmp = folder / f".{CHECKPOINT_JSON}.tmp"
-        tmp.write_text(json.dumps(_plain(meta)))
+        tmp.write_text(meta)
         os.replace(tmp, folder / CHECKPOINT_JSON)
 
     def _load_checkpoint(self, clear: WindProfile, geom: Geometry):
-        """(_RunState, wind) from the rolling checkpoint, or None if there is none."""
+        """(_RunState, wind) from the rolling checkpoint, or None if there is none. The
+        block's record is the one inside the .npz; checkpoints written before it was kept
+        there take checkpoint.json's."""
         if self.checkpoint_dir is None:
             return None
         jp, npz = self.checkpoint_dir / CHECKPOINT_JSON, self.checkpoint_dir / CHECKPOINT_NPZ
-        if not jp.is_file():
+        if not (npz.is_file() or jp.is_file()):
             return None
         try:
-            meta = json.loads(jp.read_text())
             with np.load(npz, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
+            inner = data.pop(META_KEY, None)
+            if inner is None and not jp.is_file():
+                return None   # an older checkpoint killed before its first JSON
+            meta = json.loads(inner.tobytes().decode() if inner is not None
+                              else jp.read_text())
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             raise SceneError(f"--resume: the checkpoint {npz} cannot be read ({exc})",
                              "--resume", str(npz)) from None
         if self.identity is not None and meta.get("identity") != self.identity:
-            raise SceneError(f"--resume: the checkpoint {jp} was written by another run (scene "
+            raise SceneError(f"--resume: the checkpoint {npz} was written by another run (scene "
                              "or backends differ from this directory's scene.toml); not "
                              "trusted. Rerun with --force", "--resume", str(jp))
         try:
