@@ -103,8 +103,11 @@ def run_point(scene_ref: str, out: str, overrides, fluid: str, dem: str,
     as ``--tile``). ``resume``: a run stopped midway in ``out`` continues from its last
     checkpoint (False: every point from zero, as a cost measurement needs)."""
     from .runner import run_scene
+    if _WORKER["stopping"]:   # a pool worker told to stop: the points queued to it unrun
+        return {"status": "failed", "summary": {}, "error": "interrupted (SIGTERM) before it ran"}
     kw = dict(overrides=list(overrides), fluid=fluid, dem=dem, quiet=True, ranks=ranks,
               machine=machine, from_run=from_run, tile=tile)
+    _WORKER["busy"] = True
     try:
         s = None
         if resume and interrupted(Path(out), from_run):
@@ -127,6 +130,8 @@ def run_point(scene_ref: str, out: str, overrides, fluid: str, dem: str,
         if not isinstance(exc, SandflowError):  # an unexpected error: keep where it came from
             msg += "\n" + "".join(traceback.format_exception(exc)[-3:])
         return {"status": "failed", "summary": summary, "error": msg.strip()}
+    finally:
+        _WORKER["busy"] = False
 
 
 def interrupted(run_dir: Path, from_run: str | None) -> bool:
@@ -212,9 +217,32 @@ def run_all(engine, todo: list, func, args_of, finish) -> None:
     close()
 
 
-def _worker_threads(n: int) -> None:
+#: a local pool worker's state for SIGTERM (_worker_init): running a point, told to stop
+_WORKER = {"busy": False, "stopping": False}
+WORKER_STOP_S = 60.0   # a stopped batch's worker gets this long to write its failed summary
+
+
+def _worker_init(n: int) -> None:
+    """A local pool worker: its share of the cores (``n`` threads) and a SIGTERM that
+    stops its point as ``sandflow run`` stops (a failed summary, the checkpoint kept)."""
+    import signal
     from .grains.native import threads
     threads.set_default(n)
+    signal.signal(signal.SIGTERM, _worker_sigterm)
+
+
+def _worker_sigterm(signum, frame) -> None:
+    """SIGTERM in a pool worker (the batch was stopped: _pool_closer): a running point
+    raises Interrupted, so its runner writes the failed summary a --resume (or the next
+    batch) continues from; an idle worker, or one between points, only takes note, and
+    the points still queued to it return at once unrun (run_point). The worker then exits
+    when the pool shuts down. A second SIGTERM during a point kills it (the default)."""
+    import signal
+    from .errors import Interrupted
+    _WORKER["stopping"] = True
+    if _WORKER["busy"]:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        raise Interrupted("SIGTERM", signum)
 
 
 def executor(workers: int, scheduler: str | None):
@@ -239,7 +267,7 @@ def executor(workers: int, scheduler: str | None):
         # each worker's native DEM gets its share of the cores (threads spinning on a
         # core another process holds cost far more than they save)
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                   initializer=_worker_threads,
+                                   initializer=_worker_init,
                                    initargs=(max(1, available() // workers),))
         return (pool.submit, as_completed, _pool_closer(pool))
     return None
@@ -248,15 +276,21 @@ def executor(workers: int, scheduler: str | None):
 def _pool_closer(pool):
     """close(abort=False) of a local process pool: wait for its workers; with abort (the
     batch was interrupted: SIGTERM, Ctrl-C, an error) stop them at once with SIGTERM, as
-    a scheduler stops a job, so that nothing runs on after the batch has exited and each
-    running point keeps its last checkpoint for the rerun (waiting would have let a
-    signalled walk run its points for up to an hour more)."""
+    a scheduler stops a job: each running point writes its failed summary and keeps its
+    last checkpoint for the rerun (_worker_sigterm), and nothing runs on after the batch
+    has exited (waiting would have let a signalled walk run its points for up to an hour
+    more). A worker still alive WORKER_STOP_S after the signal is killed."""
     def close(abort: bool = False) -> None:
-        if abort:
-            for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                if proc.is_alive():
-                    proc.terminate()
+        procs = [p for p in (getattr(pool, "_processes", None) or {}).values()] if abort else []
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
         pool.shutdown(wait=not abort, cancel_futures=abort)
+        deadline = time.monotonic() + WORKER_STOP_S
+        for proc in procs:
+            proc.join(max(0.0, deadline - time.monotonic()))
+            if proc.is_alive():
+                proc.kill()
     return close
 
 

@@ -17,9 +17,9 @@ checkpoint and no finished summary) goes too, whole but for vtk/ and figures/ to
 NAME.tar.xz, about 1-2 MB on a slab 4 times `quick`'s; a later pack replaces it, and
 removes it once the point has finished and is packed (its vtk/ series, left out, then
 holds the frames after the resume only). Stop the walk first (SIGTERM: each running
-point keeps its last checkpoint; a point run on the batch's process pool is killed and
-writes no summary, so pack warns of it): a running point's checkpoint is rewritten after
-every block and could be packed half old, half new.
+point keeps its last checkpoint and writes a failed summary; a point with no summary
+was killed, or is still running, and pack warns of it): a running point's checkpoint is
+rewritten after every block and could be packed half old, half new.
 
 ``unpack`` extracts them under FLUXLAW_DIR/points/ and makes each ``from`` absolute again
 there; a stopped point only where the point has no checkpoint of its own. Then the same

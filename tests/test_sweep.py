@@ -243,8 +243,9 @@ def _gone(pid: int) -> bool:
 def test_a_signalled_pool_sweep_stops_its_workers_at_once(tmp_path):
     """SIGTERM to a sweep running its points on a process pool: it exits 143 within
     seconds, its workers are gone with it, and each running point is left resumable (a
-    checkpoint, no finished summary). It used to wait for the running points to finish:
-    an hour for a flux-law point, its workers running on after the job was told to stop."""
+    checkpoint and a failed summary saying it was interrupted). It used to wait for the
+    running points to finish: an hour for a flux-law point, its workers running on after
+    the job was told to stop; then its workers were killed with no summary written."""
     import signal
     import subprocess
     import time
@@ -252,7 +253,7 @@ def test_a_signalled_pool_sweep_stops_its_workers_at_once(tmp_path):
     out = tmp_path / "sw"
     long_dem = [t for t in TINY_DEM if not t.startswith(("coupling.max_iterations",
                                                          "dem.max_time"))]
-    args = ["sweep", "quick", "--out", str(out), "--set", "bed.seed=1,2", "--workers", "2",
+    args = ["sweep", "quick", "--out", str(out), "--set", "bed.seed=1,2,3", "--workers", "2",
             "--quiet", *[a for t in long_dem + ["coupling.max_iterations=40",
                                                  "dem.max_time=0.05"]
                          for a in ("--set", t)]]
@@ -283,3 +284,8 @@ def test_a_signalled_pool_sweep_stops_its_workers_at_once(tmp_path):
     assert all(_gone(w) for w in workers), [w for w in workers if not _gone(w)]
     for p in points:
         assert interrupted(p, None), p          # a rerun continues it from its checkpoint
+        # and says why it stopped, as `sandflow run` does when signalled
+        reason = json.loads((p / "summary.json").read_text())["reason"]
+        assert reason.startswith("failed: interrupted (SIGTERM)"), reason
+    # the third point, already queued to a worker, did not run after the signal
+    assert not (out / "points" / "bed.seed=3" / "stages" / "iter_01" / "done.json").exists()
