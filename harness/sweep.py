@@ -224,11 +224,14 @@ WORKER_STOP_S = 60.0   # a stopped batch's worker gets this long to write its fa
 
 def _worker_init(n: int) -> None:
     """A local pool worker: its share of the cores (``n`` threads) and a SIGTERM that
-    stops its point as ``sandflow run`` stops (a failed summary, the checkpoint kept)."""
+    stops its point as ``sandflow run`` stops (a failed summary, the checkpoint kept).
+    SIGINT is ignored: a terminal's Ctrl-C reaches the whole process group, and the
+    batch, interrupted, stops its workers with SIGTERM (_pool_closer)."""
     import signal
     from .grains.native import threads
     threads.set_default(n)
     signal.signal(signal.SIGTERM, _worker_sigterm)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _worker_sigterm(signum, frame) -> None:

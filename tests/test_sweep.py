@@ -240,12 +240,16 @@ def _gone(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
-def test_a_signalled_pool_sweep_stops_its_workers_at_once(tmp_path):
-    """SIGTERM to a sweep running its points on a process pool: it exits 143 within
-    seconds, its workers are gone with it, and each running point is left resumable (a
-    checkpoint and a failed summary saying it was interrupted). It used to wait for the
-    running points to finish: an hour for a flux-law point, its workers running on after
-    the job was told to stop; then its workers were killed with no summary written."""
+@pytest.mark.parametrize("how", ["SIGTERM", "Ctrl-C"])
+def test_a_signalled_pool_sweep_stops_its_workers_at_once(tmp_path, how):
+    """SIGTERM to a sweep running its points on a process pool, or Ctrl-C (SIGINT to its
+    whole process group, workers too): it exits 143 (130) within seconds, its workers are
+    gone with it, and each running point is left resumable (a checkpoint and a failed
+    summary saying it was interrupted: the batch stops its workers with SIGTERM, and they
+    ignore SIGINT). It used to wait for the running points to finish: an hour for a
+    flux-law point, its workers running on after the job was told to stop; then its
+    workers were killed with no summary written."""
+    import os
     import signal
     import subprocess
     import time
@@ -258,7 +262,8 @@ def test_a_signalled_pool_sweep_stops_its_workers_at_once(tmp_path):
                                                  "dem.max_time=0.05"]
                          for a in ("--set", t)]]
     proc = subprocess.Popen([sys.executable, "-m", "harness", *args], cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
     points = [out / "points" / f"bed.seed={s}" for s in (1, 2)]
     try:
         deadline = time.monotonic() + 300
@@ -269,14 +274,19 @@ def test_a_signalled_pool_sweep_stops_its_workers_at_once(tmp_path):
         workers = _children(proc.pid)
         assert workers
         t0 = time.monotonic()
-        proc.send_signal(signal.SIGTERM)
+        if how == "SIGTERM":
+            proc.send_signal(signal.SIGTERM)
+        else:                       # a terminal's Ctrl-C: the foreground process group
+            os.killpg(proc.pid, signal.SIGINT)
         rc = proc.wait(timeout=60)
         took = time.monotonic() - t0
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert rc == 143, proc.stderr.read().decode()
+    err = proc.stderr.read().decode()
+    assert rc == (143 if how == "SIGTERM" else 130), err
+    assert "Traceback" not in err, err          # no worker died printing one
     assert took < 30, took
     deadline = time.monotonic() + 20
     while not all(_gone(w) for w in workers) and time.monotonic() < deadline:
