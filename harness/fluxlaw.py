@@ -468,11 +468,18 @@ def cessation_threshold(chains: list[Chain], u_stars: list[float]) -> dict:
         if out["below_range"]:
             out["note"] = (f"sustained down to the last u* ({down[-1]:g} m/s) in every seed: "
                            "the threshold is at or below it")
-        elif open_seeds:
+        elif all(seed in open_seeds for seed, v in lowest.items() if v == thr):
+            # every chain that holds the threshold up may still sustain below it
             out["upper_bound"] = True
             out["note"] = (f"seed(s) {', '.join(map(str, open_seeds))}: the points below "
                            "their lowest sustained u* not run yet, so the threshold is an "
                            "upper bound")
+        elif open_seeds:
+            # a chain whose transport ended below thr pins it; the open ones move the mean
+            out["note"] = (f"seed(s) {', '.join(map(str, open_seeds))}: the points below "
+                           "their lowest sustained u* not run yet; the threshold stands (a "
+                           "chain sustained there and not below), its chain mean and "
+                           "scatter may still fall")
     return out
 
 

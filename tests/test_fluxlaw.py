@@ -280,6 +280,22 @@ def test_a_threshold_above_points_not_run_is_an_upper_bound():
     assert thr["u_star_m_per_s"] is None and "not run yet in seed(s) 3" in thr["note"]
 
 
+def test_a_chain_that_ended_pins_the_threshold_while_others_run_on():
+    """Seed 1's transport ended at 0.3 m/s after 0.4; seed 2 sustained 0.4 and has 0.3 to
+    run: the threshold is 0.4 whatever seed 2 does at 0.3 (every seed must sustain), not
+    an upper bound; only its chain mean may still fall."""
+    u = [0.5, 0.4, 0.3]
+    chains = [fl.Chain(1, [_point(1, 0.5, 9), _point(1, 0.4, 5), _point(1, 0.3, 0.1)]),
+              fl.Chain(2, [_point(2, 0.5, 9), _point(2, 0.4, 6),
+                           fl.FluxPoint(2, "down", 0.3, "ustar_0.300", None, ())])]
+    thr = fl.cessation_threshold(chains, u)
+    assert thr["u_star_m_per_s"] == 0.4 and not thr["upper_bound"]
+    assert "stands" in thr["note"] and "seed(s) 2" in thr["note"]
+    chains[0].points[2] = fl.FluxPoint(1, "down", 0.3, "ustar_0.300", None, ())
+    thr = fl.cessation_threshold(chains, u)     # both may go lower: an upper bound
+    assert thr["u_star_m_per_s"] == 0.4 and thr["upper_bound"]
+
+
 def test_report_writes_the_finished_points_and_runs_nothing(law, capsys):
     out, _, _ = law
     stamps = {p: p.stat().st_mtime_ns for p in (out / "points").rglob("summary.json")}
