@@ -42,8 +42,8 @@ rolling checkpoint, stages/concurrent/checkpoint.npz (arrays, read with
 allow_pickle=False, and the record of the block as a JSON text inside it, so that one
 atomic replace moves both), then a copy of that record as checkpoint.json for people and
 scripts to read. ``resume`` trusts the .npz alone (a kill between the two replaces leaves
-the JSON a block behind) and continues from it: the same arithmetic as an uninterrupted run, bit for bit with the
-native backends.
+the JSON a block behind) and continues from it: the same arithmetic as an uninterrupted
+run, bit for bit with the native backends.
 """
 from __future__ import annotations
 
