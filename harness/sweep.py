@@ -284,7 +284,7 @@ def _pool_closer(pool):
     has exited (waiting would have let a signalled walk run its points for up to an hour
     more). A worker still alive WORKER_STOP_S after the signal is killed."""
     def close(abort: bool = False) -> None:
-        procs = [p for p in (getattr(pool, "_processes", None) or {}).values()] if abort else []
+        procs = list((getattr(pool, "_processes", None) or {}).values()) if abort else []
         for proc in procs:
             if proc.is_alive():
                 proc.terminate()

@@ -76,7 +76,8 @@ def unpack(tree, arrays: dict):
     return tree
 
 
-def _atomic(path: Path, writer) -> None:
+def atomic_file(path: Path, writer) -> None:
+    """``writer(fh)`` into a temporary file beside ``path``, fsync, then rename over it."""
     tmp = path.with_name(f".{path.name}.tmp")
     with open(tmp, "wb") as fh:
         writer(fh)
@@ -92,8 +93,8 @@ def write(folder: Path, stem: str, record) -> tuple[Path, Path]:
     arrays: dict = {}
     tree = pack(record, arrays)
     npz, js = folder / f"{stem}.npz", folder / f"{stem}.json"
-    _atomic(npz, lambda fh: np.savez(fh, **arrays))
-    _atomic(js, lambda fh: fh.write(json.dumps(tree).encode()))
+    atomic_file(npz, lambda fh: np.savez(fh, **arrays))
+    atomic_file(js, lambda fh: fh.write(json.dumps(tree).encode()))
     return npz, js
 
 

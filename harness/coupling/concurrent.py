@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import time
 import zipfile
@@ -66,6 +65,7 @@ from ..grains.stats import Accumulator, Geometry
 from ..physics import flux as pf
 from ..scene.model import Scene
 from ..wind.base import GrainSources, WindProfile, WindSolver
+from .checkpoint_io import atomic_file
 from .coupler import CouplingResult, _stage_warning
 
 MIN_WINDOW_BATCHES = 8      # batches of the flux series before the error is trusted
@@ -371,15 +371,8 @@ class ConcurrentCoupler:
         arrays.update({"wind_U": wind.U_m_per_s, "wind_k": wind.k_m2_per_s2,
                        "wind_eps": wind.epsilon_m2_per_s3, "wind_nu_t": wind.nu_t_m2_per_s,
                        META_KEY: np.frombuffer(meta.encode(), dtype=np.uint8)})
-        tmp = folder / f".{CHECKPOINT_NPZ}.tmp"
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, folder / CHECKPOINT_NPZ)
-        tmp = folder / f".{CHECKPOINT_JSON}.tmp"
-        tmp.write_text(meta)
-        os.replace(tmp, folder / CHECKPOINT_JSON)
+        atomic_file(folder / CHECKPOINT_NPZ, lambda fh: np.savez(fh, **arrays))
+        atomic_file(folder / CHECKPOINT_JSON, lambda fh: fh.write(meta.encode()))
 
     def _load_checkpoint(self, clear: WindProfile, geom: Geometry):
         """(_RunState, wind) from the rolling checkpoint, or None if there is none. The
@@ -404,7 +397,7 @@ class ConcurrentCoupler:
         if self.identity is not None and meta.get("identity") != self.identity:
             raise SceneError(f"--resume: the checkpoint {npz} was written by another run (scene "
                              "or backends differ from this directory's scene.toml); not "
-                             "trusted. Rerun with --force", "--resume", str(jp))
+                             "trusted. Rerun with --force", "--resume", str(npz))
         try:
             st = _RunState.from_arrays(geom, clear.column.n, data, meta)
         except (KeyError, ValueError, TypeError) as exc:
