@@ -314,10 +314,68 @@ UNITS = {"u_star_m_per_s": "m/s", "branch": "",
          "bed_width_m": "m", "n_seeds": "1", "n_sustained": "1",
          "n_converged": "1", "flux_mean_kg_per_m_s": "kg/(m s)",
          "flux_std_kg_per_m_s": "kg/(m s)", "flux_sem_kg_per_m_s": "kg/(m s)",
+         "flux_mean_std_error_kg_per_m_s": "kg/(m s) (sd over seeds / sqrt n, or the one "
+                                           "seed's own)",
+         "seeds_chi2_per_dof": "1 (seeds' fluxes about their weighted mean, with their "
+                               "runs' own errors)",
+         "seeds_consistency_p": "1 (chi^2 p-value)",
          "mass_in_flight_kg_per_m2": "kg/m^2", "grains_in_flight": "1",
          "saltation_speed_m_per_s": "m/s", "saltation_height_m": "m",
          "surface_fluid_u_star_m_per_s": "m/s", "u_star_recovered_m_per_s": "m/s",
          "kawamura_flux_kg_per_m_s": "kg/(m s)"}
+
+
+CONSISTENT_P = 0.01   # seeds whose chi-square p-value falls below this disagree beyond errors
+
+
+def seed_statistics(flux, error) -> dict:
+    """The scatter of one u*'s seeds: flux (kg/(m s)) of each finished seed and its run's
+    own standard error (NaN where it has none). Mean, sd and sd / sqrt n over the seeds;
+    the mean's standard error (sd / sqrt n, or the one seed's own); and whether the seeds
+    agree within their own errors: chi^2 of the fluxes about their inverse-variance
+    weighted mean, per degree of freedom, with its p-value (NaN unless >= 2 seeds have
+    a positive error). A p below CONSISTENT_P says the runs' own errors understate the
+    scatter between seeds there."""
+    q = np.asarray(flux, dtype=float)
+    e = np.asarray(error, dtype=float)
+    keep = np.isfinite(q)
+    q, e = q[keep], e[keep]
+    n = q.size
+    sd = float(np.std(q, ddof=1)) if n > 1 else math.nan
+    sem = sd / math.sqrt(n) if n > 1 else math.nan
+    own = float(e[0]) if n == 1 else math.nan
+    out = {"flux_mean_kg_per_m_s": float(np.mean(q)) if n else math.nan,
+           "flux_std_kg_per_m_s": sd, "flux_sem_kg_per_m_s": sem,
+           "flux_mean_std_error_kg_per_m_s": sem if n > 1 else own,
+           "seeds_chi2_per_dof": math.nan, "seeds_consistency_p": math.nan}
+    w = np.isfinite(e) & (e > 0)
+    if w.sum() > 1:
+        qw, iw = q[w], 1.0 / e[w] ** 2
+        mu = float(np.sum(iw * qw) / np.sum(iw))
+        chi2, dof = float(np.sum(iw * (qw - mu) ** 2)), int(w.sum()) - 1
+        from scipy.stats import chi2 as chi2_dist
+        out.update(seeds_chi2_per_dof=chi2 / dof,
+                   seeds_consistency_p=float(chi2_dist.sf(chi2, dof)))
+    return out
+
+
+def seed_consistency(rows: list[dict]) -> dict:
+    """The u* whose seeds disagree beyond their runs' own standard errors (p below
+    CONSISTENT_P), and the mean chi^2 per degree of freedom over the rows that have one
+    (about 1 when the runs' errors are honest)."""
+    have = [r for r in rows if math.isfinite(r.get("seeds_chi2_per_dof", math.nan))]
+    bad = [{"u_star_m_per_s": r["u_star_m_per_s"], "branch": r["branch"],
+            "chi2_per_dof": r["seeds_chi2_per_dof"], "p": r["seeds_consistency_p"]}
+           for r in have if r["seeds_consistency_p"] < CONSISTENT_P]
+    return {"rule": "chi^2 of the seeds' fluxes about their inverse-variance weighted mean, "
+                    "each with its run's own standard error; p < "
+                    f"{CONSISTENT_P:g} means the runs' errors understate the scatter "
+                    "between seeds there (swings slower than the windows, or slabs that "
+                    "differ); the tables' mean errors are the seeds' scatter either way",
+            "rows": len(have),
+            "mean_chi2_per_dof": (float(np.mean([r["seeds_chi2_per_dof"] for r in have]))
+                                  if have else None),
+            "inconsistent": bad}
 
 
 def table_rows(chains: list[Chain], scene) -> list[dict]:
@@ -330,8 +388,9 @@ def table_rows(chains: list[Chain], scene) -> list[dict]:
     for branch, name, u in keys:
         pts = [next(p for p in ch.points if p.name == name) for ch in chains]
         ok = [p for p in pts if p.status == "ok"]
-        q = np.array([p.derived.get("flux_kg_per_m_s", math.nan) for p in ok], dtype=float)
-        q = q[np.isfinite(q)]
+        stats = seed_statistics([p.derived.get("flux_kg_per_m_s", math.nan) for p in ok],
+                                [p.derived.get("flux_std_error_kg_per_m_s", math.nan)
+                                 for p in ok])
         # --flight: the seeds' slabs may differ; the plan only where no seed ran the point
         k = max(p.width_multiple for p in (ok or pts))
         row = {"u_star_m_per_s": u, "branch": branch, "width_multiple": k,
@@ -339,10 +398,7 @@ def table_rows(chains: list[Chain], scene) -> list[dict]:
                "n_seeds": len(ok),
                "n_sustained": sum(sustained(p.summary, p.derived) for p in ok),
                "n_converged": sum(bool(p.summary.get("converged")) for p in ok),
-               "flux_mean_kg_per_m_s": float(np.mean(q)) if q.size else math.nan,
-               "flux_std_kg_per_m_s": float(np.std(q, ddof=1)) if q.size > 1 else math.nan,
-               "flux_sem_kg_per_m_s": float(np.std(q, ddof=1) / math.sqrt(q.size))
-               if q.size > 1 else math.nan,
+               **stats,
                "kawamura_flux_kg_per_m_s": pf.kawamura_flux(u, ut, scene.air.density)}
         for p in pts:
             good = p.status == "ok"
@@ -364,19 +420,6 @@ def table_rows(chains: list[Chain], scene) -> list[dict]:
 MONOTONIC_Z = 2.0   # a rise of the flux as u* falls counts beyond this many standard errors
 
 
-def _row_error(row: dict) -> float:
-    """A row's mean flux's standard error, kg/(m s): over seeds (sd / sqrt n) or, when
-    one seed's flux made the mean, that run's own (NaN if it has none)."""
-    sem = row.get("flux_sem_kg_per_m_s", math.nan)
-    if math.isfinite(sem):
-        return sem
-    seeds = [k[len("flux_seed_"):-len("_kg_per_m_s")] for k, v in row.items()
-             if k.startswith("flux_seed_") and math.isfinite(_num(v))]
-    if len(seeds) != 1:
-        return math.nan
-    return _num(row.get(f"flux_std_error_seed_{seeds[0]}_kg_per_m_s"))
-
-
 def monotonicity(rows: list[dict]) -> dict:
     """Whether the mean flux falls with u* within its scatter, each branch on its own:
     for every two neighbouring u* with a flux, the gap (higher u* minus lower), its
@@ -390,7 +433,8 @@ def monotonicity(rows: list[dict]) -> dict:
                    "so a seed whose transport died at a u* counts there and not below",
            "branches": {}}
     for branch in dict.fromkeys(r["branch"] for r in rows):
-        pts = sorted(((r["u_star_m_per_s"], r["flux_mean_kg_per_m_s"], _row_error(r))
+        pts = sorted(((r["u_star_m_per_s"], r["flux_mean_kg_per_m_s"],
+                       _num(r.get("flux_mean_std_error_kg_per_m_s")))
                       for r in rows if r["branch"] == branch
                       and math.isfinite(r.get("flux_mean_kg_per_m_s", math.nan))),
                      reverse=True)
@@ -501,7 +545,8 @@ def _write_outputs(out: Path, meta: dict, chains: list[Chain], scene, u_stars) -
                        "lowest_sustained_u_star_m_per_s":
                            thr["per_chain_lowest_sustained_m_per_s"].get(str(ch.seed))}
                       for ch in chains],
-           "table": rows, "cessation_threshold": thr, "monotonicity": monotonicity(rows)}
+           "table": rows, "cessation_threshold": thr, "monotonicity": monotonicity(rows),
+           "seed_consistency": seed_consistency(rows)}
     atomic_write_json(out / "fluxlaw.json", rec)
     return rec
 
@@ -716,6 +761,13 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
             f"{out / 'fluxlaw.csv'}" + (f" ({thr['note']})" if thr["note"] else ""))
     else:
         say(f"cessation threshold: undetermined ({thr['note']}); see {out / 'fluxlaw.csv'}")
+    sc = rec["seed_consistency"]
+    if sc["inconsistent"]:
+        say("seeds disagree beyond their runs' own standard errors at u* = "
+            + ", ".join(f"{r['u_star_m_per_s']:g}" + (" (up)" if r["branch"] == "up" else "")
+                        + f" (chi^2/dof {r['chi2_per_dof']:.2g}, p {r['p']:.2g})"
+                        for r in sc["inconsistent"])
+            + ": the mean's error there is the seeds' scatter, not the runs'")
     for branch, m in rec["monotonicity"]["branches"].items():
         if m["steps"]:
             say(f"flux against u* ({branch}, {m['points']} u*): "

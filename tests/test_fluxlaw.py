@@ -78,7 +78,8 @@ def test_outputs_are_written(law):
     units = json.loads((out / "columns.json").read_text())["fluxlaw.csv"]
     assert set(units) == set(tab)
     for col in ("n_seeds", "n_sustained", "flux_mean_kg_per_m_s", "flux_std_kg_per_m_s",
-                "flux_sem_kg_per_m_s", "flux_seed_1_kg_per_m_s", "mass_in_flight_kg_per_m2",
+                "flux_sem_kg_per_m_s", "flux_mean_std_error_kg_per_m_s", "seeds_chi2_per_dof",
+                "seeds_consistency_p", "flux_seed_1_kg_per_m_s", "mass_in_flight_kg_per_m2",
                 "saltation_speed_m_per_s", "saltation_height_m",
                 "surface_fluid_u_star_m_per_s", "u_star_recovered_m_per_s"):
         assert col in tab, col
@@ -94,6 +95,10 @@ def test_outputs_are_written(law):
                 "chain_mean_m_per_s", "chain_sem_m_per_s", "rule"):
         assert key in thr, key
     assert [p["status"] for p in rec["points"]] == ["ok", "ok"]
+    # one seed: the mean's error is its run's own, and there is no scatter to weigh it by
+    assert list(tab["flux_mean_std_error_kg_per_m_s"]) == list(
+        tab["flux_std_error_seed_1_kg_per_m_s"])
+    assert rec["seed_consistency"]["rows"] == 0 and rec["seed_consistency"]["inconsistent"] == []
 
 
 def test_each_point_continues_from_the_one_before(law):
@@ -418,12 +423,41 @@ def test_a_stopped_point_after_a_point_that_ran_again_starts_afresh(law):
     assert {p: p.stat().st_mtime_ns for p in kept if p.exists()} != kept
 
 
+def test_seed_statistics_weigh_the_seeds_against_their_own_errors():
+    """Seeds within their runs' errors: chi^2/dof about 1; seeds apart by several of
+    them: p below CONSISTENT_P; one seed: the mean's error is its own, no chi^2."""
+    agree = fl.seed_statistics([0.010, 0.011, 0.009], [0.001, 0.001, 0.001])
+    assert agree["flux_mean_kg_per_m_s"] == pytest.approx(0.010)
+    assert agree["flux_std_kg_per_m_s"] == pytest.approx(0.001)
+    assert agree["flux_mean_std_error_kg_per_m_s"] == pytest.approx(0.001 / math.sqrt(3))
+    assert agree["seeds_chi2_per_dof"] == pytest.approx(1.0)
+    assert agree["seeds_consistency_p"] == pytest.approx(math.exp(-1.0))   # chi^2 = 2, 2 dof
+    apart = fl.seed_statistics([0.004, 0.004, 0.006], [0.0005, 0.0005, 0.0005])
+    assert apart["seeds_chi2_per_dof"] == pytest.approx(16 / 3)
+    assert apart["seeds_consistency_p"] < fl.CONSISTENT_P
+    # the weighted mean: a precise seed pulls it, so a loose one far off is no surprise
+    loose = fl.seed_statistics([0.004, 0.008], [0.0005, 0.005])
+    assert loose["seeds_consistency_p"] > 0.3
+    one = fl.seed_statistics([0.04, math.nan], [0.003, math.nan])   # seed 2 did not finish
+    assert one["flux_mean_std_error_kg_per_m_s"] == 0.003
+    assert math.isnan(one["flux_sem_kg_per_m_s"]) and math.isnan(one["seeds_chi2_per_dof"])
+    blind = fl.seed_statistics([0.01, 0.02], [math.nan, 0.001])    # one error unknown
+    assert math.isnan(blind["seeds_chi2_per_dof"])
+    assert blind["flux_mean_std_error_kg_per_m_s"] == pytest.approx(0.005)
+    rows = [{"u_star_m_per_s": 0.4, "branch": "down", **agree},
+            {"u_star_m_per_s": 0.3, "branch": "down", **apart},
+            {"u_star_m_per_s": 0.2, "branch": "down", **one}]
+    sc = fl.seed_consistency(rows)
+    assert sc["rows"] == 2 and sc["mean_chi2_per_dof"] == pytest.approx((1 + 16 / 3) / 2)
+    assert [r["u_star_m_per_s"] for r in sc["inconsistent"]] == [0.3]
+
+
 def test_monotonicity_weighs_each_step_by_its_combined_standard_error():
     """A flux that falls with u* is monotonic (strict); a rise of 1 combined error as u*
     falls is within the scatter (monotonic, not strict); one of 3 is flagged."""
     def row(u, q, sem, n=3, branch="down"):
         return {"u_star_m_per_s": u, "branch": branch, "flux_mean_kg_per_m_s": q,
-                "flux_sem_kg_per_m_s": sem, "n_seeds": n}
+                "flux_mean_std_error_kg_per_m_s": sem, "n_seeds": n}
     falls = [row(0.6, 0.04, 0.002), row(0.5, 0.03, 0.002), row(0.4, 0.02, 0.001)]
     m = fl.monotonicity(falls)["branches"]["down"]
     assert m["monotonic"] and m["strict"] and m["points"] == 3
@@ -434,11 +468,9 @@ def test_monotonicity_weighs_each_step_by_its_combined_standard_error():
     assert m["monotonic"] and not m["strict"] and m["smallest_z"] == pytest.approx(-1.0)
     beyond = [row(0.6, 0.03, 0.002), row(0.5, 0.03 + 3 * e, 0.002)]
     assert not fl.monotonicity(beyond)["branches"]["down"]["monotonic"]
-    # one seed: its own error; a row without a flux (not run) is left out
-    one = [row(0.6, 0.04, math.nan, n=1) | {"flux_seed_1_kg_per_m_s": 0.04,
-                                           "flux_seed_2_kg_per_m_s": math.nan,
-                                           "flux_std_error_seed_1_kg_per_m_s": 0.003},
-           row(0.5, math.nan, math.nan, n=0), row(0.4, 0.02, 0.001)]
+    # a row without a flux (not run) is left out
+    one = [row(0.6, 0.04, 0.003, n=1), row(0.5, math.nan, math.nan, n=0),
+           row(0.4, 0.02, 0.001)]
     m = fl.monotonicity(one)["branches"]["down"]
     assert m["points"] == 2 and m["steps"][0]["gap_std_error_kg_per_m_s"] == pytest.approx(
         math.hypot(0.003, 0.001))
