@@ -5,8 +5,10 @@
 Reads FLUXLAW_DIR/fluxlaw.json (run `sandflow fluxlaw ... --report` first to bring it up
 to date) and prints one row per u* and branch: each seed's flux with its run's own
 standard error (kg/(m s)), or what became of it, the mean over the sustained seeds with
-their standard deviation, the grains in flight (range over seeds), the slab's width (in
-the scene's) and the wall time of the points (range over seeds; on a shared machine).
+their standard deviation, the chi^2 per degree of freedom of the seeds against their runs'
+own errors (about 1 when those errors are honest), the grains in flight (range over
+seeds), the slab's width (in the scene's) and the wall time of the points (range over
+seeds; on a shared machine).
 """
 from __future__ import annotations
 
@@ -33,14 +35,20 @@ def _cell(p: dict | None) -> str:
     return text if p.get("sustained") else text + " (not sustained)"
 
 
+def _chi(v) -> str:
+    return f"{v:.2g}" if isinstance(v, (int, float)) and math.isfinite(v) else ""
+
+
 def table(rec: dict) -> str:
     seeds = rec["seeds"]
     by = {}
     for p in rec["points"]:
         by.setdefault((p["branch"], p["u_star_m_per_s"]), {})[p["seed"]] = p
     head = (["u* (m/s)"] + [f"seed {s}" for s in seeds]
-            + ["mean +- sd", "grains in flight", "slab", "wall time (s)"])
+            + ["mean +- sd", "chi^2/dof", "grains in flight", "slab", "wall time (s)"])
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    chi = {(r["branch"], r["u_star_m_per_s"]): r.get("seeds_chi2_per_dof")
+           for r in rec.get("table", [])}
     for (branch, u), pts in by.items():
         ok = [p for p in pts.values() if p.get("status") == "ok" and p.get("sustained")]
         qs = [p["flux_kg_per_m_s"] for p in ok]
@@ -56,9 +64,13 @@ def table(rec: dict) -> str:
         label = f"{u:g}" + (" (up)" if branch == "up" else "")
         lines.append("| " + " | ".join(
             [label] + [_cell(pts.get(s)) for s in seeds]
-            + [mean, flight, ", ".join(f"{w} x" for w in widths),
+            + [mean, _chi(chi.get((branch, u))), flight, ", ".join(f"{w} x" for w in widths),
                f"{min(walls):.0f}-{max(walls):.0f}" if walls else ""]) + " |")
     return "\n".join(lines)
+
+
+def _g(v, digits: int) -> str:
+    return "?" if v is None else f"{v:.{digits}g}"
 
 
 def main() -> int:
@@ -73,11 +85,17 @@ def main() -> int:
         return 2
     print(table(rec))
     thr = rec.get("cessation_threshold") or {}
-    print(f"\ncessation threshold: {thr.get('u_star_m_per_s')} +- "
-          f"{thr.get('uncertainty_m_per_s')} m/s ({thr.get('note') or 'no note'})")
+    print(f"\ncessation threshold: {_g(thr.get('u_star_m_per_s'), 3)} +- "
+          f"{_g(thr.get('uncertainty_m_per_s'), 2)} m/s ({thr.get('note') or 'no note'})")
     for branch, m in ((rec.get("monotonicity") or {}).get("branches") or {}).items():
         print(f"monotonic ({branch}): {m['monotonic']}, strict: {m['strict']}, smallest gap "
-              f"{m['smallest_z']} combined standard errors")
+              f"{_g(m['smallest_z'], 2)} combined standard errors")
+    sc = rec.get("seed_consistency") or {}
+    if sc.get("rows"):
+        print(f"seeds against their runs' errors: mean chi^2/dof {_g(sc['mean_chi2_per_dof'], 2)}"
+              f" over {sc['rows']} u*; beyond them (p < 0.01) at "
+              + (", ".join(f"{r['u_star_m_per_s']:g} (chi^2/dof {r['chi2_per_dof']:.2g})"
+                           for r in sc["inconsistent"]) or "none"))
     return 0
 
 
