@@ -312,7 +312,10 @@ UNITS = {"u_star_m_per_s": "m/s", "branch": "",
          "width_multiple": "1 (times the scene's slab; the widest the seeds ran, or the "
                            "planned one where no seed finished the point)",
          "bed_width_m": "m", "n_seeds": "1", "n_sustained": "1",
-         "n_converged": "1", "flux_mean_kg_per_m_s": "kg/(m s)",
+         "n_converged": "1",
+         "flux_mean_kg_per_m_s": "kg/(m s) (over the seeds that sustained transport; so "
+                                 "are the sd, the errors, chi^2 and the quantities after "
+                                 "the seeds' columns)",
          "flux_std_kg_per_m_s": "kg/(m s)", "flux_sem_kg_per_m_s": "kg/(m s)",
          "flux_mean_std_error_kg_per_m_s": "kg/(m s) (sd over seeds / sqrt n, or the one "
                                            "seed's own)",
@@ -380,7 +383,9 @@ def seed_consistency(rows: list[dict]) -> dict:
 
 def table_rows(chains: list[Chain], scene) -> list[dict]:
     """One row per (u*, branch) in chain order: the flux over seeds and the means of the
-    explaining quantities (over the seeds whose point finished)."""
+    explaining quantities, over the seeds that sustained transport there (the flux law is
+    that of the sustained state: a run whose transport died, or that never converged, is
+    counted in n_seeds but not averaged; its own flux stays in its seed's column)."""
     ut = pf.bagnold_threshold_u_star(scene.sand.diameter, scene.sand.density,
                                      scene.air.density)
     keys = [(p.branch, p.name, p.u_star) for p in chains[0].points]
@@ -388,15 +393,16 @@ def table_rows(chains: list[Chain], scene) -> list[dict]:
     for branch, name, u in keys:
         pts = [next(p for p in ch.points if p.name == name) for ch in chains]
         ok = [p for p in pts if p.status == "ok"]
-        stats = seed_statistics([p.derived.get("flux_kg_per_m_s", math.nan) for p in ok],
+        held = [p for p in ok if sustained(p.summary, p.derived)]
+        stats = seed_statistics([p.derived.get("flux_kg_per_m_s", math.nan) for p in held],
                                 [p.derived.get("flux_std_error_kg_per_m_s", math.nan)
-                                 for p in ok])
+                                 for p in held])
         # --flight: the seeds' slabs may differ; the plan only where no seed ran the point
         k = max(p.width_multiple for p in (ok or pts))
         row = {"u_star_m_per_s": u, "branch": branch, "width_multiple": k,
                "bed_width_m": k * float(scene.bed.width),
                "n_seeds": len(ok),
-               "n_sustained": sum(sustained(p.summary, p.derived) for p in ok),
+               "n_sustained": len(held),
                "n_converged": sum(bool(p.summary.get("converged")) for p in ok),
                **stats,
                "kawamura_flux_kg_per_m_s": pf.kawamura_flux(u, ut, scene.air.density)}
@@ -410,7 +416,7 @@ def table_rows(chains: list[Chain], scene) -> list[dict]:
                     p.derived.get("flux_std_error_kg_per_m_s", math.nan)
                     if p.status == "ok" else math.nan)
         for k in QUANTITIES:
-            v = np.array([p.derived.get(k, math.nan) for p in ok], dtype=float)
+            v = np.array([p.derived.get(k, math.nan) for p in held], dtype=float)
             v = v[np.isfinite(v)]
             row[k] = float(np.mean(v)) if v.size else math.nan
         rows.append(row)
@@ -429,8 +435,8 @@ def monotonicity(rows: list[dict]) -> dict:
     step)."""
     out = {"rule": f"neighbouring u* of a branch: flux(higher) - flux(lower) > -{MONOTONIC_Z:g} "
                    "combined standard errors (each mean's: sd over seeds / sqrt n, or the "
-                   "one seed's own); each mean is over the seeds whose point finished there, "
-                   "so a seed whose transport died at a u* counts there and not below",
+                   "one seed's own); each mean is over the seeds that sustained transport "
+                   "there",
            "branches": {}}
     for branch in dict.fromkeys(r["branch"] for r in rows):
         pts = sorted(((r["u_star_m_per_s"], r["flux_mean_kg_per_m_s"],

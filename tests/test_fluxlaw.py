@@ -84,7 +84,7 @@ def test_outputs_are_written(law):
                 "surface_fluid_u_star_m_per_s", "u_star_recovered_m_per_s"):
         assert col in tab, col
     assert units["mass_in_flight_kg_per_m2"] == "kg/m^2" and units["saltation_height_m"] == "m"
-    assert all(tab["flux_seed_1_kg_per_m_s"] > 0) and all(tab["mass_in_flight_kg_per_m2"] >= 0)
+    assert all(tab["flux_seed_1_kg_per_m_s"] > 0)
     rec = json.loads((out / "fluxlaw.json").read_text())
     assert rec["seeds"] == [1] and rec["u_stars_m_per_s"] == [0.6, 0.5]
     assert rec["backends"] == {"fluid": "native", "dem": "native"}
@@ -95,9 +95,17 @@ def test_outputs_are_written(law):
                 "chain_mean_m_per_s", "chain_sem_m_per_s", "rule"):
         assert key in thr, key
     assert [p["status"] for p in rec["points"]] == ["ok", "ok"]
-    # one seed: the mean's error is its run's own, and there is no scatter to weigh it by
-    assert list(tab["flux_mean_std_error_kg_per_m_s"]) == list(
-        tab["flux_std_error_seed_1_kg_per_m_s"])
+    assert all(p["mass_in_flight_kg_per_m2"] >= 0 for p in rec["points"])
+    # one seed: the mean's error is its run's own where it sustained transport (these tiny
+    # runs need not), and there is no scatter to weigh it by
+    for i, p in enumerate(rec["points"]):
+        held = tab["n_sustained"][i] == 1
+        assert p["sustained"] == held
+        for col, own in (("flux_mean_kg_per_m_s", "flux_seed_1_kg_per_m_s"),
+                         ("flux_mean_std_error_kg_per_m_s", "flux_std_error_seed_1_kg_per_m_s"),
+                         ("mass_in_flight_kg_per_m2", "mass_in_flight_kg_per_m2")):
+            mine = tab[own][i] if own in tab and own.startswith("flux_") else p[own]
+            assert (tab[col][i] == mine) if held else math.isnan(tab[col][i]), col
     assert rec["seed_consistency"]["rows"] == 0 and rec["seed_consistency"]["inconsistent"] == []
 
 
@@ -450,6 +458,34 @@ def test_seed_statistics_weigh_the_seeds_against_their_own_errors():
     sc = fl.seed_consistency(rows)
     assert sc["rows"] == 2 and sc["mean_chi2_per_dof"] == pytest.approx((1 + 16 / 3) / 2)
     assert [r["u_star_m_per_s"] for r in sc["inconsistent"]] == [0.3]
+
+
+def test_a_row_averages_the_seeds_that_sustained_transport(tmp_path):
+    """The flux law is the sustained state's: at a u* where one seed's transport died, the
+    row's mean, errors and quantities are the sustaining seeds'; the dying run is counted
+    in n_seeds and keeps its own flux in its column."""
+    from harness.scene import load
+
+    def point(seed, q, err, flight, converged=True):
+        return fl.FluxPoint(seed, "down", 0.25, "ustar_0.250", tmp_path, (), status="ok",
+                            summary={"converged": converged},
+                            derived={"flux_kg_per_m_s": q, "flux_std_error_kg_per_m_s": err,
+                                     "grains_in_flight": flight,
+                                     "mass_in_flight_kg_per_m2": 10 * q})
+    chains = [fl.Chain(1, [point(1, 0.001, 0.0005, 76.0, converged=False)]),
+              fl.Chain(2, [point(2, 0.0035, 0.0003, 60.0)]),
+              fl.Chain(3, [point(3, 0.0041, 0.0004, 40.0)])]
+    row = fl.table_rows(chains, load("quick"))[0]
+    assert row["n_seeds"] == 3 and row["n_sustained"] == 2 and row["n_converged"] == 2
+    assert row["flux_mean_kg_per_m_s"] == pytest.approx(0.0038)
+    assert row["flux_std_kg_per_m_s"] == pytest.approx(0.0006 / math.sqrt(2))
+    assert row["mass_in_flight_kg_per_m2"] == pytest.approx(0.038)
+    assert row["flux_seed_1_kg_per_m_s"] == 0.001                 # measured, not averaged
+    assert math.isfinite(row["seeds_chi2_per_dof"])               # seeds 2 and 3 only
+    chains[1].points[0].summary["converged"] = False              # none left: no mean
+    chains[2].points[0].derived["grains_in_flight"] = 0.5
+    row = fl.table_rows(chains, load("quick"))[0]
+    assert row["n_sustained"] == 0 and math.isnan(row["flux_mean_kg_per_m_s"])
 
 
 def test_monotonicity_weighs_each_step_by_its_combined_standard_error():
