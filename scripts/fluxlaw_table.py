@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-import statistics
 import sys
 from pathlib import Path
 
@@ -47,13 +46,13 @@ def table(rec: dict) -> str:
     head = (["u* (m/s)"] + [f"seed {s}" for s in seeds]
             + ["mean +- sd", "chi^2/dof", "grains in flight", "slab", "wall time (s)"])
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
-    chi = {(r["branch"], r["u_star_m_per_s"]): r.get("seeds_chi2_per_dof")
-           for r in rec.get("table", [])}
+    rows = {(r["branch"], r["u_star_m_per_s"]): r for r in rec.get("table", [])}
     for (branch, u), pts in by.items():
         ok = [p for p in pts.values() if p.get("status") == "ok" and p.get("sustained")]
-        qs = [p["flux_kg_per_m_s"] for p in ok]
-        mean = (f"{statistics.mean(qs):.4f} +- {statistics.stdev(qs):.4f}" if len(qs) > 1
-                else f"{qs[0]:.4f} (1 seed)" if qs else "")
+        row = rows.get((branch, u), {})   # its mean and sd are over the sustained seeds
+        q, sd = row.get("flux_mean_kg_per_m_s"), row.get("flux_std_kg_per_m_s")
+        mean = (f"{q:.4f} +- {sd:.4f}" if q is not None and sd is not None
+                else f"{q:.4f} (1 seed)" if q is not None else "")
         n = [p["grains_in_flight"] for p in ok if math.isfinite(p.get("grains_in_flight",
                                                                          math.nan))]
         flight = f"{min(n):.0f}-{max(n):.0f}" if n else ""
@@ -64,7 +63,7 @@ def table(rec: dict) -> str:
         label = f"{u:g}" + (" (up)" if branch == "up" else "")
         lines.append("| " + " | ".join(
             [label] + [_cell(pts.get(s)) for s in seeds]
-            + [mean, _chi(chi.get((branch, u))), flight, ", ".join(f"{w} x" for w in widths),
+            + [mean, _chi(row.get("seeds_chi2_per_dof")), flight, ", ".join(f"{w} x" for w in widths),
                f"{min(walls):.0f}-{max(walls):.0f}" if walls else ""]) + " |")
     return "\n".join(lines)
 

@@ -101,10 +101,9 @@ def test_outputs_are_written(law):
     for i, p in enumerate(rec["points"]):
         held = tab["n_sustained"][i] == 1
         assert p["sustained"] == held
-        for col, own in (("flux_mean_kg_per_m_s", "flux_seed_1_kg_per_m_s"),
-                         ("flux_mean_std_error_kg_per_m_s", "flux_std_error_seed_1_kg_per_m_s"),
-                         ("mass_in_flight_kg_per_m2", "mass_in_flight_kg_per_m2")):
-            mine = tab[own][i] if own in tab and own.startswith("flux_") else p[own]
+        for col, mine in (("flux_mean_kg_per_m_s", p["flux_kg_per_m_s"]),
+                          ("flux_mean_std_error_kg_per_m_s", p["flux_std_error_kg_per_m_s"]),
+                          ("mass_in_flight_kg_per_m2", p["mass_in_flight_kg_per_m2"])):
             assert (tab[col][i] == mine) if held else math.isnan(tab[col][i]), col
     assert rec["seed_consistency"]["rows"] == 0 and rec["seed_consistency"]["inconsistent"] == []
 
