@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .analysis.cost import ANSWER_ERROR, cost_at_target
 from .backends import backend, check_names, grain_solver, parallel_options, wind_solver
 from .coupling import Coupler
 from .coupling.start import (LAUNCH_ANGLE_DEG, START_COPY_DIR, START_RECORD, load_start,
@@ -466,6 +467,9 @@ def _finish(rd, scene, coupler, progress, start_record, segments, fluid, dem, ve
     summary["parallel"] = parallel
     summary["cpu_time_s"] = cpu_s
     summary["segments"] = record
+    # the CPU one flux at 10 % costs at this run's rate (docs/tradeoff.md, "Cost per answer")
+    summary["cost_per_answer_cpu_s"] = cost_at_target(
+        cpu_s, summary["flux_kg_per_m_s"], summary["flux_std_error_kg_per_m_s"], ANSWER_ERROR)
     if grains is not None and grains.work():           # grain-steps integrated / asleep
         summary["dem_work"] = grains.work()
     if coupler.launched:   # the grains the seeded start launched (a resume keeps the record)

@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from .backends import DEM, FLUID
+from .analysis.cost import cost_at_target
 from .errors import SceneError
 from .output.rundir import atomic_write_json, atomic_write_text, read_table
 from .output.tradeoff_report import CSV_COLUMNS, UNITS, cost_by_scatter, csv_text, markdown
@@ -354,16 +355,6 @@ def _row(pair: str, knob: str, m, role: str, p: TPoint, e: dict, out: Path, metr
         "error": p.error.splitlines()[0] if p.error else e.get("profile_error", ""),
         "dir": str(point_dir(out, p).relative_to(out)),
     }
-
-
-def cost_at_target(cost_s, flux, se, target: float) -> float:
-    """The cost scaled to a standard error of ``target`` times the flux: cost x (SE / (target
-    q))^2, an error falling as 1 / sqrt(averaging time). NaN without a cost, a positive flux
-    or a standard error."""
-    vals = (cost_s, flux, se)
-    if any(v is None or not math.isfinite(v) for v in vals) or flux <= 0 or se <= 0:
-        return math.nan
-    return float(cost_s) * (float(se) / (target * float(flux))) ** 2
 
 
 def rows(points: list[TPoint], ladders, out: Path, min_samples: float, metrics,

@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from numba import njit, prange
+from numba import literally, njit, prange
 
 
 # float parameters
@@ -483,27 +483,34 @@ def _second_half(i, vx, vy, om, fx, fy, tq, dtfm, dtirot, vcap2):
 
 
 CHUNK_ROWS = 2     # cell rows per chunk of the parallel pair loop (fixed: see below)
-CHUNK_COLUMNS = 8  # cell columns per chunk (wider beds are cut into an even number)
+CHUNK_COLUMNS = 8  # the narrowest column chunk
+COLUMN_CHUNKS = 4  # column chunks across a bed wide enough (an even number)
 
 
 @njit(cache=True)
 def column_chunks(nx):
-    """(number, width) of the column chunks: an even number of CHUNK_COLUMNS wide ones
-    (the last takes the rest) so that alternate chunks never touch across the periodic
-    seam; one chunk for a bed narrower than 2 CHUNK_COLUMNS."""
+    """(number, width) of the column chunks: COLUMN_CHUNKS (fewer on a bed narrower than
+    COLUMN_CHUNKS x CHUNK_COLUMNS, always an even number, the last taking the rest) so that
+    alternate chunks never touch across the periodic seam; one chunk for a bed narrower
+    than 2 CHUNK_COLUMNS. Few wide chunks, not many narrow ones: the pair loop then reads
+    each cell row in long runs the memory prefetch can follow (8-column chunks cost 0.66
+    of the single-pass rate on 4e5 grains, docs/dem.md). Depends on the bed alone, never on
+    the threads, so the results do not either."""
     ncc = nx // CHUNK_COLUMNS
     if ncc < 2:
         return 1, nx
+    if ncc > COLUMN_CHUNKS:
+        ncc = COLUMN_CHUNKS
     if ncc % 2 == 1:
         ncc -= 1
-    return ncc, CHUNK_COLUMNS
+    return ncc, nx // ncc
 
 
 @njit(cache=True)
-def _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy, om, fx, fy,
-                   tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy, row_map, cell_start,
-                   order, cand, par, cnt, errk, awake, wflag, s_cell_start, s_order, srows,
-                   wbuf, wcnt, obins, ocnt, ncoll, kstat, kres):
+def _chunks_body(sleepers, t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy, om,
+                 fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy, row_map,
+                 cell_start, order, cand, par, cnt, errk, awake, wflag, s_cell_start, s_order,
+                 srows, wbuf, wcnt, obins, ocnt, ncoll, kstat, kres):
     """Thread t's run of chunks, split[t] .. split[t + 1] - 1 of todo: for each, the pairs of
     the cells in rows r0 .. r0 + CHUNK_ROWS - 1, columns c0 .. c1 - 1 (thread t's scratch),
     its status in kstat and its contacts in kres. A chunk writes grains and contacts of the
@@ -511,8 +518,15 @@ def _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, v
     touch the same grain or contact. At the first bad contact the thread stops (kstat of
     that chunk, its pair in errk; the caller set every kstat to OK). One call per thread
     and colour, the chunks' loop inside: a call per chunk cost ~10 % of the step in calls
-    and reference counting of its ~40 arrays (perf profile, docs/dem.md)."""
+    and reference counting of its ~40 arrays (perf profile, docs/dem.md).
+
+    ``sleepers`` is a constant of each compiled entry (_thread_chunks, _thread_chunks_awake):
+    False drops every test that only a bed with sleepers needs (their stencil, the wake
+    flags, the one-sided force), the same arithmetic in the same order otherwise; those
+    tests in the inner loop cost 16 % of a step of an all-awake bed (docs/dem.md)."""
+    literally(sleepers)     # compiled once per value: the False branches fold away
     tid = t
+    ct = cand[tid]          # this thread's candidate list (a 1-D view: cheaper indexing)
     nx = cnt[C_NX]
     kn, kt, gn, gt, mu = par[P_KN], par[P_KT], par[P_GN], par[P_GT], par[P_MU]
     dt = par[P_DT]
@@ -553,20 +567,20 @@ def _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, v
                     i = order[a]
                     nc = 0
                     for q in range(a + 1, cell_start[c + 1]):
-                        cand[tid, nc] = order[q]
+                        ct[nc] = order[q]
                         nc += 1
                     for q in range(cell_start[ce], cell_start[ce + 1]):
-                        cand[tid, nc] = order[q]
+                        ct[nc] = order[q]
                         nc += 1
                     if up:
                         for q in range(cell_start[b0], cell_start[b1]):
-                            cand[tid, nc] = order[q]
+                            ct[nc] = order[q]
                             nc += 1
                         for q in range(cell_start[e0], cell_start[e1]):
-                            cand[tid, nc] = order[q]
+                            ct[nc] = order[q]
                             nc += 1
                     nawake_cand = nc
-                    if row - 1 < srows:
+                    if sleepers and row - 1 < srows:
                         ra0 = row - 1 if row > 0 else 0
                         ra1 = row + 2 if row + 2 < srows else srows
                         for rr in range(ra0, ra1):
@@ -575,12 +589,12 @@ def _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, v
                                 for q in range(s_cell_start[cs], s_cell_start[cs + 1]):
                                     j = s_order[q]
                                     if awake[j] == 0:
-                                        cand[tid, nc] = j
+                                        ct[nc] = j
                                         nc += 1
-                    fast = (vx[i] * vx[i] + vy[i] * vy[i] > wake_v2
-                            or om[i] * om[i] * rad[i] * rad[i] > wake_v2)
+                    fast = sleepers and (vx[i] * vx[i] + vy[i] * vy[i] > wake_v2
+                                         or om[i] * om[i] * rad[i] * rad[i] > wake_v2)
                     for q in range(nc):
-                        j = cand[tid, q]
+                        j = ct[q]
                         lo, hi, delx, dely, rsq = _ordered(i, j, x, y, w, hw)
                         radi = rad[lo]
                         radj = rad[hi]
@@ -605,7 +619,7 @@ def _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, v
                                     break
                             elif stk < prev and free < 0:
                                 free = k
-                        asleep_j = q >= nawake_cand
+                        asleep_j = sleepers and q >= nawake_cand
                         if s >= 0:
                             sx = slot_sx[lo, s]
                             sy = slot_sy[lo, s]
@@ -654,6 +668,30 @@ def _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, v
                             tq[hi] -= radj * tor3
         kstat[kq] = OK
         kres[kq] = ncontact
+
+
+@njit(cache=True)
+def _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy, om, fx, fy,
+                   tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy, row_map, cell_start,
+                   order, cand, par, cnt, errk, awake, wflag, s_cell_start, s_order, srows,
+                   wbuf, wcnt, obins, ocnt, ncoll, kstat, kres):
+    """_chunks_body on a bed with sleepers (or fixed floor grains)."""
+    _chunks_body(True, t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy, om, fx,
+                 fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy, row_map, cell_start,
+                 order, cand, par, cnt, errk, awake, wflag, s_cell_start, s_order, srows,
+                 wbuf, wcnt, obins, ocnt, ncoll, kstat, kres)
+
+
+@njit(cache=True)
+def _thread_chunks_awake(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy, om,
+                         fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy, row_map,
+                         cell_start, order, cand, par, cnt, errk, awake, wflag, s_cell_start,
+                         s_order, srows, wbuf, wcnt, obins, ocnt, ncoll, kstat, kres):
+    """_chunks_body on a bed whose every grain is awake."""
+    _chunks_body(False, t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy, om,
+                 fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy, row_map,
+                 cell_start, order, cand, par, cnt, errk, awake, wflag, s_cell_start, s_order,
+                 srows, wbuf, wcnt, obins, ocnt, ncoll, kstat, kres)
 
 
 @njit(cache=True, parallel=True)
@@ -737,19 +775,32 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
         for q in range(m):
             kstat[q] = OK
             kres[q] = 0
-        if nt > 1:
+        if nt > 1 and sleepers:
             for t in prange(nt):
                 _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy,
                                om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy,
                                row_map, cell_start, order, cand, par, cnt, errk, awake, wflag,
                                s_cell_start, s_order, srows, wbuf, wcnt, obins, ocnt, ncoll,
                                kstat, kres)
-        elif m > 0:         # one thread: no pool at all
+        elif nt > 1:
+            for t in prange(nt):
+                _thread_chunks_awake(t, split, todo, ncc, cw, nx, rows, update, count, x, y,
+                                     vx, vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp,
+                                     slot_sx, slot_sy, row_map, cell_start, order, cand, par,
+                                     cnt, errk, awake, wflag, s_cell_start, s_order, srows,
+                                     wbuf, wcnt, obins, ocnt, ncoll, kstat, kres)
+        elif m > 0 and sleepers:         # one thread: no pool at all
             _thread_chunks(0, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy,
                            om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy,
                            row_map, cell_start, order, cand, par, cnt, errk, awake, wflag,
                            s_cell_start, s_order, srows, wbuf, wcnt, obins, ocnt, ncoll,
                            kstat, kres)
+        elif m > 0:
+            _thread_chunks_awake(0, split, todo, ncc, cw, nx, rows, update, count, x, y, vx,
+                                 vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx,
+                                 slot_sy, row_map, cell_start, order, cand, par, cnt, errk,
+                                 awake, wflag, s_cell_start, s_order, srows, wbuf, wcnt, obins,
+                                 ocnt, ncoll, kstat, kres)
         for q in range(m):
             ncontact += kres[q]
             if kstat[q] != OK and status == OK:
@@ -770,6 +821,12 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
     if cnt[C_THREADS] > 1 and na >= cnt[C_PARALLEL_MIN]:
         for a in prange(na):
             floor_onsets += _grain_forces(alist[a], update, count, x, y, vx, vy, om, fx, fy,
+                                          tq, rad, mass, dtfm, dtirot, weight, drag_a, drag_b,
+                                          drag_c, wind_y, wind_u, wind_lut, has_wind, wtouch,
+                                          wsx, wsy, par, damp_extra)
+    elif not sleepers:      # every grain awake: alist is 0 .. n - 1, no gather
+        for i in range(na):
+            floor_onsets += _grain_forces(i, update, count, x, y, vx, vy, om, fx, fy,
                                           tq, rad, mass, dtfm, dtirot, weight, drag_a, drag_b,
                                           drag_c, wind_y, wind_u, wind_lut, has_wind, wtouch,
                                           wsx, wsy, par, damp_extra)
@@ -920,6 +977,7 @@ def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtir
     tq must hold the forces of the current state on entry. Returns (status, steps
     done)."""
     alist = sl[S_ALIST]
+    n = x.shape[0]
     dt = par[P_DT]
     width = par[P_WIDTH]
     ytop = par[P_YTOP]
@@ -932,6 +990,12 @@ def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtir
         if pool:
             for a in prange(na):
                 h, b = _first_half(alist[a], x, y, vx, vy, om, fx, fy, tq, rad, dtfm, dtirot,
+                                   dt, width, ytop)
+                hits += h
+                bad += b
+        elif na == n:           # every grain awake: alist is 0 .. n - 1, no gather
+            for i in range(n):
+                h, b = _first_half(i, x, y, vx, vy, om, fx, fy, tq, rad, dtfm, dtirot,
                                    dt, width, ytop)
                 hits += h
                 bad += b
@@ -957,6 +1021,9 @@ def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtir
         if pool and na >= cnt[C_PARALLEL_MIN]:
             for a in prange(na):
                 bad += _second_half(alist[a], vx, vy, om, fx, fy, tq, dtfm, dtirot, vcap2)
+        elif na == n:
+            for i in range(n):
+                bad += _second_half(i, vx, vy, om, fx, fy, tq, dtfm, dtirot, vcap2)
         else:
             for a in range(na):
                 bad += _second_half(alist[a], vx, vy, om, fx, fy, tq, dtfm, dtirot, vcap2)
