@@ -66,7 +66,15 @@ def _parser() -> argparse.ArgumentParser:
                         "exceeds this; default 1e5 s, 'inf' lifts it")
     r.add_argument("--threads", type=int, default=None, metavar="N",
                    help="threads of the native DEM's force loop (default: every core this "
-                   "process may use; results do not depend on it)")
+                   "process may use, shared among the copies; results do not depend on it)")
+    r.add_argument("--copies", default=None, metavar="N|auto",
+                   help="concurrent mode: N copies of the run, parted by their own kicks "
+                   "after one spin-up, pooled into one flux with one standard error "
+                   "(default $SANDFLOW_COPIES, else auto: one per core; 1: one process; "
+                   "docs/coupling.md)")
+    r.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the copies as actors on this Dask scheduler (e.g. "
+                   "tcp://HOST:8786) instead of local processes")
     mpi_args(r)
 
     rr = sub.add_parser("rerun", help="one coupling iteration of a run again, by hand, from "
@@ -209,7 +217,8 @@ def _run(args) -> int:
     run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
               fluid=args.fluid, dem=args.dem, quiet=args.quiet, resume=args.resume,
               ranks=args.np, machine=args.machine, from_run=args.from_run,
-              tile=args.tile, threads=args.threads, max_cost_s=args.max_cost)
+              tile=args.tile, threads=args.threads, max_cost_s=args.max_cost,
+              copies=args.copies, scheduler=args.scheduler)
     return 0
 
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import sys
 import time
@@ -14,6 +15,7 @@ from . import __version__
 from .analysis.cost import ANSWER_ERROR, cost_at_target
 from .backends import backend, check_names, grain_solver, parallel_options, wind_solver
 from .coupling import Coupler
+from .coupling import saturated
 from .coupling.start import (LAUNCH_ANGLE_DEG, START_COPY_DIR, START_RECORD, load_start,
                              save_final_state, save_start_copy)
 from .errors import Interrupted, SandflowError, SceneError, SolverError
@@ -150,7 +152,7 @@ def _start(out, scene, col, grains, from_run, resume: bool, tile: bool = False) 
               "launch_angle_deg": LAUNCH_ANGLE_DEG}
     if resume and (rd_path / START_RECORD).is_file():
         rec = json.loads((rd_path / START_RECORD).read_text())
-        if rec.get("from") is None:
+        if rec.get("from") is None and rec.get("saturated") is None:
             return None, rec
         return load_start(rd_path, scene, col, subdir=START_COPY_DIR), rec
     if tile and from_run is None:
@@ -160,7 +162,13 @@ def _start(out, scene, col, grains, from_run, resume: bool, tile: bool = False) 
         if from_run is not None:
             raise SceneError(f"--from {from_run}: the scene has no grains (bed.grains = 0)",
                              "--from", str(from_run))
-        return None, seeded
+        entry = saturated.lookup(scene) if grains is not None and grains.loads_state else None
+        if entry is None:
+            return None, seeded
+        start = saturated.load(entry, scene, col)
+        return start, {**seeded, "launch_grains": 0, **saturated.record(entry),
+                       "copy": START_COPY_DIR,
+                       "spin_up_s": float(scene.coupling.saturated_spin_up)}
     if Path(from_run).expanduser().resolve() == rd_path:
         raise SceneError(f"--from {from_run}: the same directory as --out; write the "
                          "continuation into another", "--from", str(from_run))
@@ -209,7 +217,8 @@ def _write_rerun_script(folder: Path, it: int) -> None:
 def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem="native",
               quiet=False, resume=False, ranks: int | None = None,
               machine: Machine | str | None = None, from_run=None, tile: bool = False,
-              threads: int | None = None, max_cost_s: float | None = None) -> dict:
+              threads: int | None = None, max_cost_s: float | None = None,
+              copies: int | str = 1, scheduler: str | None = None) -> dict:
     """Run a scene into the run directory ``out``. ``from_run``: a finished run directory
     whose final state (RUN_DIR/state/) the run starts from instead of pouring (same grains
     and geometry; u* and other keys may differ); refused (exit 2) if it does not match.
@@ -220,11 +229,14 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     LAMMPS (default: the machine profile's); ``machine``: a Machine or a profile path
     (default $SANDFLOW_MACHINE, else local mpirun). ``threads``: threads of the native
     DEM's force loop (default: every core this process may use; the results do not
-    depend on it)."""
+    depend on it). ``copies``: N (or "auto": one per core) copies of a concurrent run
+    pooled into one answer, as local processes or, with ``scheduler`` (a Dask scheduler's
+    address), as actors on that cluster (harness/coupling/copies.py)."""
     t_start, cpu_start = time.monotonic(), time.process_time()
     check_names(fluid, dem)
     scene = load(scene_ref, list(overrides))
     _resource_guard(scene, max_cost_s)
+    n_copies = copies_for(scene, copies, scheduler)
     n_threads = _threads(threads)
     if not isinstance(machine, Machine):
         machine = load_machine(machine)
@@ -306,11 +318,27 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
             p.mkdir(parents=True, exist_ok=True)
             return p
 
-        coupler = ConcurrentCoupler(scene, wind, grains, stage_dir=concurrent_dir,
-                                    progress=progress,
-                                    on_iteration=on_iteration,
-                                    on_wind=vtk.wind, checkpoint_dir=rd.file(CHECKPOINT_DIR),
-                                    resume=resume, start=start, identity=identity)
+        spin = start_record.get("spin_up_s")
+        phase = None
+        if n_copies == 1 or spin is None:   # (copies after a saturated start need none)
+            phase = ConcurrentCoupler(scene, wind, grains, stage_dir=concurrent_dir,
+                                      progress=progress,
+                                      on_iteration=on_iteration,
+                                      on_wind=vtk.wind, checkpoint_dir=rd.file(CHECKPOINT_DIR),
+                                      resume=resume, start=start, identity=identity,
+                                      spin_up_s=spin)
+        coupler = phase
+        if n_copies > 1:
+            from .coupling.copies import CopiesCoupler
+            coupler = CopiesCoupler(scene, wind, grains, copies=n_copies, run_dir=rd.path,
+                                    fluid=fluid, dem=dem, progress=progress,
+                                    on_iteration=on_iteration, on_wind=vtk.wind,
+                                    phase=phase, start_dir=rd.file(START_COPY_DIR),
+                                    resume=resume, identity=identity, scheduler=scheduler,
+                                    threads=max(1, n_threads // n_copies))
+            segments.extra_cpu = lambda: coupler.extra_cpu_s
+            parallel["copies"] = {"n": n_copies, "where": coupler.where}
+            rd.write_json(MACHINE_FILE, parallel)
     else:
         coupler = Coupler(scene, wind, grains, stage_dir=stage_dir, progress=progress,
                           on_iteration=on_iteration,
@@ -384,6 +412,8 @@ class _Segments:
 
     def __init__(self, rd, resume: bool, t_start: float, cpu_start: float):
         self.rd, self.t0, self.c0 = rd, t_start, cpu_start
+        #: CPU seconds spent outside this process in this segment (a run's copies)
+        self.extra_cpu = lambda: 0.0
         self.before: list[dict] = []
         path = rd.file(SEGMENTS_FILE)
         if resume and path.is_file():
@@ -395,10 +425,46 @@ class _Segments:
         self.update()
 
     def update(self) -> tuple[float, float, list[dict]]:
-        now = dict(wall_s=time.monotonic() - self.t0, cpu_s=time.process_time() - self.c0)
+        now = dict(wall_s=time.monotonic() - self.t0,
+                   cpu_s=time.process_time() - self.c0 + float(self.extra_cpu()))
         segs = self.before + [now]
         self.rd.write_json(SEGMENTS_FILE, {"segments": segs})
         return (sum(s["wall_s"] for s in segs), sum(s["cpu_s"] for s in segs), segs)
+
+
+COPIES_ENV = "SANDFLOW_COPIES"   # the default of --copies (else auto)
+
+
+def copies_for(scene, copies, scheduler: str | None = None) -> int:
+    """How many copies a run of ``scene`` runs on: ``copies`` (a whole number >= 1;
+    "auto": one per core this process may use; None: $SANDFLOW_COPIES, else auto) where the
+    scene can be pooled (the concurrent mode, with grains), else 1; bad input is exit 2."""
+    from .coupling.copies import default_copies
+    if copies is None:             # the command line's default
+        copies = os.environ.get(COPIES_ENV, "").strip() or "auto"
+    auto = str(copies).strip().lower() == "auto"
+    if auto:
+        n = default_copies()
+    else:
+        try:
+            n = int(str(copies).strip())
+        except ValueError:
+            n = 0
+        if n < 1 or str(n) != str(copies).strip():
+            raise SceneError(f"--copies {copies}: a whole number >= 1, or auto (one per "
+                             "core)", "--copies", copies)
+    poolable = scene.coupling.mode == "concurrent" and scene.has_grains
+    if n > 1 and not poolable:
+        if auto:
+            return 1
+        raise SceneError(f"--copies {n}: a run is pooled over copies in the concurrent "
+                         f"mode only (this scene: coupling.mode = {scene.coupling.mode!r}"
+                         + ("" if scene.has_grains else ", no grains") + ")",
+                         "--copies", copies)
+    if scheduler and n == 1 and not auto:
+        raise SceneError("--scheduler: runs copies on a Dask cluster; give --copies N >= 2",
+                         "--scheduler", scheduler)
+    return n
 
 
 def _threads(n: int | None) -> int:
@@ -450,15 +516,18 @@ def _write_failure(rd, scene, coupler, exc, t_start, fluid, dem, vers, parallel,
 def _finish(rd, scene, coupler, progress, start_record, segments, fluid, dem, vers,
             parallel, grains, vtk) -> dict:
     result = coupler.run()
+    final_grains = getattr(coupler, "final_grains", None)   # a run on copies: copy 0's
+    if final_grains is None and grains is not None:
+        final_grains = grains.state
     tables.write_wind_profile(rd, scene, result.wind, result.wind_clear, result.sources)
     vtk.wind(result.iterations + 1, result.wind, result.sources, name="wind_result.vtu",
-             time_s=grains.state.time_s if grains is not None else 0.0)
+             time_s=final_grains.time_s if final_grains is not None else 0.0)
     if result.stage is not None:
         tables.write_grain_profile(rd, scene, result.stage.stats)
         vtk.grains(result.stage.snapshots, result.stage.snapshot_winds or result.stage_wind)
     if grains is not None and result.stage is not None:   # the state a --from run starts from
-        save_final_state(rd.path, scene, grains.state, result.wind, {"fluid": fluid, "dem": dem},
-                         sources=result.sources)
+        save_final_state(rd.path, scene, final_grains, result.wind,
+                         {"fluid": fluid, "dem": dem}, sources=result.sources)
     if scene.output.figures:
         from .output import figures
         figures.write_all(rd, scene, result)
@@ -470,14 +539,20 @@ def _finish(rd, scene, coupler, progress, start_record, segments, fluid, dem, ve
     # the CPU one flux at 10 % costs at this run's rate (docs/tradeoff.md, "Cost per answer")
     summary["cost_per_answer_cpu_s"] = cost_at_target(
         cpu_s, summary["flux_kg_per_m_s"], summary["flux_std_error_kg_per_m_s"], ANSWER_ERROR)
-    if grains is not None and grains.work():           # grain-steps integrated / asleep
-        summary["dem_work"] = grains.work()
+    work = getattr(coupler, "dem_work", None) or (grains.work() if grains is not None
+                                                  else None)
+    if work:                                           # grain-steps integrated / asleep
+        summary["dem_work"] = work
     if coupler.launched:   # the grains the seeded start launched (a resume keeps the record)
         start_record = dict(start_record, launched=coupler.launched)
         rd.write_json(START_RECORD, start_record)
     summary["start"] = start_record
     summary["warnings"] = list(getattr(result, "warnings", []) or [])   # also on stderr
     rd.write_json("summary.json", summary)
+    if not start_record.get("tiled"):   # the next run of this scene may start from here
+        kept = saturated.store(scene, rd.path, summary)
+        if kept is not None:
+            progress.say(f"kept the final state as the saturated start of this scene: {kept}")
     verdict = "converged" if summary["converged"] else "NOT converged"
     progress.say(f"{verdict}: {summary['reason']}")
     se = summary.get("flux_std_error_kg_per_m_s")

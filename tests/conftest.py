@@ -20,6 +20,12 @@ IN_CI = os.environ.get("CI", "").lower() == "true"
 if "SANDFLOW_BED_CACHE" not in os.environ:
     os.environ["SANDFLOW_BED_CACHE"] = tempfile.mkdtemp(prefix="sandflow-beds-")
     atexit.register(shutil.rmtree, os.environ["SANDFLOW_BED_CACHE"], True)
+# saturated starts (harness/coupling/saturated.py) off unless a test turns them on: a run
+# from rest must stay a run from rest whatever another test or the user's cache kept
+if "SANDFLOW_STATE_CACHE" not in os.environ:
+    os.environ["SANDFLOW_STATE_CACHE"] = "off"
+# one process per run unless a test asks for copies (--copies' default is auto)
+os.environ.setdefault("SANDFLOW_COPIES", "1")
 EXTERNAL_MARKS = ("openfoam", "lammps")
 
 

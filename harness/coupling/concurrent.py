@@ -120,7 +120,7 @@ class ConcurrentCoupler:
                  on_wind: Callable[[int, WindProfile, GrainSources | None, float], None]
                  | None = None,
                  checkpoint_dir: Path | None = None, resume: bool = False, start=None,
-                 identity: str | None = None):
+                 identity: str | None = None, spin_up_s: float | None = None):
         why = refusal(wind, grains)
         if why:
             raise SceneError(why, "coupling.mode", "concurrent")
@@ -133,6 +133,9 @@ class ConcurrentCoupler:
         self.on_wind = on_wind or (lambda it, wind, sources, time_s: None)
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         self.resume, self.start = resume, start
+        #: simulated seconds discarded before the window opens: coupling.spin_up, or
+        #: coupling.saturated_spin_up for a saturated start or a copy (the runner says)
+        self.spin_up = float(scene.coupling.spin_up if spin_up_s is None else spin_up_s)
         self.identity = identity   # hash of the resolved scene and backends (checkpoints)
         self.history: list[dict] = []
         self.warnings: list[str] = []
@@ -163,8 +166,11 @@ class ConcurrentCoupler:
         sc = self.scene
         if self.start is not None:
             from .start import tiled_text, wind_from_start
-            self._say(f"starting from the final state of {self.start.source_dir}"
-                      + tiled_text(self.start))
+            what = ("the saturated state" if "kick_copy" in self.start.meta
+                    else "the final state of")
+            self._say(f"starting from {what} {self.start.source_dir}" + tiled_text(self.start)
+                      + (f" (spin-up {self.spin_up:g} s)" if "kick_copy" in self.start.meta
+                         else ""))
             self.grains.load(self.start.grains)
             w = wind_from_start(self.start, clear.column, sc)
             return replace(clear, U_m_per_s=w.U_m_per_s, k_m2_per_s2=w.k_m2_per_s2,
@@ -185,10 +191,22 @@ class ConcurrentCoupler:
 
     # ------------------------------------------------------------------ run
     def run(self) -> CouplingResult:
+        """The whole run: prepare, blocks until converged, died out or coupling.max_time,
+        the result."""
+        early = self.prepare()
+        if early is not None:
+            return early
+        self.advance(self.scene.coupling.max_time)
+        return self.finish()
+
+    def prepare(self) -> CouplingResult | None:
+        """The clear-air wind and the grains ready to run blocks (from the checkpoint with
+        ``resume``); a wind-only scene's whole result (then there is nothing to advance)."""
         sc, cp = self.scene, self.scene.coupling
-        t_wall0 = time.monotonic()
+        self._t_wall0 = time.monotonic()
         self._say(f"wind with no sand ({self.wind.name}, steady)")
         clear = self.wind.solve(None, workdir=self.stage_dir(0, "wind"))
+        self._clear = clear
         if self.grains is None or not sc.has_grains:
             self.history.append(_row(0, 0.0, clear, None, 0.0, 0))
             self.on_iteration(self.history)
@@ -196,12 +214,12 @@ class ConcurrentCoupler:
             return CouplingResult(clear.converged, "wind-only run: no grains"
                                   if clear.converged else "wind solve did not converge",
                                   0, clear, clear, None, None, self.history)
-        geom = Geometry.for_scene(sc, clear.column)
-        block_s = float(sc.dem.check_interval)
-        n_ex = max(1, int(round(block_s / cp.exchange_interval)))
-        scale = self.wind.inertia_scale(cp.inertial_height)
-        st = _RunState(geom, clear.column.n)
-        ck = self._load_checkpoint(clear, geom) if self.resume else None
+        self._geom = Geometry.for_scene(sc, clear.column)
+        self._block_s = float(sc.dem.check_interval)
+        self._n_ex = max(1, int(round(self._block_s / cp.exchange_interval)))
+        self._scale = self.wind.inertia_scale(cp.inertial_height)
+        st = _RunState(self._geom, clear.column.n)
+        ck = self._load_checkpoint(clear, self._geom) if self.resume else None
         if ck is not None:
             st, wind = ck
             self.grains.load(st.grain_state)
@@ -211,20 +229,41 @@ class ConcurrentCoupler:
             self.on_iteration(self.history)
         else:
             wind = self._begin(clear)
-            self.history.append(_row(0, 0.0, wind, None, time.monotonic() - t_wall0, 0))
+            self.history.append(_row(0, 0.0, wind, None, time.monotonic() - self._t_wall0,
+                                     0))
             self.on_iteration(self.history)
             self.on_wind(0, wind, None, float(self.grains.state.time_s))
-        converged, reason = False, f"not converged in coupling.max_time = {cp.max_time} s"
-        if cp.max_time - cp.spin_up < cp.min_window:
-            reason += (f" (it cannot: coupling.min_window = {cp.min_window:g} s is longer "
-                       f"than max_time - spin_up = {cp.max_time - cp.spin_up:g} s)")
+        self._st, self._wind = st, wind
+        self.converged = False
+        self.status = "running"
+        self.reason = f"not converged in coupling.max_time = {cp.max_time} s"
+        if cp.max_time - self.spin_up < cp.min_window:
+            self.reason += (f" (it cannot: coupling.min_window = {cp.min_window:g} s is "
+                            f"longer than max_time - spin-up = {cp.max_time - self.spin_up:g} s)")
         self._say(f"concurrent coupling: exchanges every {cp.exchange_interval:g} s, "
-                  f"blocks of {block_s:g} s, spin-up {cp.spin_up:g} s, at most "
+                  f"blocks of {self._block_s:g} s, spin-up {self.spin_up:g} s, at most "
                   f"{cp.max_time:g} s simulated")
-        while st.t < cp.max_time * (1 - 1e-12):
+        return None
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time of the blocks run so far (s)."""
+        return self._st.t
+
+    def advance(self, until_s: float, judge: bool = True) -> str:
+        """Blocks until ``until_s`` seconds of simulated time (or coupling.max_time), or
+        until the run converges (``judge``) or its transport dies out; returns the status
+        ('running', 'converged', 'died'). Without ``judge`` (a copy of a pooled run) the
+        run's own verdict never stops it; only the death of its transport does."""
+        sc, cp = self.scene, self.scene.coupling
+        st = self._st
+        wind = self._wind
+        geom, block_s, n_ex, scale = self._geom, self._block_s, self._n_ex, self._scale
+        end = min(float(until_s), cp.max_time)
+        while st.t < end * (1 - 1e-12) and self.status == "running":
             t_block0 = time.monotonic()
             block = Accumulator(geom)
-            in_window = st.t >= cp.spin_up * (1 - 1e-12)
+            in_window = st.t >= self.spin_up * (1 - 1e-12)
             newton = 0
             work = [0, 0]      # grain-steps of the block, of which integrated (awake)
             for _ in range(n_ex):
@@ -248,6 +287,7 @@ class ConcurrentCoupler:
                         st.snapshots.append((self.grains.state, wind.U_m_per_s.copy()))
                         st.snapshots = st.snapshots[-MAX_SNAPSHOTS:]
                         st.next_snap = st.t + sc.output.snapshot_interval
+            self._wind = wind
             st.block += 1
             q = block.flux_kg_per_m_s
             st.series.append([st.t, q, float(wind.U_m_per_s[-1]),
@@ -256,10 +296,12 @@ class ConcurrentCoupler:
                        in_window)
             self.history.append(row)
             verdict = self._judge(st) if in_window else None
-            if verdict is not None and verdict["status"] == "converged":
-                converged, reason = True, verdict["reason"]
+            if verdict is not None and verdict["status"] == "converged" and judge:
+                self.converged, self.reason = True, verdict["reason"]
+                self.status = "converged"
             elif verdict is not None and verdict["status"] == "died":
-                reason = verdict["reason"]
+                self.reason = verdict["reason"]
+                self.status = "died"
             text = _stage_warning(sc, _Shim(block, info))
             if text:
                 self.warnings.append(f"block {st.block}: {text}")
@@ -267,16 +309,19 @@ class ConcurrentCoupler:
                 print(f"sandflow: warning: block {st.block}: {text}", file=stream, flush=True)
             self._save_checkpoint(st, wind)
             self.on_iteration(self.history)
-            if st.block % max(1, int(round(0.5 / block_s))) == 0 or converged:
+            if st.block % max(1, int(round(0.5 / block_s))) == 0 or self.converged:
                 extra = (f"; window {verdict['window_s']:.3g} s, flux {verdict['mean']:.4g} "
                          f"+- {verdict['std_error']:.2g} kg/(m s)" if verdict else
                          " (spin-up)")
                 self._line(f"    t = {st.t:.4g} s: block flux {q:.4g} kg/(m s), U_top "
                            f"{wind.U_m_per_s[-1]:.4g} m/s{extra}{asleep_text(*work)}")
-            if converged or (verdict is not None and verdict["status"] == "died"):
-                break
-        self.on_wind(st.block, wind, None, float(self.grains.state.time_s))
-        return self._result(st, clear, wind, converged, reason)
+        return self.status
+
+    def finish(self) -> CouplingResult:
+        """The result of the blocks run: statistics over the window, the final wind."""
+        st = self._st
+        self.on_wind(st.block, self._wind, None, float(self.grains.state.time_s))
+        return self._result(st, self._clear, self._wind, self.converged, self.reason)
 
     # ------------------------------------------------------------------ verdict
     def _judge(self, st: "_RunState") -> dict:
@@ -322,8 +367,8 @@ class ConcurrentCoupler:
         block_s = float(s[0, 0]) if len(s) else float(sc.dem.check_interval)
         w = s[s[:, 4] > 0] if len(s) else s
         if st.window.samples == 0:   # stopped before the window opened: use what ran
-            raise SolverError(f"the run stopped at {st.t:.4g} s, before coupling.spin_up = "
-                              f"{sc.coupling.spin_up} s: nothing to average",
+            raise SolverError(f"the run stopped at {st.t:.4g} s, before its spin-up of "
+                              f"{self.spin_up:g} s ended: nothing to average",
                               solver="concurrent coupler", where=f"block {st.block}")
         est = ts.mean_error(w[:, 1], block_s)
         ust = ts.mean_error(w[:, 3][np.isfinite(w[:, 3])], block_s)

@@ -247,6 +247,16 @@ class Coupling:
                                "error (batch means) is below this fraction of the mean",
                                rule="fraction", source="chosen")
     max_time: float = spec(30.0, "s", "concurrent: cap on simulated time", source="chosen (cost)")
+    saturated_start: bool = spec(True, "-", "a run from rest starts instead from the saturated "
+                                 "state of an earlier converged run of the same grains, "
+                                 "geometry and u* where one is kept (the user's cache or the "
+                                 "states shipped for the built-in scenes; "
+                                 "harness/coupling/saturated.py), with "
+                                 "coupling.saturated_spin_up in place of spin_up",
+                                 rule="bool", source="chosen (docs/tradeoff.md)")
+    saturated_spin_up: float = spec(0.3, "s", "simulated time discarded after a saturated "
+                                    "start (and by each copy of a run on several copies)",
+                                    rule="nonneg", source="measured (docs/tradeoff.md)")
     min_window: float = spec(5.0, "s", "concurrent: shortest averaging window the run may stop "
                              "on (the flux's error from a shorter one comes out low)",
                              source="measured (docs/coupling.md: 2.5 s windows' errors 1.8x "
@@ -305,6 +315,7 @@ BOUNDS: dict[str, tuple] = {
     "coupling.exchange_interval": (1e-6, 1.0, "an exchange of a few DEM steps or more"),
     "coupling.inertial_height": (1e-4, None, "a height in the column"),
     "coupling.spin_up": (None, 1e4, "a spin-up"),
+    "coupling.saturated_spin_up": (None, 1e4, "a spin-up"),
     "coupling.max_time": (None, 1e5, "a run"),
     "coupling.min_window": (None, 1e5, "an averaging window"),
     "output.snapshot_interval": (1e-5, None, "a snapshot interval"),
