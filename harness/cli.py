@@ -42,6 +42,11 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="validate a scene and print what a run will cost")
     scene_args(c)
     c.add_argument("--json", action="store_true", help="print the report as JSON")
+    c.add_argument("--copies", default=None, metavar="N|auto",
+                   help="the copies a run would pool (as run --copies; default "
+                   "$SANDFLOW_COPIES, else auto)")
+    c.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="as run --scheduler: where the copies would run")
 
     r = sub.add_parser("run", help="run the coupled simulation")
     scene_args(r)
@@ -187,6 +192,8 @@ def _print_check(scene, rep: dict) -> None:
     }
     labels["expected_grains_in_flight"] = ("grains in flight expected (Kok 2012 flux)", "")
     labels["sleeping"] = ("sleeping grains", "")
+    labels["copies"] = ("copies pooled into one answer (run --copies)", "")
+    labels["start"] = ("start", "")
     labels["width_for_10_grains_in_flight_m"] = ("width holding 10 grains in flight", "m")
     for key, value in rep.items():
         if key == "warnings":
@@ -201,9 +208,20 @@ def _print_check(scene, rep: dict) -> None:
 
 
 def _check(args) -> int:
+    from .coupling import saturated
+    from .runner import copies_for
     from .scene import load, report
     scene = load(args.scene, args.overrides)
     rep = report(scene)
+    n = copies_for(scene, args.copies, args.scheduler)
+    rep["copies"] = (f"{n} ({'actors on the Dask cluster ' + args.scheduler if args.scheduler else 'local processes'})"
+                     if n > 1 else "1 (this process)")
+    entry = saturated.lookup(scene)
+    rep["start"] = (f"saturated state {entry} (spin-up {scene.coupling.saturated_spin_up:g} s"
+                    f"{', then each copy' if n > 1 else ''})" if entry is not None else
+                    f"from rest (spin-up {scene.coupling.spin_up:g} s"
+                    + (f", then {scene.coupling.saturated_spin_up:g} s per copy"
+                       if n > 1 else "") + ")")
     if args.json:   # JSON has no Infinity or NaN: null means "undefined here"
         from .output.rundir import _jsonable
         print(json.dumps(_jsonable(rep), indent=1, allow_nan=False))

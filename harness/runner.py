@@ -285,6 +285,10 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
                  + (" resuming" if resume else ""))
     if ranks > 1 and not parallel_codes:
         progress.say(f"note: --np {ranks} has no effect: the native backends run serially")
+    if grains is not None and grains.name == "native":
+        from .grains.native.jitcache import NOTICE, cached
+        if cached() is False:
+            progress.say(NOTICE)
     from .scene.derived import fluid_cells
     cells = fluid_cells(scene)
     least = backend("fluid", fluid).min_cells_per_rank

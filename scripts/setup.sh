@@ -17,6 +17,10 @@ else
     .venv/bin/python -m pip install -q -e .
 fi
 
+# compile the native DEM's numba kernels now, so the first run does not wait for them
+echo "setup: compiling the native DEM (numba, once: about a minute)" >&2
+.venv/bin/python -m harness.compile
+
 if [ "$want_tests" = 1 ] && ! command -v simpleFoam >/dev/null 2>&1; then
     SUDO=""
     [ "$(id -u)" = 0 ] || SUDO="sudo"
