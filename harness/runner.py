@@ -22,7 +22,7 @@ from .errors import Interrupted, SandflowError, SceneError, SolverError
 from .machine import Machine, load_machine
 from .output import tables
 from .output.progress import Progress
-from .output.rundir import RunDir
+from .output.rundir import RunDir, RunLock
 from .physics import flux as pf
 from .scene import dumps, load, report
 from .wind.grid import column
@@ -266,108 +266,114 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         if why:
             raise SceneError(why, "coupling.mode", "concurrent")
     start, start_record = _start(out, scene, col, grains, from_run, resume, tile)
-    rd = RunDir(out, force=force or resume, empty=force and not resume)
-    if not resume:   # (a --force rerun starts empty: RunDir(empty=True) removed the old state)
-        rd.write_text("scene.toml", dumps(scene))
-        rd.write_json("check.json", report(scene))
-        rd.write_json(BACKENDS_FILE, {"fluid": fluid, "dem": dem})
-    if start is not None and not (resume and rd.file(START_COPY_DIR).is_dir()):
-        save_start_copy(rd.path, scene, start, {"fluid": fluid, "dem": dem})
-    if not (resume and rd.file(START_RECORD).is_file()):
-        rd.write_json(START_RECORD, start_record)
-    parallel = machine.record(ranks, parallel_codes)
-    parallel["native_dem_threads"] = n_threads
-    rd.write_json(MACHINE_FILE, parallel)   # a resumed run records where it went on
-    progress = Progress(quiet=quiet, log=rd.file(RUN_LOG))
-    progress.say(f"sandflow run '{scene.name}' -> {rd.path} (fluid {fluid}, dem {dem})"
-                 + (f", {ranks} MPI ranks for {' and '.join(parallel_codes)}"
-                    if ranks > 1 and parallel_codes else "")
-                 + (" resuming" if resume else ""))
-    if ranks > 1 and not parallel_codes:
-        progress.say(f"note: --np {ranks} has no effect: the native backends run serially")
-    if grains is not None and grains.name == "native":
-        from .grains.native.jitcache import NOTICE, cached
-        if cached() is False:
-            progress.say(NOTICE)
-    from .scene.derived import fluid_cells
-    cells = fluid_cells(scene)
-    least = backend("fluid", fluid).min_cells_per_rank
-    if ranks > 1 and least and cells / ranks < least:
-        progress.say(f"warning: --np {ranks} splits a column of {cells} cells into "
-                     f"{cells // ranks} per rank: below about {least} cells per rank "
-                     f"the {fluid} wind's parallel solve costs more than it saves (OpenFOAM: "
-                     "an 80-cell column on 2 ranks took 56 s against 8.6 s serial, "
-                     "docs/openfoam.md)")
-    vers = versions(wind, grains)
+    # one writer per run directory: a second --force or --resume while this one writes
+    # is refused (exit 2); the lock goes when this run does, however it ends
+    lock = RunLock(out).acquire()
+    try:
+        rd = RunDir(out, force=force or resume, empty=force and not resume, identity=identity)
+        if not resume:   # (a --force rerun starts empty: RunDir(empty=True) removed the old state)
+            rd.write_text("scene.toml", dumps(scene))
+            rd.write_json("check.json", report(scene))
+            rd.write_json(BACKENDS_FILE, {"fluid": fluid, "dem": dem})
+        if start is not None and not (resume and rd.file(START_COPY_DIR).is_dir()):
+            save_start_copy(rd.path, scene, start, {"fluid": fluid, "dem": dem})
+        if not (resume and rd.file(START_RECORD).is_file()):
+            rd.write_json(START_RECORD, start_record)
+        parallel = machine.record(ranks, parallel_codes)
+        parallel["native_dem_threads"] = n_threads
+        rd.write_json(MACHINE_FILE, parallel)   # a resumed run records where it went on
+        progress = Progress(quiet=quiet, log=rd.file(RUN_LOG))
+        progress.say(f"sandflow run '{scene.name}' -> {rd.path} (fluid {fluid}, dem {dem})"
+                     + (f", {ranks} MPI ranks for {' and '.join(parallel_codes)}"
+                        if ranks > 1 and parallel_codes else "")
+                     + (" resuming" if resume else ""))
+        if ranks > 1 and not parallel_codes:
+            progress.say(f"note: --np {ranks} has no effect: the native backends run serially")
+        if grains is not None and grains.name == "native":
+            from .grains.native.jitcache import NOTICE, cached
+            if cached() is False:
+                progress.say(NOTICE)
+        from .scene.derived import fluid_cells
+        cells = fluid_cells(scene)
+        least = backend("fluid", fluid).min_cells_per_rank
+        if ranks > 1 and least and cells / ranks < least:
+            progress.say(f"warning: --np {ranks} splits a column of {cells} cells into "
+                         f"{cells // ranks} per rank: below about {least} cells per rank "
+                         f"the {fluid} wind's parallel solve costs more than it saves (OpenFOAM: "
+                         "an 80-cell column on 2 ranks took 56 s against 8.6 s serial, "
+                         "docs/openfoam.md)")
+        vers = versions(wind, grains)
 
-    segments = _Segments(rd, resume, t_start, cpu_start)
+        segments = _Segments(rd, resume, t_start, cpu_start)
 
-    def on_iteration(history) -> None:
-        tables.write_history(rd, history)
-        segments.update()
+        def on_iteration(history) -> None:
+            tables.write_history(rd, history)
+            segments.update()
 
-    def stage_dir(it: int, kind: str) -> Path:
-        p = rd.file(f"stages/iter_{it:02d}/{kind}")
-        p.mkdir(parents=True, exist_ok=True)
-        _write_rerun_script(p.parent, it)
-        return p
-
-    from .output.vtk import VtkWriter
-    vtk = VtkWriter(rd, scene)
-    if concurrent:
-        from .coupling.concurrent import CHECKPOINT_DIR, ConcurrentCoupler
-
-        def concurrent_dir(it: int, kind: str) -> Path:
-            p = rd.file(f"{CHECKPOINT_DIR}/{kind}")
+        def stage_dir(it: int, kind: str) -> Path:
+            p = rd.file(f"stages/iter_{it:02d}/{kind}")
             p.mkdir(parents=True, exist_ok=True)
+            _write_rerun_script(p.parent, it)
             return p
 
-        spin = start_record.get("spin_up_s")
-        phase = None
-        if n_copies == 1 or spin is None:   # (copies after a saturated start need none)
-            phase = ConcurrentCoupler(scene, wind, grains, stage_dir=concurrent_dir,
-                                      progress=progress,
-                                      on_iteration=on_iteration,
-                                      on_wind=vtk.wind, checkpoint_dir=rd.file(CHECKPOINT_DIR),
-                                      resume=resume, start=start, identity=identity,
-                                      spin_up_s=spin)
-        coupler = phase
-        if n_copies > 1:
-            from .coupling.copies import CopiesCoupler
-            coupler = CopiesCoupler(scene, wind, grains, copies=n_copies, run_dir=rd.path,
-                                    fluid=fluid, dem=dem, progress=progress,
-                                    on_iteration=on_iteration, on_wind=vtk.wind,
-                                    phase=phase, start_dir=rd.file(START_COPY_DIR),
-                                    resume=resume, identity=identity, scheduler=scheduler,
-                                    threads=max(1, n_threads // n_copies))
-            segments.extra_cpu = lambda: coupler.extra_cpu_s
-            parallel["copies"] = {"n": n_copies, "where": coupler.where}
-            rd.write_json(MACHINE_FILE, parallel)
-    else:
-        coupler = Coupler(scene, wind, grains, stage_dir=stage_dir, progress=progress,
-                          on_iteration=on_iteration,
-                          on_wind=vtk.wind,
-                          checkpoint_dir=lambda it: rd.file(f"stages/iter_{it:02d}"),
-                          resume=resume, start=start, identity=identity)
-    try:
-        return _finish(rd, scene, coupler, progress, start_record, segments, fluid,
-                       dem, vers, parallel, grains, vtk)
-    except BaseException as exc:
-        # one boundary: whatever went wrong, the run directory says so (a failed summary
-        # with the history so far, the traceback in logs/) and the run stays resumable
-        _write_failure(rd, scene, coupler, exc, t_start, fluid, dem, vers, parallel,
-                       start_record)
-        if isinstance(exc, (SandflowError, KeyboardInterrupt, SystemExit)):
-            raise
-        raise SolverError(f"internal error: {type(exc).__name__}: {exc} (the traceback is in "
-                          f"{rd.file(TRACEBACK_FILE)})", solver="sandflow") from exc
+        from .output.vtk import VtkWriter
+        vtk = VtkWriter(rd, scene)
+        if concurrent:
+            from .coupling.concurrent import CHECKPOINT_DIR, ConcurrentCoupler
+
+            def concurrent_dir(it: int, kind: str) -> Path:
+                p = rd.file(f"{CHECKPOINT_DIR}/{kind}")
+                p.mkdir(parents=True, exist_ok=True)
+                return p
+
+            spin = start_record.get("spin_up_s")
+            phase = None
+            if n_copies == 1 or spin is None:   # (copies after a saturated start need none)
+                phase = ConcurrentCoupler(scene, wind, grains, stage_dir=concurrent_dir,
+                                          progress=progress,
+                                          on_iteration=on_iteration,
+                                          on_wind=vtk.wind, checkpoint_dir=rd.file(CHECKPOINT_DIR),
+                                          resume=resume, start=start, identity=identity,
+                                          spin_up_s=spin)
+            coupler = phase
+            if n_copies > 1:
+                from .coupling.copies import CopiesCoupler
+                coupler = CopiesCoupler(scene, wind, grains, copies=n_copies, run_dir=rd.path,
+                                        fluid=fluid, dem=dem, progress=progress,
+                                        on_iteration=on_iteration, on_wind=vtk.wind,
+                                        phase=phase, start_dir=rd.file(START_COPY_DIR),
+                                        resume=resume, identity=identity, scheduler=scheduler,
+                                        threads=max(1, n_threads // n_copies))
+                segments.extra_cpu = lambda: coupler.extra_cpu_s
+                parallel["copies"] = {"n": n_copies, "where": coupler.where}
+                rd.write_json(MACHINE_FILE, parallel)
+        else:
+            coupler = Coupler(scene, wind, grains, stage_dir=stage_dir, progress=progress,
+                              on_iteration=on_iteration,
+                              on_wind=vtk.wind,
+                              checkpoint_dir=lambda it: rd.file(f"stages/iter_{it:02d}"),
+                              resume=resume, start=start, identity=identity)
+        try:
+            return _finish(rd, scene, coupler, progress, start_record, segments, fluid,
+                           dem, vers, parallel, grains, vtk)
+        except BaseException as exc:
+            # one boundary: whatever went wrong, the run directory says so (a failed summary
+            # with the history so far, the traceback in logs/) and the run stays resumable
+            _write_failure(rd, scene, coupler, exc, t_start, fluid, dem, vers, parallel,
+                           start_record)
+            if isinstance(exc, (SandflowError, KeyboardInterrupt, SystemExit)):
+                raise
+            raise SolverError(f"internal error: {type(exc).__name__}: {exc} (the traceback is in "
+                              f"{rd.file(TRACEBACK_FILE)})", solver="sandflow") from exc
+        finally:
+            if grains is not None:
+                try:
+                    grains.close()       # a LAMMPS instance and its ranks go with the run
+                except Exception as exc:  # noqa: BLE001 - must not hide the run's own outcome
+                    print(f"sandflow: warning: closing the {grains.name} grain backend failed: "
+                          f"{exc}", file=sys.stderr)
     finally:
-        if grains is not None:
-            try:
-                grains.close()       # a LAMMPS instance and its ranks go with the run
-            except Exception as exc:  # noqa: BLE001 - must not hide the run's own outcome
-                print(f"sandflow: warning: closing the {grains.name} grain backend failed: "
-                      f"{exc}", file=sys.stderr)
+        lock.release()
 
 
 TRACEBACK_FILE = "logs/traceback.txt"

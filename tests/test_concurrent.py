@@ -21,6 +21,7 @@ from harness.cli import main
 from harness.coupling.concurrent import (CHECKPOINT_DIR, CHECKPOINT_JSON, CHECKPOINT_NPZ,
                                         META_KEY, ConcurrentCoupler, died_out)
 from harness.grains.native import NativeDEM
+from harness.grains.state_io import DIGEST_KEY
 from harness.scene import load
 from harness.wind.base import GrainSources
 from harness.wind.grid import column
@@ -152,9 +153,9 @@ def test_concurrent_run_resumed_after_a_kill_is_bit_identical(tmp_path, damage):
         marker.write_text(json.dumps(stale))
     else:
         npz = marker.with_name(CHECKPOINT_NPZ)
-        with np.load(npz, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files if k != META_KEY}
-        assert len(arrays) == len(z.files) - 1
+        with np.load(npz, allow_pickle=False) as z:   # the format before records and
+            arrays = {k: z[k] for k in z.files if k not in (META_KEY, DIGEST_KEY)}  # digests
+        assert len(arrays) == len(z.files) - 2
         with open(npz, "wb") as fh:
             np.savez(fh, **arrays)
     assert main(["run", "quick", "--out", str(out), "--quiet", "--resume", *sets]) == 0

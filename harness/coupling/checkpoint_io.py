@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import SceneError
 from ..grains.base import GrainState, GrainStageResult, GrainStatistics
+from ..grains.state_io import digest
 from ..wind.base import GrainSources, WindProfile
 from ..wind.grid import Column
 
@@ -93,8 +94,13 @@ def write(folder: Path, stem: str, record) -> tuple[Path, Path]:
     arrays: dict = {}
     tree = pack(record, arrays)
     npz, js = folder / f"{stem}.npz", folder / f"{stem}.json"
+    text = json.dumps(tree)
     atomic_file(npz, lambda fh: np.savez(fh, **arrays))
-    atomic_file(js, lambda fh: fh.write(json.dumps(tree).encode()))
+    atomic_file(js, lambda fh: fh.write(text.encode()))
+    # written last: the digest of both, so an edit to either (or a pair torn by a kill
+    # between the two replaces) is seen on --resume
+    sha = folder / f"{stem}.sha256"
+    atomic_file(sha, lambda fh: fh.write(digest(arrays, text).encode()))
     return npz, js
 
 
@@ -102,10 +108,17 @@ def read(folder: Path, stem: str):
     """The record written by ``write``; a missing, truncated or foreign file is exit 2."""
     folder = Path(folder)
     npz, js = folder / f"{stem}.npz", folder / f"{stem}.json"
+    sha = folder / f"{stem}.sha256"
     try:
-        tree = json.loads(js.read_text())
+        text = js.read_text()
+        tree = json.loads(text)
         with np.load(npz, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
+        if sha.is_file() and sha.read_text().strip() != digest(arrays, text):
+            raise SceneError(f"checkpoint {npz} / {js.name} is damaged: its contents do not "
+                             f"match the digest {sha.name} written with them; not continued "
+                             "from. Rerun without --resume (or with --force)", "--resume",
+                             str(js))
         return unpack(tree, arrays)
     except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         raise SceneError(f"checkpoint {npz} / {js.name} cannot be read ({exc}): the run "

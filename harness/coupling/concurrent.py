@@ -61,6 +61,7 @@ import numpy as np
 from ..analysis import timeseries as ts
 from ..errors import SceneError, SolverError
 from ..grains.base import GrainSolver, GrainStageResult, GrainState, asleep_text
+from ..grains.state_io import DIGEST_KEY, Damaged, digest, verify
 from ..grains.stats import Accumulator, Geometry
 from ..physics import flux as pf
 from ..scene.model import Scene
@@ -78,6 +79,9 @@ META_KEY = "meta_json"    # the block's record inside checkpoint.npz (UTF-8 JSON
 _ACC_ARRAYS = ("count", "volume", "u_sum", "onsets", "cell_c", "cell_cu", "cell_vol")
 _ACC_SCALARS = ("samples", "time_s", "floor_onsets", "flux_sum", "near_top", "below_floor")
 _STATE_FIELDS = ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s", "diameter_m")
+#: checkpoint arrays that must be finite (a NaN there is damage, not a state)
+_CHECKED_FINITE = tuple(f"g_{f}" for f in _STATE_FIELDS) + ("wind_U", "wind_k", "wind_eps",
+                                                          "wind_nu_t")
 
 
 def refusal(wind: WindSolver, grains: GrainSolver | None) -> str | None:
@@ -416,6 +420,7 @@ class ConcurrentCoupler:
         arrays.update({"wind_U": wind.U_m_per_s, "wind_k": wind.k_m2_per_s2,
                        "wind_eps": wind.epsilon_m2_per_s3, "wind_nu_t": wind.nu_t_m2_per_s,
                        META_KEY: np.frombuffer(meta.encode(), dtype=np.uint8)})
+        arrays[DIGEST_KEY] = np.array(digest(arrays))   # arrays and record: one digest
         atomic_file(folder / CHECKPOINT_NPZ, lambda fh: np.savez(fh, **arrays))
         atomic_file(folder / CHECKPOINT_JSON, lambda fh: fh.write(meta.encode()))
 
@@ -431,14 +436,19 @@ class ConcurrentCoupler:
         try:
             with np.load(npz, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
+            verify(data, npz, finite=_CHECKED_FINITE)
+            data.pop(DIGEST_KEY, None)
             inner = data.pop(META_KEY, None)
             if inner is None and not jp.is_file():
                 return None   # an older checkpoint killed before its first JSON
             meta = json.loads(inner.tobytes().decode() if inner is not None
                               else jp.read_text())
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-            raise SceneError(f"--resume: the checkpoint {npz} cannot be read ({exc})",
+        except Damaged as exc:
+            raise SceneError(f"--resume: {exc}; not continued from. Rerun with --force",
                              "--resume", str(npz)) from None
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+            raise SceneError(f"--resume: the checkpoint {npz} cannot be read, it is damaged "
+                             f"({exc})", "--resume", str(npz)) from None
         if self.identity is not None and meta.get("identity") != self.identity:
             raise SceneError(f"--resume: the checkpoint {npz} was written by another run (scene "
                              "or backends differ from this directory's scene.toml); not "

@@ -34,6 +34,7 @@ import hashlib
 import json
 import math
 import os
+import zipfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -100,6 +101,8 @@ def _geometry(scene: Scene) -> dict:
 
 
 def _atomic_npz(path: Path, arrays: dict) -> None:
+    from ..grains.state_io import DIGEST_KEY, digest
+    arrays = {**arrays, DIGEST_KEY: np.array(digest(arrays))}
     tmp = path.with_name(f".{path.name}.tmp.npz")
     with open(tmp, "wb") as fh:
         np.savez(fh, **arrays)
@@ -324,16 +327,20 @@ def load_start(run_dir, scene: Scene, column: Column, subdir: str = STATE_DIR,
             why = "not a sandflow run directory"
         raise SceneError(f"{label}: no {subdir}/ folder with {META_FILE}: {why}",
                          "--from", str(run_dir))
-    from ..grains.state_io import load_state
+    from ..grains.state_io import DIGEST_KEY, Damaged, load_state, verify
     try:
         meta = json.loads((folder / META_FILE).read_text())
         grains, _ = load_state(folder / GRAINS_FILE)
-        with np.load(folder / WIND_FILE) as z:
+        with np.load(folder / WIND_FILE, allow_pickle=False) as z:
             wind = {k: z[k] for k in z.files}
+        verify(wind, folder / WIND_FILE, finite=("U", "k", "epsilon", "nu_t"))
+        wind.pop(DIGEST_KEY, None)
         U, k, eps = (np.asarray(wind[n], dtype=float) for n in ("U", "k", "epsilon"))
-    except (OSError, ValueError, KeyError) as exc:
-        raise SceneError(f"{label}: cannot read its saved state in {folder} ({exc})",
-                         "--from", str(run_dir)) from None
+    except Damaged as exc:
+        raise SceneError(f"{label}: {exc}; not started from", "--from", str(run_dir)) from None
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        raise SceneError(f"{label}: cannot read its saved state in {folder}, it is damaged "
+                         f"({exc})", "--from", str(run_dir)) from None
     if not scene.has_grains:
         raise SceneError(f"{label}: the scene has no grains (bed.grains = 0); a start from "
                          "a state needs the same grains", "bed.grains", scene.bed.grains)

@@ -1,7 +1,16 @@
 """Save and load a GrainState as .npz (positions, velocities, spins, diameters, clock,
-and every history array), so a run can restart from it exactly."""
+and every history array), so a run can restart from it exactly.
+
+Every file carries a digest of its own contents (``DIGEST_KEY``: sha256 over each array's
+name, dtype, shape and bytes), and a loaded file whose digest does not match, or whose
+positions, velocities, spins or diameters are not finite, is ``Damaged``: an edited or
+corrupted state is never continued from as if it were the one that was written. Files
+written before digests existed load unchecked. The same digest guards the concurrent
+checkpoint and the alternating one (harness/coupling).
+"""
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +18,39 @@ import numpy as np
 from .base import GrainState
 
 _FIELDS = ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s", "diameter_m")
+DIGEST_KEY = "digest__sha256"
+
+
+class Damaged(ValueError):
+    """A state or checkpoint file whose contents are not what was written."""
+
+
+def digest(arrays: dict, text: str = "") -> str:
+    """sha256 over the arrays (sorted by name: name, dtype, shape, bytes; DIGEST_KEY left
+    out) and ``text``."""
+    h = hashlib.sha256()
+    for k in sorted(arrays):
+        if k == DIGEST_KEY:
+            continue
+        a = np.ascontiguousarray(arrays[k])
+        h.update(f"{k}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    h.update(text.encode())
+    return h.hexdigest()
+
+
+def verify(arrays: dict, path, text: str = "", finite=()) -> None:
+    """Damaged (naming ``path``) if the arrays carry a digest that does not match them (and
+    ``text``), or an array named in ``finite`` holds a NaN or an infinity."""
+    want = arrays.get(DIGEST_KEY)
+    if want is not None and str(np.asarray(want)) != digest(arrays, text):
+        raise Damaged(f"{path} is damaged: its contents do not match the digest written "
+                      "with them (edited or corrupted after it was written)")
+    for k in finite:
+        a = arrays.get(k)
+        if a is not None and np.issubdtype(np.asarray(a).dtype, np.floating) \
+                and not np.isfinite(a).all():
+            raise Damaged(f"{path} is damaged: {k} holds NaN or infinite values")
 
 
 def save_state(path: Path, state: GrainState, meta: dict | None = None) -> Path:
@@ -21,6 +63,7 @@ def save_state(path: Path, state: GrainState, meta: dict | None = None) -> Path:
         arrays["history__" + k] = np.asarray(v)
     for k, v in (meta or {}).items():
         arrays["meta__" + k] = np.asarray(v)
+    arrays[DIGEST_KEY] = np.array(digest(arrays))
     tmp = path.with_suffix(".tmp.npz")
     np.savez(tmp, **arrays)
     tmp.replace(path)
@@ -28,9 +71,12 @@ def save_state(path: Path, state: GrainState, meta: dict | None = None) -> Path:
 
 
 def load_state(path: Path) -> tuple[GrainState, dict]:
-    """(state, meta) from a file written by save_state."""
-    with np.load(Path(path)) as z:
+    """(state, meta) from a file written by save_state; Damaged if it is not what was
+    written."""
+    with np.load(Path(path), allow_pickle=False) as z:
         data = {k: z[k] for k in z.files}
+    verify(data, path, finite=_FIELDS)
+    data.pop(DIGEST_KEY, None)
     hist = {k[len("history__"):]: v for k, v in data.items() if k.startswith("history__")}
     meta = {k[len("meta__"):]: v.item() if v.ndim == 0 else v
             for k, v in data.items() if k.startswith("meta__")}

@@ -110,43 +110,80 @@ def read_table(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
+MARK_FILE = ".sandflow-run.json"   # written first into every run directory
+LOCK_FILE = ".sandflow-lock"       # held by the one process writing the directory
+
+
 class RunDir:
-    """A run directory. A non-empty existing directory is refused unless ``force``."""
+    """A run directory. A non-empty existing directory is refused unless ``force``, and
+    ``force`` clears only a directory that holds nothing but what sandflow writes."""
 
     #: any of these at the top of a directory makes it a sandflow run directory
-    MARKERS = ("scene.toml", "summary.json", "check.json", "stages")
+    MARKERS = (MARK_FILE, "scene.toml", "summary.json", "check.json", "stages")
+    #: every name sandflow writes at the top of a run directory: --force removes these
+    #: and nothing else
+    OWN = frozenset({MARK_FILE, LOCK_FILE, "scene.toml", "check.json", "summary.json",
+                     "history.csv", "wind_profile.csv", "grain_profile.csv", "columns.json",
+                     "logs", "figures", "stages", "state", "vtk", "reruns", "README.txt",
+                     "cost.json"})
+    #: what does not make a directory "not empty": the lock of the process about to write it
+    _IGNORED = frozenset({LOCK_FILE})
 
-    def __init__(self, path: str | Path, force: bool = False, empty: bool = False):
+    def __init__(self, path: str | Path, force: bool = False, empty: bool = False,
+                 identity: str | None = None):
         """``empty``: remove what a run directory holds first (``--force``: nothing of an
-        earlier run is left beside the new one; only a sandflow run directory, see check)."""
+        earlier run is left beside the new one; only what sandflow wrote, see check).
+        ``identity``: the run's, written into the directory's marker first."""
         self.path = self.check(path, force)
-        if empty and self.path.is_dir() and any(self.path.iterdir()):
+        if empty and self.path.is_dir():
             import shutil
             for child in self.path.iterdir():
+                if child.name in self._IGNORED:
+                    continue
                 if child.is_dir() and not child.is_symlink():
                     shutil.rmtree(child)
                 else:
                     child.unlink()
         self.path.mkdir(parents=True, exist_ok=True)
+        if empty or not (self.path / MARK_FILE).is_file():
+            import time
+            from .. import __version__
+            atomic_write_json(self.path / MARK_FILE, {
+                "what": "a sandflow run directory (sandflow run --force clears only "
+                        "directories holding nothing but what sandflow writes)",
+                "sandflow": __version__, "identity": identity,
+                "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
         for sub in ("logs", "figures", "stages"):
             (self.path / sub).mkdir(exist_ok=True)
         self.units: dict[str, dict[str, str]] = {}
 
     @staticmethod
     def check(path: str | Path, force: bool = False) -> Path:
-        """Refuse a path that is a file, or a non-empty directory unless ``force``."""
+        """Refuse a path that is a file, or a non-empty directory unless ``force``; with
+        ``force``, a directory that holds anything sandflow does not write (nothing is
+        deleted then)."""
         p = Path(path).expanduser().resolve()
         if p.exists():
             if not p.is_dir():
                 raise SceneError(f"--out {path}: exists and is not a directory", "--out", str(path))
-            if any(p.iterdir()):
+            names = sorted(c.name for c in p.iterdir() if c.name not in RunDir._IGNORED)
+            if names:
                 if not force:
                     raise SceneError(f"--out {path}: directory is not empty; choose another "
                                      "or pass --force to overwrite", "--out", str(path))
                 if not any((p / m).exists() for m in RunDir.MARKERS):
                     raise SceneError(f"--out {path}: --force empties the directory first, and "
-                                     "this one is not a sandflow run directory (no scene.toml, "
-                                     "summary.json or stages/): refused, nothing was deleted",
+                                     "this one is not a sandflow run directory (no "
+                                     f"{MARK_FILE}, scene.toml, summary.json or stages/): "
+                                     "refused, nothing was deleted", "--out", str(path))
+                foreign = [n for n in names if n not in RunDir.OWN]
+                if foreign:
+                    shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more"
+                                                      if len(foreign) > 5 else "")
+                    raise SceneError(f"--out {path}: --force empties a run directory of what "
+                                     f"sandflow wrote, and this one also holds {shown}, which "
+                                     "sandflow did not write: refused, nothing was deleted "
+                                     "(move them out, or choose another --out)",
                                      "--out", str(path))
         return p
 
@@ -178,3 +215,71 @@ class RunDir:
         self.units[str(relative)] = {k: units[k] for k in columns}
         atomic_write_json(self.file("columns.json"), self.units)
         return p
+
+
+class RunLock:
+    """One writer per run directory: LOCK_FILE holds the writer's PID, host and start,
+    created exclusively. A second run into the directory (--force or --resume while the
+    first still writes) is refused (exit 2); a lock left by a process that is gone (same
+    host, no such PID) is taken over; one from another host is reported, not broken."""
+
+    def __init__(self, path: str | Path, what: str = "sandflow run"):
+        self.dir = Path(path).expanduser().resolve()
+        self.file = self.dir / LOCK_FILE
+        self.what = what
+        self.held = False
+
+    def _mine(self) -> dict:
+        import socket
+        import time
+        return {"pid": os.getpid(), "host": socket.gethostname(), "what": self.what,
+                "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+    def acquire(self) -> "RunLock":
+        import socket
+        self.dir.mkdir(parents=True, exist_ok=True)
+        text = json.dumps(self._mine())
+        for _ in range(3):
+            try:
+                fd = os.open(self.file, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                try:
+                    other = json.loads(self.file.read_text())
+                except (OSError, ValueError):
+                    other = {}
+                pid, host = other.get("pid"), other.get("host")
+                alive = True
+                if host == socket.gethostname() and isinstance(pid, int):
+                    try:
+                        os.kill(pid, 0)
+                    except ProcessLookupError:
+                        alive = False
+                    except PermissionError:
+                        alive = True
+                if alive:
+                    raise SceneError(
+                        f"--out {self.dir}: another sandflow process is writing this run "
+                        f"directory ({other.get('what', 'a run')}, PID {pid} on {host}, since "
+                        f"{other.get('started')}); refused. If it is gone, remove "
+                        f"{self.file}", "--out", str(self.dir)) from None
+                try:                       # stale: the writer is gone; take it over
+                    self.file.unlink()
+                except FileNotFoundError:
+                    pass
+                continue
+            with os.fdopen(fd, "w") as fh:
+                fh.write(text)
+            self.held = True
+            return self
+        raise SceneError(f"--out {self.dir}: could not take the lock {self.file}", "--out",
+                         str(self.dir))
+
+    def release(self) -> None:
+        if not self.held:
+            return
+        try:
+            if json.loads(self.file.read_text()).get("pid") == os.getpid():
+                self.file.unlink()
+        except (OSError, ValueError):
+            pass
+        self.held = False

@@ -8,6 +8,7 @@ next ``run_stage``.
 from __future__ import annotations
 
 import math
+import sys
 import time
 import zipfile
 from pathlib import Path
@@ -102,8 +103,13 @@ class NativeDEM(GrainSolver):
                 ) -> GrainState:
         path = Path(workdir) / SETTLED_FILE if workdir is not None else None
         if path is not None and path.exists():
-            state, meta = load_state(path)
-            if self._meta_matches(meta):
+            try:
+                state, meta = load_state(path)
+            except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+                print(f"sandflow: warning: {path}: {exc}; the bed is settled anew",
+                      file=sys.stderr)
+                state, meta = None, {}
+            if state is not None and self._meta_matches(meta):
                 self._adopt(self._new_engine(state))
                 self.bed_source = "the run directory"
                 return self.state
@@ -132,7 +138,11 @@ class NativeDEM(GrainSolver):
             return None
         try:
             state, meta = load_state(path)
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+            # a cache is disposable: a damaged entry is settled anew (and rewritten), the
+            # same bed bit for bit as a fresh settle gives, never a wrong one
+            print(f"sandflow: warning: bed cache entry {path}: {exc}; settled anew",
+                  file=sys.stderr)
             return None
         return state if self._meta_matches(meta) and state.n == self.scene.bed.grains else None
 

@@ -1,0 +1,247 @@
+"""Nothing lost, second pass (issue 39, items 1-3): --force clears only what sandflow
+wrote, one writer per run directory, and checkpoints and states whose numbers are
+verified (a digest written with them; an edit or a NaN is exit 2 "damaged")."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from harness.cli import main
+from harness.coupling.concurrent import CHECKPOINT_DIR, CHECKPOINT_NPZ, META_KEY
+from harness.grains.state_io import DIGEST_KEY
+from harness.output.rundir import LOCK_FILE, MARK_FILE
+
+REPO = Path(__file__).resolve().parents[1]
+W = ["--set", "bed.grains=0"]          # the issue's reproducer: a wind-only run
+TINY = ["bed.grains=60", "fluid.cells=20", "dem.settle_time=0.05", "dem.check_interval=0.01",
+        "coupling.mode=concurrent", "coupling.exchange_interval=0.0025",
+        "coupling.spin_up=0.02", "coupling.max_time=0.1", "output.figures=false"]
+
+
+def _sets(items):
+    return [a for s in items for a in ("--set", s)]
+
+
+# ------------------------------------------------------------------ --force
+
+def test_force_refuses_a_directory_holding_files_sandflow_did_not_write(tmp_path, capsys):
+    p = tmp_path / "P"
+    (p / "stages").mkdir(parents=True)
+    (p / "thesis.tex").write_text("x")
+    assert main(["run", "quick", "--out", str(p), *W, "--force", "--quiet"]) == 2
+    assert (p / "thesis.tex").read_text() == "x"
+    err = capsys.readouterr().err
+    assert "thesis.tex" in err and "nothing was deleted" in err
+
+
+def test_force_refuses_a_foreign_file_in_a_marked_run_directory(tmp_path, capsys):
+    p = tmp_path / "run"
+    assert main(["run", "quick", "--out", str(p), *W, "--quiet"]) == 0
+    assert json.loads((p / MARK_FILE).read_text())["identity"]
+    (p / "notes.md").write_text("mine")
+    assert main(["run", "quick", "--out", str(p), *W, "--force", "--quiet"]) == 2
+    assert (p / "notes.md").read_text() == "mine" and (p / "summary.json").is_file()
+    (p / "notes.md").unlink()
+    (p / "figures" / "old.png").write_text("stale")      # inside sandflow's own folders
+    assert main(["run", "quick", "--out", str(p), *W, "--force", "--quiet"]) == 0
+    assert not (p / "figures" / "old.png").exists()
+    assert not (p / LOCK_FILE).exists()
+
+
+# ------------------------------------------------------------------ one writer
+
+def _start(out: Path, sets: list[str]) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "harness", "run", "quick", "--out",
+                             str(out), "--quiet", *sets], cwd=REPO,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def test_a_second_writer_is_refused_and_a_stale_lock_taken_over(tmp_path, capsys):
+    out = tmp_path / "busy"
+    sets = _sets(TINY[:-2] + ["coupling.max_time=3", "output.figures=false"])
+    first = _start(out, sets)
+    try:
+        ck = out / CHECKPOINT_DIR / "checkpoint.json"
+        deadline = time.monotonic() + 120
+        while not ck.exists():
+            assert first.poll() is None, first.stderr.read().decode()
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        lock = json.loads((out / LOCK_FILE).read_text())
+        assert lock["pid"] == first.pid
+        assert main(["run", "quick", "--out", str(out), "--force", "--quiet", *sets]) == 2
+        assert f"PID {first.pid}" in capsys.readouterr().err
+        assert main(["run", "quick", "--out", str(out), "--resume", "--quiet", *sets]) == 2
+        assert "another sandflow process" in capsys.readouterr().err
+        first.send_signal(signal.SIGKILL)          # gone without releasing its lock
+        first.wait(timeout=30)
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+    assert (out / LOCK_FILE).is_file()
+    short = _sets(TINY[:-2] + ["coupling.max_time=3", "output.figures=false"])
+    # the stale lock is taken over; the resume then runs to the end
+    assert main(["run", "quick", "--out", str(out), "--resume", "--quiet", *short]) == 0
+    assert not (out / LOCK_FILE).exists()
+
+
+# ------------------------------------------------------------------ digests
+
+@pytest.fixture(scope="module")
+def killed_concurrent(tmp_path_factory):
+    """A tiny concurrent run stopped after its 5th block (its summary removed, as a
+    kill leaves it), and the result of its uninterrupted twin."""
+    base = tmp_path_factory.mktemp("digest")
+    straight = base / "straight"
+    assert main(["run", "quick", "--out", str(straight), "--quiet", *_sets(TINY)]) == 0
+    return base, json.loads((straight / "summary.json").read_text())
+
+
+def _stopped_copy(base: Path, name: str) -> Path:
+    """A copy of the straight run, rewound to the state a kill after block 5 leaves."""
+    import shutil
+    out = base / name
+    shutil.rmtree(out, ignore_errors=True)
+    rc = subprocess.run([sys.executable, "-m", "harness", "run", "quick", "--out", str(out),
+                         "--quiet", *_sets(TINY[:-2] + ["coupling.max_time=0.05",
+                                                          "output.figures=false"])],
+                        cwd=REPO, capture_output=True)
+    assert rc.returncode == 0
+    return out
+
+
+def _resume(out: Path) -> int:
+    (out / "summary.json").unlink(missing_ok=True)
+    return main(["run", "quick", "--out", str(out), "--quiet", "--resume",
+                 *_sets(TINY[:-2] + ["coupling.max_time=0.05", "output.figures=false"])])
+
+
+def _edit_npz(npz: Path, change) -> None:
+    with np.load(npz, allow_pickle=False) as z:
+        arrays = {k: z[k].copy() for k in z.files}
+    change(arrays)
+    with open(npz, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+@pytest.mark.parametrize("edit", ["grains up 5 mm", "block 1000", "NaN velocity"])
+def test_an_edited_concurrent_checkpoint_is_damaged(killed_concurrent, edit, capsys):
+    base, _ = killed_concurrent
+    out = _stopped_copy(base, edit.replace(" ", "_"))
+    npz = out / CHECKPOINT_DIR / CHECKPOINT_NPZ
+
+    def change(a):
+        if edit == "grains up 5 mm":
+            a["g_y_m"] = a["g_y_m"] + 0.005
+        elif edit == "block 1000":
+            meta = json.loads(a[META_KEY].tobytes().decode())
+            meta["block"] = 1000
+            a[META_KEY] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        else:
+            a["g_vx_m_per_s"][3] = np.nan
+            from harness.grains.state_io import digest
+            a[DIGEST_KEY] = np.array(digest(a))     # a NaN is damage even with a good digest
+    _edit_npz(npz, change)
+    assert _resume(out) == 2
+    err = capsys.readouterr().err
+    assert "damaged" in err and str(npz) in err
+
+
+def test_an_edited_alternating_checkpoint_is_damaged(tmp_path, capsys):
+    out = tmp_path / "alt"
+    sets = _sets(["bed.grains=60", "fluid.cells=20", "dem.settle_time=0.05",
+                  "dem.check_interval=0.01", "dem.max_time=0.02", "coupling.mode=alternating",
+                  "coupling.max_iterations=3", "coupling.window=1", "output.figures=false"])
+    assert main(["run", "quick", "--out", str(out), "--quiet", *sets]) == 0
+    ck = out / "stages" / "iter_01" / "checkpoint.json"
+    text = ck.read_text()
+    assert "flux_kg_per_m_s" in text
+    tree = json.loads(text)
+
+    def bump(node):          # every recorded flux becomes 9.99
+        if isinstance(node, dict):
+            return {k: bump(v) for k, v in node.items()}
+        if isinstance(node, list):
+            if len(node) == 2 and node[0] == "flux_kg_per_m_s":
+                return [node[0], 9.99]
+            return [bump(v) for v in node]
+        return node
+    ck.write_text(json.dumps(bump(tree)))
+    (out / "summary.json").unlink()
+    import shutil
+    shutil.rmtree(out / "stages" / "iter_03")
+    assert main(["run", "quick", "--out", str(out), "--quiet", "--resume", *sets]) == 2
+    err = capsys.readouterr().err
+    assert "damaged" in err and "checkpoint" in err
+
+
+def test_a_from_state_edited_is_refused(tmp_path, capsys):
+    src = tmp_path / "src"
+    assert main(["run", "quick", "--out", str(src), "--quiet", *_sets(TINY)]) == 0
+    _edit_npz(src / "state" / "wind.npz", lambda a: a.__setitem__("U", a["U"] * 1.1))
+    assert main(["run", "quick", "--out", str(tmp_path / "b"), "--quiet", "--from", str(src),
+                 *_sets(TINY)]) == 2
+    err = capsys.readouterr().err
+    assert "damaged" in err and "wind.npz" in err
+
+
+def test_a_tampered_bed_cache_entry_is_settled_anew(tmp_path, monkeypatch):
+    monkeypatch.setenv("SANDFLOW_BED_CACHE", str(tmp_path / "beds"))
+    a = tmp_path / "a"
+    assert main(["run", "quick", "--out", str(a), "--quiet", *_sets(TINY)]) == 0
+    (entry,) = (tmp_path / "beds").glob("*.npz")
+    _edit_npz(entry, lambda z: z.__setitem__("vx_m_per_s", z["vx_m_per_s"] + 2.0))
+    b = tmp_path / "b"
+    assert main(["run", "quick", "--out", str(b), "--quiet", *_sets(TINY)]) == 0
+    sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
+    assert sb["dem_work"]["settled_bed"] == "poured and settled"
+    assert sb["flux_kg_per_m_s"] == sa["flux_kg_per_m_s"]
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=list(HealthCheck))
+@given(data=st.data())
+def test_random_edits_of_a_checkpoint_never_give_a_wrong_result(killed_concurrent, data):
+    """A random byte flipped anywhere in checkpoint.npz, or a random number of a random
+    array changed: the resume is refused (exit 2) or, where the edit touched nothing the
+    run reads, ends exactly as the unedited resume does; never another result with 0."""
+    base, _ = killed_concurrent
+    ref = base / "ref"
+    if not (ref / "summary.json").is_file():
+        _stopped_copy(base, "ref")
+        assert _resume(ref) == 0
+    want = json.loads((ref / "summary.json").read_text())["flux_kg_per_m_s"]
+    out = _stopped_copy(base, "edit")
+    npz = out / CHECKPOINT_DIR / CHECKPOINT_NPZ
+    if data.draw(st.booleans(), label="byte edit"):
+        raw = bytearray(npz.read_bytes())     # (its length varies with the wall times
+        at = data.draw(st.floats(0, 1, exclude_max=True), label="where")  # in its record)
+        i = int(at * len(raw))
+        raw[i] ^= data.draw(st.integers(1, 255), label="xor")
+        npz.write_bytes(bytes(raw))
+    else:
+        with np.load(npz, allow_pickle=False) as z:
+            names = [k for k in z.files if k != DIGEST_KEY and z[k].dtype.kind == "f"
+                     and z[k].size]
+        name = data.draw(st.sampled_from(sorted(names)), label="array")
+        at = data.draw(st.floats(0, 1, exclude_max=True), label="where")
+
+        def change(a):
+            flat = a[name].reshape(-1)
+            j = int(at * flat.size)
+            flat[j] = flat[j] * 1.5 + 1e-3
+        _edit_npz(npz, change)
+    rc = _resume(out)
+    assert rc in (0, 2)
+    if rc == 0:
+        assert json.loads((out / "summary.json").read_text())["flux_kg_per_m_s"] == want
