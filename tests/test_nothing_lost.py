@@ -4,7 +4,6 @@ verified (a digest written with them; an edit or a NaN is exit 2 "damaged")."""
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
