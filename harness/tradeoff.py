@@ -129,12 +129,14 @@ class TPoint:
     error: str = ""
     summary: dict = field(default_factory=dict)
     cpu_s: float | None = None     # CPU time of the point's process (cost.json in its dir)
+    from_run: str | None = None    # the saturated state it starts from (--from), or None
 
 
 COST_FILE = "cost.json"
 
 
-def run_point_timed(scene_ref: str, out: str, overrides, fluid: str, dem: str) -> dict:
+def run_point_timed(scene_ref: str, out: str, overrides, fluid: str, dem: str,
+                    from_run: str | None = None) -> dict:
     """``sweep.run_point`` and the CPU time it took, its external programs included (a
     worker's entry; never raises). The CPU time is what a point costs whatever else shares
     the machine; kept in cost.json."""
@@ -143,7 +145,7 @@ def run_point_timed(scene_ref: str, out: str, overrides, fluid: str, dem: str) -
         return t.user + t.system + t.children_user + t.children_system
     c0 = cpu()
     # never resumed: a point continued from a checkpoint would cost only its last part
-    rec = run_point(scene_ref, out, overrides, fluid, dem, resume=False)
+    rec = run_point(scene_ref, out, overrides, fluid, dem, from_run=from_run, resume=False)
     rec["cpu_s"] = cpu() - c0
     if rec["status"] == "ok":
         atomic_write_json(Path(out) / COST_FILE, {"cpu_s": rec["cpu_s"]})
@@ -235,11 +237,15 @@ def _mult_tag(m: float) -> str:
 # ------------------------------------------------------------------ plan ----------------
 
 def plan(scene, pairs, ladders, base_sets, noise_seeds: int,
-         modes: bool = False) -> list[TPoint]:
+         modes: bool = False, seeds: int = 1, from_runs=()) -> list[TPoint]:
     """Every point: one per pair and distinct settings (the scene as given is 'baseline',
     shared by the ladders), then the noise reruns of each ladder's reference; with
-    ``modes`` the pours of the mode comparison (1 + noise_seeds per coupling mode)."""
+    ``modes`` the pours of the mode comparison (1 + noise_seeds per coupling mode).
+    ``seeds`` > 1: every setting of a ladder runs that many pours (bed.seed + k, role
+    'seed'; the reference's are its noise reruns). ``from_runs``: pour k of every setting
+    starts from from_runs[k] (saturated states, the same for every setting)."""
     points: dict[tuple[str, str], TPoint] = {}
+    noise_seeds = max(int(noise_seeds), int(seeds) - 1)
     for fluid, dem in pairs:
         pair = f"{fluid}/{dem}"
         for mode in MODES if modes else ():
@@ -259,6 +265,12 @@ def plan(scene, pairs, ladders, base_sets, noise_seeds: int,
                 pt = points.setdefault((pair, name), TPoint(pair, name, tuple(base_sets) + sets,
                                                                sets))
                 pt.knobs[knob] = m
+                for k in range(1, int(seeds)) if m != ref else ():
+                    seed = f"bed.seed={scene.bed.seed + k}"
+                    sp = points.setdefault((pair, f"{name}_seed+{k}"), TPoint(
+                        pair, f"{name}_seed+{k}", tuple(base_sets) + sets + (seed,),
+                        sets + (seed,), role="seed", seed_offset=k))
+                    sp.knobs[knob] = m
             for k in range(1, noise_seeds + 1):
                 base = "baseline" if ref == 1.0 else f"{knob}_{_mult_tag(ref)}"
                 name = f"{base}_seed+{k}"
@@ -268,7 +280,11 @@ def plan(scene, pairs, ladders, base_sets, noise_seeds: int,
                     pair, name, tuple(base_sets) + sets + (seed,), sets + (seed,),
                     role="noise", seed_offset=k))
                 pt.knobs[knob] = ref
-    return list(points.values())
+    out = list(points.values())
+    for pt in out:
+        if from_runs:
+            pt.from_run = str(from_runs[pt.seed_offset % len(from_runs)])
+    return out
 
 
 def point_dir(out: Path, pt: TPoint) -> Path:
@@ -375,8 +391,11 @@ def rows(points: list[TPoint], ladders, out: Path, min_samples: float, metrics,
                                   and p.knobs.get(knob) == m) for m in ladder}
             ref = ladder_pts[ref_m]
             noise = [p for p in points if p.pair == pair and p.role == "noise" and knob in p.knobs]
-            for m, p in list(ladder_pts.items()) + [(ref_m, q) for q in noise]:
-                role = p.role if p.role == "noise" else ("reference" if m == ref_m else "ladder")
+            extra = [(p.knobs[knob], p) for p in points if p.pair == pair and p.role == "seed"
+                     and knob in p.knobs]
+            for m, p in list(ladder_pts.items()) + [(ref_m, q) for q in noise] + extra:
+                role = p.role if p.role in ("noise", "seed") else (
+                    "reference" if m == ref_m else "ladder")
                 res.append(_row(pair, knob, m, role, p, errors(ref, p, out, min_samples), out,
                                 metrics))
     for r in res:   # the cost the recommendation and the chart use
@@ -430,6 +449,54 @@ def mode_comparison(table: list[dict], target_error: float) -> dict:
         d["target_error"] = target_error
         out[pair] = d
     return out
+
+
+def settings(table: list[dict], target_error: float = 0.1) -> list[dict]:
+    """Per pair, knob and multiplier, over its pours (the ladder point, its seeds and, for
+    the reference, its noise reruns): the flux's mean, sd and standard error of the mean
+    (the pours' scatter), the pours' own errors pooled (sqrt(sum SE^2) / n), the cost per
+    answer of the setting (its pours' summed cost x (pooled SE / (target x mean))^2) and
+    the median of its pours' own, and the mean's difference from the reference setting's
+    in combined standard errors of the means (z; NaN with fewer than 2 pours a side)."""
+    groups: dict = {}
+    for r in table:
+        if r["knob"] == MODE_KNOB or r["status"] != "ok" or r["flux_kg_per_m_s"] is None:
+            continue
+        groups.setdefault((r["pair"], r["knob"], r["multiplier"]), []).append(r)
+    out = []
+    for (pair, knob, m), rs in groups.items():
+        q = np.array([r["flux_kg_per_m_s"] for r in rs], dtype=float)
+        se = np.array([r["flux_std_error_kg_per_m_s"] or math.nan for r in rs], dtype=float)
+        cost = [r["cost_s"] for r in rs if r["cost_s"] is not None]
+        n = len(q)
+        sd = float(np.std(q, ddof=1)) if n > 1 else math.nan
+        pooled = float(math.sqrt(np.nansum(se ** 2)) / n) if np.isfinite(se).any() else math.nan
+        cat = [r["cost_at_target_s"] for r in rs if math.isfinite(r["cost_at_target_s"])]
+        out.append({
+            "pair": pair, "knob": knob, "multiplier": m, "pours": n,
+            "reference": any(r["role"] == "reference" for r in rs),
+            "value": next((r["value"] for r in rs if r["role"] in ("reference", "ladder")),
+                          rs[0]["value"]),
+            "flux_mean_kg_per_m_s": float(np.mean(q)), "flux_sd_kg_per_m_s": sd,
+            "flux_sem_kg_per_m_s": sd / math.sqrt(n) if n > 1 else math.nan,
+            "flux_pooled_std_error_kg_per_m_s": pooled,
+            "transport_died": sum(bool(r["transport_died"]) for r in rs),
+            "cost_s": float(sum(cost)) if cost else math.nan,
+            "cost_per_answer_s": cost_at_target(sum(cost) if cost else None,
+                                                float(np.mean(q)), pooled, target_error),
+            "median_cost_at_target_s": float(np.median(cat)) if cat else math.nan})
+    for s in out:
+        ref = next((r for r in out if r["pair"] == s["pair"] and r["knob"] == s["knob"]
+                    and r["reference"]), None)
+        comb = (math.hypot(s["flux_sem_kg_per_m_s"], ref["flux_sem_kg_per_m_s"])
+                if ref is not None else math.nan)
+        s["z_vs_reference"] = ((s["flux_mean_kg_per_m_s"] - ref["flux_mean_kg_per_m_s"]) / comb
+                               if ref is not None and math.isfinite(comb) and comb > 0
+                               else math.nan)
+        s["cost_per_answer_over_reference"] = (
+            s["cost_per_answer_s"] / ref["cost_per_answer_s"] if ref is not None
+            and ref["cost_per_answer_s"] > 0 else math.nan)
+    return sorted(out, key=lambda s: (s["pair"], s["knob"], s["multiplier"]))
 
 
 def noise_floors(table: list[dict], metrics) -> dict:
@@ -497,14 +564,22 @@ def write_outputs(out: Path, meta: dict, points, ladders, final: bool = False) -
     floors = noise_floors(table, meta["metrics"])
     rec = recommend(table, floors, meta["tolerance"])
     modes = mode_comparison(table, meta["target_error"])
+    sett = settings(table, meta["target_error"])
     record = {**meta, "rows": table, "noise_floors": floors, "recommendation": rec,
-              "modes": modes}
+              "modes": modes, "settings": sett}
     atomic_write_text(out / "tradeoff.csv", csv_text(table))
+    if sett:
+        from .output.rundir import table_text
+        cols = list(sett[0])
+        atomic_write_text(out / "settings.csv", table_text(
+            {c: np.array([s[c] for s in sett], dtype=object if isinstance(sett[0][c], str)
+                         else float) for c in cols}))
     atomic_write_json(out / "columns.json", {"tradeoff.csv": {c: UNITS.get(c, "")
                                                               for c in CSV_COLUMNS}})
     atomic_write_json(out / "tradeoff.json", record)
     if final:
-        atomic_write_text(out / "recommendation.md", markdown(meta, table, floors, rec, modes))
+        atomic_write_text(out / "recommendation.md", markdown(meta, table, floors, rec, modes,
+                                                              sett))
         if any(r["status"] == "ok" for r in table):
             from .output.tradeoff_figure import pareto_chart
             pareto_chart(out / "tradeoff.png", table, floors, meta["tolerance"],
@@ -538,7 +613,7 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
              knobs=None, ladders=(), tolerance: float = 0.1, metrics=METRICS,
              noise_seeds: int = 1, workers: int = 2, cap_iterations: int = 20,
              min_samples: float = 1000.0, cost: str = "cpu", target_error: float = 0.1,
-             quiet: bool = False) -> dict:
+             quiet: bool = False, seeds: int = 1, from_runs=()) -> dict:
     """Run the ladders into ``out`` and write its tables, chart and recommendation; return
     the record written to tradeoff.json. SceneError only if the tradeoff cannot start.
     ``knobs`` None: every knob of the scene's coupling mode (default_knobs)."""
@@ -550,9 +625,18 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
         raise SceneError(f"--target-error {target_error}: must be > 0 (a fraction of the "
                          "flux, e.g. 0.1)", "--target-error", target_error)
     for name, v, lo in (("--workers", workers, 1), ("--noise-seeds", noise_seeds, 0),
-                        ("--cap-iterations", cap_iterations, 0)):
+                        ("--cap-iterations", cap_iterations, 0), ("--seeds", seeds, 1)):
         if int(v) != v or v < lo:
             raise SceneError(f"{name} {v}: a whole number >= {lo}", name, v)
+    from_runs = [str(Path(r).expanduser().resolve()) for r in from_runs]
+    if from_runs and len(from_runs) < max(int(seeds), int(noise_seeds) + 1):
+        raise SceneError(f"--from: {len(from_runs)} states for {max(seeds, noise_seeds + 1)} "
+                         "pours of each setting; give one per pour (two pours from one "
+                         "state would be the same run)", "--from", ",".join(from_runs))
+    for r in from_runs:
+        if not (Path(r) / "state" / "meta.json").is_file():
+            raise SceneError(f"--from {r}: no saved final state (state/meta.json): not a "
+                             "finished run", "--from", r)
     if cost not in COST_LABEL:
         raise SceneError(f"--cost {cost}: cpu or wall", "--cost", cost)
     metrics = tuple(metrics)
@@ -576,7 +660,8 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
         raise SceneError("tradeoff: the scene has no grains (bed.grains = 0); the ladders "
                          "measure a coupled run", "bed.grains", 0)
     _check_out(out)
-    points = plan(scene, pair_list, lad, base_sets, noise_seeds, modes=MODE_KNOB in knobs)
+    points = plan(scene, pair_list, lad, base_sets, noise_seeds, modes=MODE_KNOB in knobs,
+                  seeds=seeds, from_runs=from_runs)
     todo, estimate = [], {}
     for pt in points:
         fluid, dem = pt.pair.split("/")
@@ -607,6 +692,7 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
             "knob_keys": {k: list(KNOBS[k].keys) for k in lad},
             "reference_multipliers": {k: reference_multiplier(k, v) for k, v in lad.items()},
             "tolerance": tolerance, "metrics": list(metrics), "noise_seeds": noise_seeds,
+            "seeds": seeds, "from_runs": from_runs,
             "min_samples": min_samples, "workers": workers,
             "cost": cost, "cost_label": COST_LABEL[cost]}
     out.mkdir(parents=True, exist_ok=True)
@@ -627,7 +713,7 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
 
     def args(pt):
         fluid, dem = pt.pair.split("/")
-        return ref, str(point_dir(out, pt)), pt.overrides, fluid, dem
+        return ref, str(point_dir(out, pt)), pt.overrides, fluid, dem, pt.from_run
 
     engine = executor(int(workers), None) if todo and workers > 1 else None
     run_all(engine, todo, run_point_timed, args, finish)
@@ -656,6 +742,13 @@ def add_arguments(p) -> None:
     p.add_argument("--noise-seeds", type=int, default=1, metavar="N",
                    help="reruns of each ladder's reference with another pour (default 1; "
                    "0: no noise floor)")
+    p.add_argument("--seeds", type=int, default=1, metavar="N",
+                   help="pours of every setting (bed.seed + k; default 1): each setting's "
+                   "flux as a mean with its error, and its cost per answer (settings.csv)")
+    p.add_argument("--from", dest="from_runs", default="", metavar="RUN_DIR[,RUN_DIR...]",
+                   help="pour k of every setting starts from the final state of the k-th "
+                   "run directory (saturated states: the same starts for every setting; one "
+                   "per pour)")
     p.add_argument("--cap-iterations", type=int, default=20, metavar="N",
                    help="coupling.max_iterations of every point (default 20; 0: the scene's)")
     p.add_argument("--min-samples", type=float, default=1000.0, metavar="N",
@@ -681,7 +774,8 @@ def main(args) -> int:
                    metrics=split(args.metrics), noise_seeds=args.noise_seeds,
                    workers=args.workers, cap_iterations=args.cap_iterations,
                    min_samples=args.min_samples, cost=args.cost,
-                   target_error=args.target_error, quiet=args.quiet)
+                   target_error=args.target_error, quiet=args.quiet, seeds=args.seeds,
+                   from_runs=split(args.from_runs))
     failed = {(r["pair"], r["point"]): r for r in rec["rows"] if r["status"] != "ok"}
     if not args.quiet:
         print(f"tradeoff: {len(rec['rows'])} rows in {rec['wall_time_s']:.0f} s; see "

@@ -296,3 +296,44 @@ def test_mode_comparison_on_a_synthetic_table():
         250.0 * (np.std([0.04, 0.05], ddof=1) / (0.1 * 0.045)) ** 2)
     assert d["concurrent"]["cost_at_target_by_scatter_s"] == pytest.approx(
         1100.0 * (np.std([0.04, 0.05], ddof=1) / (0.1 * 0.045)) ** 2)
+
+
+def test_seeds_from_saturated_states_give_each_setting_a_mean_and_a_cost_per_answer(tmp_path):
+    """``--seeds 2 --from A,B``: every setting of the ladder runs two pours, pour k from the
+    k-th saturated state (the same starts for every setting); settings.csv and
+    recommendation.md give each setting's mean flux with its error, its cost per answer
+    and its difference from the reference in combined errors."""
+    sets = [a for s in MODE_TINY + ["coupling.mode=concurrent"] for a in ("--set", s)]
+    starts = []
+    for k in (1, 2):
+        d = tmp_path / f"start{k}"
+        assert main(["run", "quick", "--out", str(d), "--quiet", *sets,
+                     "--set", f"bed.seed={k}"]) == 0
+        starts.append(str(d))
+    out = tmp_path / "t"
+    rc = main(["tradeoff", "quick", "--out", str(out), *sets, "--knobs", "stiffness",
+               "--ladder", "stiffness=0.5,1", "--seeds", "2", "--from", ",".join(starts),
+               "--workers", "1", "--quiet"])
+    rec = json.loads((out / "tradeoff.json").read_text())
+    assert rc == 0, [r["error"] for r in rec["rows"]]
+    names = sorted(r["point"] for r in rec["rows"])
+    assert names == ["baseline", "baseline_seed+1", "stiffness_x0.5", "stiffness_x0.5_seed+1"]
+    for r in rec["rows"]:       # pour k started from the k-th state
+        start = json.loads((out / r["dir"] / "stages" / "start.json").read_text())
+        assert start["from"] == starts[1 if r["point"].endswith("seed+1") else 0]
+    sett = {s["multiplier"]: s for s in rec["settings"]}
+    assert set(sett) == {0.5, 1.0} and all(s["pours"] == 2 for s in sett.values())
+    ref = sett[1.0]
+    fl = [r["flux_kg_per_m_s"] for r in rec["rows"] if r["point"].startswith("baseline")]
+    assert ref["flux_mean_kg_per_m_s"] == pytest.approx(np.mean(fl))
+    assert ref["flux_sd_kg_per_m_s"] == pytest.approx(np.std(fl, ddof=1))
+    assert ref["z_vs_reference"] == 0.0 and ref["cost_per_answer_over_reference"] == 1.0
+    assert math.isfinite(sett[0.5]["z_vs_reference"])
+    assert "## Each setting over its pours" in (out / "recommendation.md").read_text()
+    assert (out / "settings.csv").read_text().startswith("pair,knob,multiplier,pours")
+
+
+def test_from_needs_one_state_per_pour(tmp_path, capsys):
+    rc = main(["tradeoff", "quick", "--out", str(tmp_path / "x"), "--quiet", "--seeds", "3",
+               "--from", str(tmp_path)])
+    assert rc == 2 and "one per pour" in capsys.readouterr().err

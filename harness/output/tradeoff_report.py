@@ -84,7 +84,31 @@ def mode_lines(modes: dict, cost_label: str) -> list[str]:
     return lines
 
 
-def markdown(meta: dict, table: list[dict], floors: dict, rec: dict, modes=None) -> str:
+def settings_lines(sett: list[dict], target: float) -> list[str]:
+    """The settings table: each setting's flux over its pours and its cost per answer."""
+    if not sett or max(s["pours"] for s in sett) < 2:
+        return []
+    lines = ["## Each setting over its pours", "",
+             f"Cost per answer: the setting's summed cost x (pooled error / ({target:g} x "
+             "mean))^2, the cost of one flux at that relative error; z: the mean's difference "
+             "from the reference setting's in combined standard errors of the means.", "",
+             "| pair | knob | x | pours | flux mean +- sem (kg/(m s)) | sd | pooled run error | "
+             "cost per answer (s) | / reference | z |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for s in sett:
+        lines.append(
+            f"| {s['pair']} | {s['knob']} | {s['multiplier']:g}{' (ref)' if s['reference'] else ''}"
+            f" | {s['pours']} | {_fmt(s['flux_mean_kg_per_m_s'], '.4g')} +- "
+            f"{_fmt(s['flux_sem_kg_per_m_s'], '.2g')} | {_fmt(s['flux_sd_kg_per_m_s'], '.2g')} | "
+            f"{_fmt(s['flux_pooled_std_error_kg_per_m_s'], '.2g')} | "
+            f"{_fmt(s['cost_per_answer_s'], '.3g')} | "
+            f"{_fmt(s['cost_per_answer_over_reference'], '.2f')} | "
+            f"{_fmt(s['z_vs_reference'], '.2f')} |")
+    return lines + [""]
+
+
+def markdown(meta: dict, table: list[dict], floors: dict, rec: dict, modes=None,
+             sett=None) -> str:
     tol, metrics = meta["tolerance"], meta["metrics"]
     lines = [f"# Tradeoff recommendation: scene `{meta['scene']}`", "",
              f"Tolerance {tol:g} on the largest of the errors {', '.join(metrics)} against the "
@@ -121,6 +145,7 @@ def markdown(meta: dict, table: list[dict], floors: dict, rec: dict, modes=None)
         else:
             lines += ["No knob can be made cheaper than the scene's value within the tolerance.",
                       ""]
+    lines += settings_lines(sett or [], meta["target_error"])
     lines += mode_lines(modes or {}, meta["cost_label"])
     dead = {(r["pair"], r["point"]): r for r in table if r.get("transport_died")}
     if dead:
