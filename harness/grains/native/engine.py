@@ -397,7 +397,8 @@ class Engine:
         self.cnt[K.C_THREADS] = nt
         self.cnt[K.C_PARALLEL_MIN] = self.parallel_min_grains
         t0 = time.perf_counter()
-        st, done = K.run_steps(nsteps, count, self.x, self.y, self.vx, self.vy, self.om,
+        steps = K.run_steps if nt > 1 else K.run_steps_one_thread
+        st, done = steps(nsteps, count, self.x, self.y, self.vx, self.vy, self.om,
                                self.fx, self.fy, self.tq, self.rad, self.mass, self.dtfm,
                                self.dtirot, self.weight, self.drag_a, self.drag_b, self.drag_c,
                                self.wind_y, self.wind_u, self.wind_lut, self.has_wind,

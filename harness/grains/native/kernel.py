@@ -1041,3 +1041,18 @@ def run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtir
                         wind_lut, has_wind, slot_j, slot_stamp, row_map, cell_start, order,
                         par, cnt, sl)
     return OK, nsteps
+
+
+@njit(cache=True)
+def run_steps_one_thread(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
+                         dtirot, weight, drag_a, drag_b, drag_c, wind_y, wind_u, wind_lut,
+                         has_wind, slot_j, slot_stamp, slot_sx, slot_sy, wtouch, wsx, wsy,
+                         coll, row_map, cell_start, cellof, order, par, cnt, err, sl, th):
+    """run_steps, entered from a function that is not parallel: the same compiled steps,
+    without the thread pool's start-up checks that numba makes on every call from Python
+    into a parallel function (0.8 CPU-s per simulated second of ``quick``, 1.3 % of it,
+    called every dem.sample_every steps). For C_THREADS = 1 only."""
+    return run_steps(nsteps, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm, dtirot,
+                     weight, drag_a, drag_b, drag_c, wind_y, wind_u, wind_lut, has_wind,
+                     slot_j, slot_stamp, slot_sx, slot_sy, wtouch, wsx, wsy, coll, row_map,
+                     cell_start, cellof, order, par, cnt, err, sl, th)
