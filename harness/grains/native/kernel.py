@@ -760,47 +760,68 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
                     kcon[m] = held
                     total += held
                     m += 1
-        # thread t takes a run of these chunks holding about 1/nt of their grains
-        nt = cnt[C_THREADS] if m > 1 and na >= cnt[C_PARALLEL_MIN] else 1
-        if nt > m:
-            nt = m
-        split[0] = 0
-        q, acc = 0, 0
-        for t in range(1, nt):
-            while q < m and acc + kcon[q] <= t * total // nt:
-                acc += kcon[q]
-                q += 1
-            split[t] = q
-        split[nt] = m
+        # the chunks whose cells reach the sleeper grid first (their first row at most
+        # srows: a grain's sleeper stencil spans its row +-1), compiled with the sleepers'
+        # tests; the rest without (two chunks of one colour share no grain, so their order
+        # changes nothing): a floor of fixed grains costs the bottom rows only
+        mn = 0
+        if sleepers:
+            for q in range(m):
+                if (todo[q] // ncc) * CHUNK_ROWS <= srows:
+                    todo[mn], todo[q] = todo[q], todo[mn]
+                    kcon[mn], kcon[q] = kcon[q], kcon[mn]
+                    mn += 1
         for q in range(m):
             kstat[q] = OK
             kres[q] = 0
-        if nt > 1 and sleepers:
-            for t in prange(nt):
-                _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy,
+        for part in range(2):
+            lo_q = 0 if part == 0 else mn
+            hi_q = mn if part == 0 else m
+            mp = hi_q - lo_q
+            if mp == 0:
+                continue
+            # thread t takes a run of these chunks holding about 1/nt of their grains
+            nt = cnt[C_THREADS] if mp > 1 and na >= cnt[C_PARALLEL_MIN] else 1
+            if nt > mp:
+                nt = mp
+            total = 0
+            for q in range(lo_q, hi_q):
+                total += kcon[q]
+            split[0] = lo_q
+            q, acc = lo_q, 0
+            for t in range(1, nt):
+                while q < hi_q and acc + kcon[q] <= t * total // nt:
+                    acc += kcon[q]
+                    q += 1
+                split[t] = q
+            split[nt] = hi_q
+            if nt > 1 and part == 0:
+                for t in prange(nt):
+                    _thread_chunks(t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx,
+                                   vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx,
+                                   slot_sy, row_map, cell_start, order, cand, par, cnt, errk,
+                                   awake, wflag, s_cell_start, s_order, srows, wbuf, wcnt,
+                                   obins, ocnt, ncoll, kstat, kres)
+            elif nt > 1:
+                for t in prange(nt):
+                    _thread_chunks_awake(t, split, todo, ncc, cw, nx, rows, update, count, x,
+                                         y, vx, vy, om, fx, fy, tq, rad, mass, slot_j,
+                                         slot_stamp, slot_sx, slot_sy, row_map, cell_start,
+                                         order, cand, par, cnt, errk, awake, wflag,
+                                         s_cell_start, s_order, srows, wbuf, wcnt, obins, ocnt,
+                                         ncoll, kstat, kres)
+            elif part == 0:      # one thread: no pool at all
+                _thread_chunks(0, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy,
                                om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy,
                                row_map, cell_start, order, cand, par, cnt, errk, awake, wflag,
                                s_cell_start, s_order, srows, wbuf, wcnt, obins, ocnt, ncoll,
                                kstat, kres)
-        elif nt > 1:
-            for t in prange(nt):
-                _thread_chunks_awake(t, split, todo, ncc, cw, nx, rows, update, count, x, y,
+            else:
+                _thread_chunks_awake(0, split, todo, ncc, cw, nx, rows, update, count, x, y,
                                      vx, vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp,
                                      slot_sx, slot_sy, row_map, cell_start, order, cand, par,
                                      cnt, errk, awake, wflag, s_cell_start, s_order, srows,
                                      wbuf, wcnt, obins, ocnt, ncoll, kstat, kres)
-        elif m > 0 and sleepers:         # one thread: no pool at all
-            _thread_chunks(0, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy,
-                           om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy,
-                           row_map, cell_start, order, cand, par, cnt, errk, awake, wflag,
-                           s_cell_start, s_order, srows, wbuf, wcnt, obins, ocnt, ncoll,
-                           kstat, kres)
-        elif m > 0:
-            _thread_chunks_awake(0, split, todo, ncc, cw, nx, rows, update, count, x, y, vx,
-                                 vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx,
-                                 slot_sy, row_map, cell_start, order, cand, par, cnt, errk,
-                                 awake, wflag, s_cell_start, s_order, srows, wbuf, wcnt, obins,
-                                 ocnt, ncoll, kstat, kres)
         for q in range(m):
             ncontact += kres[q]
             if kstat[q] != OK and status == OK:
