@@ -2,7 +2,16 @@
 
     .venv/bin/python scripts/bench_kernel_ab.py OLD_CHECKOUT NEW_CHECKOUT [--pairs 3]
     .venv/bin/python scripts/bench_kernel_ab.py OLD NEW --interval [--scene quick]
+    .venv/bin/python scripts/bench_kernel_ab.py OLD NEW --in-process [--copies 1,10,100]
     (e.g. OLD_CHECKOUT from `git worktree add /tmp/old REV`)
+
+--in-process: both kernels in one process (OLD's harness/ copied in as the package
+``harness_old``), on one saltating state (the paper bed after 0.2 s of clear-air wind,
+spun up by NEW and saved to --workdir), tiled 1, 10 and 100 times across the width, their
+steps interleaved (old, new, new, old, ...) --rounds times; the best CPU time of each
+counts. Neither process competes with the other for the cache or the memory bus, which
+made the paired processes of the default mode unreliable above 4e4 grains (both
+memory-bound on the shared L3), and the machine's drift between rounds hits both alike.
 
 --interval times what the concurrent coupling asks of the DEM instead of the bare steps:
 ``NativeDEM.run_interval`` over exchanges of 0.005 s with its three accumulators (the
@@ -89,6 +98,106 @@ print(json.dumps({"grain_steps_per_cpu_s": len(st.x_m) * n * steps / best, "hash
 """
 
 
+CHILD_INPROC = r"""
+import json, os, sys, time
+from importlib import import_module
+from pathlib import Path
+import numpy as np
+sys.path.insert(0, sys.argv[1]); sys.path.insert(0, sys.argv[2])
+import numba
+numba.set_num_threads(1)
+from harness.grains.native import threads
+threads.use(1)
+sys.path.insert(0, sys.argv[2] + "/scripts")
+from bench_dem import tile
+KEYS = ("pair_i", "pair_j", "shear_x", "shear_y", "wall_touch", "wall_shear_x")
+workdir = Path(sys.argv[3])
+state_file = workdir / "inproc_state.npz"
+
+def pkg(name, mod):
+    return import_module(name + "." + mod)
+
+def scene_of(name, extra=()):
+    sc = pkg(name, "scene")
+    try:
+        return sc.load("paper", ["dem.sleep=false", *extra])
+    except Exception:
+        return sc.load("paper", list(extra))
+
+if not state_file.is_file():
+    scene = scene_of("harness")
+    col = pkg("harness", "wind.grid").column(scene)
+    dem = pkg("harness", "grains.native").NativeDEM(scene, col)
+    dem.prepare(workdir)
+    wind = pkg("harness", "wind.loglaw").log_law_wind(
+        scene, col, dem.state.y_m.max() - scene.bed.depth - 0.5 * scene.sand.diameter)
+    cp = pkg("harness", "scene").contact_parameters(scene)
+    e = pkg("harness", "grains.native.engine").Engine(scene, cp, dem.state)
+    e.set_wind(wind)
+    e.step(int(round(0.2 / cp.time_step_s)))
+    st = e.get_state()
+    np.savez(state_file, x=st.x_m, y=st.y_m, vx=st.vx_m_per_s, vy=st.vy_m_per_s,
+             om=st.omega_rad_per_s, d=st.diameter_m, t=st.time_s, step=st.step,
+             **{"h_" + k: np.asarray(st.history[k]) for k in KEYS})
+z = np.load(state_file)
+out = {}
+for copies in [int(c) for c in sys.argv[4].split(",")]:
+    engines = {}
+    for tag, name in (("old", "harness_old"), ("new", "harness")):
+        base = pkg(name, "grains.base")
+        scene = scene_of(name)
+        st = base.GrainState(x_m=z["x"], y_m=z["y"], vx_m_per_s=z["vx"], vy_m_per_s=z["vy"],
+                             omega_rad_per_s=z["om"], diameter_m=z["d"], time_s=float(z["t"]),
+                             step=int(z["step"]), history={k: z["h_" + k] for k in KEYS})
+        big = scene_of(name, [f"bed.grains={scene.bed.grains * copies}"])
+        col = pkg(name, "wind.grid").column(scene)
+        wind = pkg(name, "wind.loglaw").log_law_wind(scene, col, 0.04)
+        e = pkg(name, "grains.native.engine").Engine(
+            big, pkg(name, "scene").contact_parameters(big), tile(st, copies, scene.bed.width))
+        e.set_wind(wind)
+        e.step(10)
+        engines[tag] = e
+    n = max(10, int(float(sys.argv[5]) / engines["new"].n))
+    best = {"old": 1e9, "new": 1e9}
+    for r in range(int(sys.argv[6])):
+        for tag in (("old", "new") if r % 2 == 0 else ("new", "old")):
+            t = time.process_time()
+            engines[tag].step(n)
+            best[tag] = min(best[tag], time.process_time() - t)
+    out[str(engines["new"].n)] = {
+        "old_grain_steps_per_cpu_s": engines["old"].n * n / best["old"],
+        "new_grain_steps_per_cpu_s": engines["new"].n * n / best["new"],
+        "new_over_old": best["old"] / best["new"]}
+print(json.dumps(out))
+"""
+
+
+def in_process(args) -> int:
+    import shutil
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix="sandflow-ab-") as td:
+        shutil.copytree(args.old / "harness", Path(td) / "harness_old")
+        Path(args.workdir).mkdir(parents=True, exist_ok=True)
+        out = subprocess.run([sys.executable, "-c", CHILD_INPROC, td, str(args.new.resolve()),
+                              args.workdir, args.copies, str(args.grain_steps),
+                              str(args.rounds)], capture_output=True, text=True,
+                             cwd=args.new)
+        if out.returncode != 0:
+            print(out.stderr[-3000:], file=sys.stderr)
+            return 3
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    ns = sorted(res, key=int)
+    for tag in ("old", "new"):      # time per grain-step relative to the smallest bed
+        r0 = res[ns[0]][f"{tag}_grain_steps_per_cpu_s"]
+        for n in ns:
+            res[n][f"{tag}_relative_time_per_grain_step"] = \
+                r0 / res[n][f"{tag}_grain_steps_per_cpu_s"]
+    print(json.dumps({"what": "Engine.step on the saltating paper bed, tiled", "rates": res,
+                      "timing": "CPU seconds, best of --rounds, old and new interleaved in "
+                                "one process", "rounds": args.rounds}))
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("old", type=Path)
@@ -100,7 +209,15 @@ def main() -> int:
     ap.add_argument("--interval", action="store_true",
                     help="time NativeDEM.run_interval as the concurrent coupling calls it")
     ap.add_argument("--scene", default="quick", help="with --interval: the scene's bed")
+    ap.add_argument("--in-process", action="store_true",
+                    help="both kernels in one process, interleaved (see above)")
+    ap.add_argument("--copies", default="1,10,100", help="--in-process: tilings")
+    ap.add_argument("--grain-steps", type=float, default=1e7,
+                    help="--in-process: grain-steps per timed run")
+    ap.add_argument("--rounds", type=int, default=6, help="--in-process: timed runs each")
     args = ap.parse_args()
+    if args.in_process:
+        return in_process(args)
     ratios, same = [], True
     child = [CHILD_INTERVAL if args.interval else CHILD]
     extra = [args.scene] if args.interval else []
