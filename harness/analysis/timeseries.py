@@ -172,8 +172,8 @@ def pooled(series, dt_s: float = 1.0) -> dict:
     (tau_own: what the copies' agreement is judged with, chi2_per_dof of their means
     about the pooled one in their own errors over N - 1, and its p-value
     ``consistency_p``), and about the pooled mean (which a short copy's own mean biases
-    less: 20 copies of 200 samples of an AR(1) process of tau 4.5 gave 3.6 about their
-    own means). The error takes the larger: tau_pooled where the copies agree, and where
+    less: 10 copies of 100 samples of an AR(1) process of tau 4.5 gave 3.2 each alone,
+    3.9 pooled, over 20 draws). The error takes the larger: tau_pooled where the copies agree, and where
     they do not (an offset lengthens it) a conservative error beside a chi^2 that says
     so. Each copy's error is by batch means of ceil(BATCH_TAUS tau) samples (sd sqrt(2
     tau / n) with fewer than MIN_BATCHES batches); SE^2 = sum n_k^2 SE_k^2 / (sum n_k)^2.
