@@ -267,3 +267,17 @@ def test_copies_on_a_real_scheduler_with_two_workers_on_loopback(tmp_path):
         for p in procs[::-1]:
             p.terminate()
             p.wait(timeout=30)
+
+
+def test_quick_ships_a_saturated_state_that_fits_it():
+    """scripts/make_saturated.py made it; a default that changes quick's key (its grains,
+    slab, bed, sand, air, domain, u* or fluid column) must make it again."""
+    from harness.coupling.start import load_start
+    from harness.wind.grid import column
+    scene = load("quick")
+    entry = saturated.SHIPPED / saturated.key(scene)
+    assert (entry / "state" / "meta.json").is_file(), "rerun scripts/make_saturated.py quick"
+    start = load_start(entry, scene, column(scene))
+    assert start.grains.n == scene.bed.grains
+    info = json.loads((entry / saturated.ENTRY_FILE).read_text())
+    assert info["key"] == saturated.key(scene) and info["flux_kg_per_m_s"] > 0

@@ -63,6 +63,13 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     assert r.returncode == 0, r.stderr
     for line in r.stdout.split():
         assert str(venv) in line and str(ROOT) not in line, r.stdout
+    # the saturated start of quick ships with the wheel, and a run of quick finds it
+    r = _run([str(py), "-c", "from harness.coupling import saturated as s; "
+              "from harness.scene import load; import os; "
+              "os.environ['SANDFLOW_STATE_CACHE'] = os.path.abspath('nocache'); "
+              "e = s.lookup(load('quick')); print(e, e.parent == s.SHIPPED)"],
+             cwd=elsewhere, env=env)
+    assert r.returncode == 0 and r.stdout.split()[-1] == "True", r.stdout + r.stderr
 
     # native only: the default runs, the optional backends are refused with the extra to install
     r = _run([str(exe), "run", "quick", "--set", "bed.grains=0", "--out", "native_wind", "--quiet"],

@@ -17,7 +17,7 @@ from harness.output.tradeoff_figure import pareto_front
 from harness.tradeoff import METRICS, profile_errors, recommend
 
 TINY = ["coupling.mode=alternating", "bed.grains=80", "bed.depth=0.002", "dem.max_time=0.01",
-        "dem.check_interval=0.005",
+        "dem.check_interval=0.005", "contact.stiffness=148", "dem.steps_per_contact=10",
         "dem.settle_time=0.02", "coupling.window=1", "fluid.cells=20"]
 TOL = 0.5
 
