@@ -111,6 +111,30 @@ def report(args) -> int:
                     "cost_at_target_s": cost_at_target(s["cpu_time_s"], s["flux_kg_per_m_s"],
                                                        s["flux_std_error_kg_per_m_s"])})
     out = settings(rows, 0.1)
+    # the profiles: each pour's wind and grain-velocity profile errors (the tradeoff's
+    # definitions) against the reference's pour from the same start; the noise floor: the
+    # reference's pours against each other
+    from harness.tradeoff import profile_errors
+    base = Path(args.out)
+
+    def perr(a: Path, b: Path) -> dict:
+        try:
+            return profile_errors(a, b, 1000.0)
+        except (OSError, KeyError, ValueError, IndexError):
+            return {}
+    prof = {}
+    for name, (knob, _, _, _) in SETTINGS.items():
+        ref = REFERENCE[knob]
+        pairs = ([(base / f"{ref}_s{k}", base / f"{ref}_s{k % 4 + 1}") for k in range(1, 5)]
+                 if name == ref else
+                 [(base / f"{ref}_s{k}", base / f"{name}_s{k}") for k in range(1, 5)])
+        errs = [perr(a, b) for a, b in pairs if _done(a) and _done(b)]
+        prof[name] = {m: (sum(e[m] for e in errs if m in e and math.isfinite(e[m]))
+                          / max(1, sum(1 for e in errs if m in e and math.isfinite(e[m]))))
+                      for m in ("wind", "grain")}
+        prof[name]["pairs"] = len(errs)
+        prof[name]["against"] = "the reference's other pours (noise floor)" if name == ref \
+            else ref
     for s in out:
         name = next(n for n, v in SETTINGS.items() if v[0] == s["knob"] or
                     (s["knob"] == "steps_per_contact" and n == "stiff148"))
@@ -122,7 +146,7 @@ def report(args) -> int:
         r = rates.get(name, [])
         s["setting"] = name
         s["cpu_s_per_simulated_s"] = sum(r) / len(r) if r else math.nan
-    print(json.dumps({"settings": out}))
+    print(json.dumps({"settings": out, "profile_errors": prof}))
     return 0
 
 
