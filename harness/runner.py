@@ -270,7 +270,8 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     # is refused (exit 2); the lock goes when this run does, however it ends
     lock = RunLock(out).acquire()
     try:
-        rd = RunDir(out, force=force or resume, empty=force and not resume, identity=identity)
+        rd = RunDir(out, force=force or resume, empty=force and not resume, identity=identity,
+                    version=__version__)
         if not resume:   # (a --force rerun starts empty: RunDir(empty=True) removed the old state)
             rd.write_text("scene.toml", dumps(scene))
             rd.write_json("check.json", report(scene))

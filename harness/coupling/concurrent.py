@@ -114,7 +114,29 @@ def died_out(all_flux, window_flux, block_s: float, law_flux: float,
             f"{what}, {ref:.3g} kg/(m s)")
 
 
-class ConcurrentCoupler:
+def law_flux(scene: Scene) -> float:
+    """Owen's (1964) flux at the scene's u* (kg/(m s)): the death rule's yardstick."""
+    sand, air = scene.sand, scene.air
+    return pf.classic_fluxes(scene.wind.u_star, sand.diameter, sand.density, air.density,
+                             air.kinematic_viscosity)["owen_1964"]
+
+
+class Voice:
+    """The progress lines of a coupler (``progress``: an output.progress.Progress, or
+    None: silent)."""
+
+    progress = None
+
+    def _say(self, text: str) -> None:
+        if self.progress is not None:
+            self.progress.stage(text)
+
+    def _line(self, text: str) -> None:
+        if self.progress is not None:
+            self.progress.say(text)
+
+
+class ConcurrentCoupler(Voice):
     """Same constructor shape as Coupler; ``checkpoint_dir`` is the folder of the rolling
     checkpoint (or None: none kept)."""
 
@@ -146,20 +168,9 @@ class ConcurrentCoupler:
         self.launched: list[int] = []
         self.resumed_blocks = 0
         self.uncertainty: dict = {}
-        sand, air = scene.sand, scene.air
-        self._law_flux = pf.classic_fluxes(   # Owen's at the scene's u*, kg/(m s)
-            scene.wind.u_star, sand.diameter, sand.density, air.density,
-            air.kinematic_viscosity)["owen_1964"]
+        self._law_flux = law_flux(scene)
 
     # ------------------------------------------------------------------ helpers
-    def _say(self, text: str) -> None:
-        if self.progress is not None:
-            self.progress.stage(text)
-
-    def _line(self, text: str) -> None:
-        if self.progress is not None:
-            self.progress.say(text)
-
     def _column(self):
         from ..wind.grid import column
         return column(self.scene)

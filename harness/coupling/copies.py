@@ -40,7 +40,7 @@ from ..analysis import timeseries as ts
 from ..errors import SceneError, SolverError
 from ..grains.stats import Accumulator, Geometry
 from ..output.rundir import atomic_write_json
-from .concurrent import MIN_WINDOW_BATCHES, ConcurrentCoupler, died_out
+from .concurrent import MIN_WINDOW_BATCHES, ConcurrentCoupler, Voice, died_out, law_flux
 from .coupler import CouplingResult
 from .start import STATE_DIR, save_final_state
 
@@ -239,7 +239,7 @@ def connect(address: str):
 
 # ---------------------------------------------------------------------------- the pool
 
-class CopiesCoupler:
+class CopiesCoupler(Voice):
     """The pooled run (module docstring). ``phase``: the ConcurrentCoupler of this process
     that reaches the saturated state (None for a saturated start, whose state the runner
     put in stages/start/)."""
@@ -268,14 +268,6 @@ class CopiesCoupler:
         self.cpu_by_copy = [0.0] * self.n
         self.where = (f"{self.n} local processes" if scheduler is None
                       else f"{self.n} actors on the Dask cluster {scheduler}")
-
-    def _say(self, text: str) -> None:
-        if self.progress is not None:
-            self.progress.stage(text)
-
-    def _line(self, text: str) -> None:
-        if self.progress is not None:
-            self.progress.say(text)
 
     @property
     def extra_cpu_s(self) -> float:
@@ -428,7 +420,8 @@ class CopiesCoupler:
         rel = est["std_error"] / abs(est["mean"]) if est["mean"] else math.inf
         out.update(est, window_s=window, relative_error=rel,
                    series_step_s=block_s)
-        died = [died_out(np.array(rep["series"])[:, 1], x, block_s, self._law_flux(),
+        owen = law_flux(self.scene)
+        died = [died_out(np.array(rep["series"])[:, 1], x, block_s, owen,
                          self.scene.wind.u_star) for rep, x in zip(reps, q)]
         if all(died):
             out.update(status="died", reason=f"every copy: {died[0]}")
@@ -467,12 +460,6 @@ class CopiesCoupler:
                 f"wind halves differ by {du_max:.2g} < {cp.wind_tolerance:g}; copies' "
                 f"chi^2/dof {est['chi2_per_dof']:.2f}"))
         return out
-
-    def _law_flux(self) -> float:
-        from ..physics import flux as pf
-        sand, air = self.scene.sand, self.scene.air
-        return pf.classic_fluxes(self.scene.wind.u_star, sand.diameter, sand.density,
-                                 air.density, air.kinematic_viscosity)["owen_1964"]
 
     # ------------------------------------------------------------------ result
     def _result(self, clear, parts: list[dict], converged: bool, reason: str, verdict: dict,

@@ -59,13 +59,8 @@ KEY_FIELDS = ("bed.grains", "bed.width", "bed.depth", "bed.floor", "sand.diamete
 
 def directory() -> Path | None:
     """The user's cache directory, or None if saturated starts are off."""
-    v = os.environ.get(ENV_VAR, "").strip()
-    if v.lower() in ("off", "0", "false", "no", "none"):
-        return None
-    if v:
-        return Path(v).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME", "").strip() or str(Path.home() / ".cache")
-    return Path(base) / "sandflow" / "states"
+    from ..grains.state_io import cache_directory
+    return cache_directory(ENV_VAR, "states")
 
 
 def key_values(scene: Scene) -> dict:

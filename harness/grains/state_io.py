@@ -11,6 +11,7 @@ checkpoint and the alternating one (harness/coupling).
 from __future__ import annotations
 
 import hashlib
+import os
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,18 @@ from .base import GrainState
 
 _FIELDS = ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s", "diameter_m")
 DIGEST_KEY = "digest__sha256"
+
+
+def cache_directory(env_var: str, name: str) -> Path | None:
+    """A cache of states: ``$env_var`` (a directory; ``off`` turns the cache off: None),
+    else ``$XDG_CACHE_HOME/sandflow/NAME``, else ``~/.cache/sandflow/NAME``."""
+    v = os.environ.get(env_var, "").strip()
+    if v.lower() in ("off", "0", "false", "no", "none"):
+        return None
+    if v:
+        return Path(v).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME", "").strip() or str(Path.home() / ".cache")
+    return Path(base) / "sandflow" / name
 
 
 class Damaged(ValueError):

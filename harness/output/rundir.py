@@ -130,10 +130,11 @@ class RunDir:
     _IGNORED = frozenset({LOCK_FILE})
 
     def __init__(self, path: str | Path, force: bool = False, empty: bool = False,
-                 identity: str | None = None):
+                 identity: str | None = None, version: str | None = None):
         """``empty``: remove what a run directory holds first (``--force``: nothing of an
         earlier run is left beside the new one; only what sandflow wrote, see check).
-        ``identity``: the run's, written into the directory's marker first."""
+        ``identity``, ``version``: the run's and sandflow's, written into the directory's
+        marker first."""
         self.path = self.check(path, force)
         if empty and self.path.is_dir():
             import shutil
@@ -147,11 +148,10 @@ class RunDir:
         self.path.mkdir(parents=True, exist_ok=True)
         if empty or not (self.path / MARK_FILE).is_file():
             import time
-            from .. import __version__
             atomic_write_json(self.path / MARK_FILE, {
                 "what": "a sandflow run directory (sandflow run --force clears only "
                         "directories holding nothing but what sandflow writes)",
-                "sandflow": __version__, "identity": identity,
+                "sandflow": version, "identity": identity,
                 "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
         for sub in ("logs", "figures", "stages"):
             (self.path / sub).mkdir(exist_ok=True)

@@ -32,13 +32,8 @@ _PACKAGES = ("grains", "physics", "scene")   # harness subpackages the settle ru
 
 def directory() -> Path | None:
     """The cache directory, or None if the cache is off."""
-    v = os.environ.get(ENV_VAR, "").strip()
-    if v.lower() in ("off", "0", "false", "no", "none"):
-        return None
-    if v:
-        return Path(v).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME", "").strip() or str(Path.home() / ".cache")
-    return Path(base) / "sandflow" / "beds"
+    from ..state_io import cache_directory
+    return cache_directory(ENV_VAR, "beds")
 
 
 @lru_cache(maxsize=1)
