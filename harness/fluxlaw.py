@@ -99,13 +99,17 @@ def parse_u_star(text: str) -> list[float]:
     if step <= 0:
         raise SceneError(f"--u-star {text!r}: STEP must be > 0 (m/s); the direction follows "
                          "from A and B", "--u-star", text)
-    n = int(math.floor(abs(b - a) / step * (1.0 + 1e-9) + 1e-9))
+    count = abs(b - a) / step * (1.0 + 1e-9) + 1e-9
+    if count + 1 > MAX_POINTS:       # counted before the list is built (1e-9 steps ran on)
+        raise SceneError(f"--u-star {text!r}: about {count + 1:.3g} points, more than "
+                         f"{MAX_POINTS}; choose a larger STEP", "--u-star", text)
+    n = int(math.floor(count))
     sign = -1.0 if b < a else 1.0
-    out = [round(a + sign * step * i, 12) for i in range(n + 1)]
-    if len(out) > 1000:
-        raise SceneError(f"--u-star {text!r}: {len(out)} points; choose a larger STEP",
-                         "--u-star", text)
-    return out
+    return [round(a + sign * step * i, 12) for i in range(n + 1)]
+
+
+MAX_POINTS = 1000     # u* values of one walk
+MAX_SEEDS = 1000      # chains of one walk
 
 
 def parse_seeds(text) -> list[int]:
@@ -116,9 +120,16 @@ def parse_seeds(text) -> list[int]:
             parts = t.split(",")
             if parts[-1].strip() == "" and len(parts) > 1:
                 parts = parts[:-1]
+            if len(parts) > MAX_SEEDS:
+                raise SceneError(f"--seeds: {len(parts)} seeds, more than {MAX_SEEDS}",
+                                 "--seeds", t[:80])
             seeds = [int(v) for v in parts]
         else:
-            seeds = list(range(1, int(t) + 1))
+            count = int(t)
+            if count > MAX_SEEDS:      # counted before the list is built (a MemoryError)
+                raise SceneError(f"--seeds {count}: more than {MAX_SEEDS} chains",
+                                 "--seeds", t[:80])
+            seeds = list(range(1, count + 1))
     except ValueError:
         seeds = []
     if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):

@@ -306,6 +306,8 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         vers = versions(wind, grains)
 
         segments = _Segments(rd, resume, t_start, cpu_start)
+        if grains is not None:
+            segments.work = grains.work
 
         def on_iteration(history) -> None:
             tables.write_history(rd, history)
@@ -425,11 +427,14 @@ class _Segments:
         self.rd, self.t0, self.c0 = rd, t_start, cpu_start
         #: CPU seconds spent outside this process in this segment (a run's copies)
         self.extra_cpu = lambda: 0.0
+        #: the grain backend's work in this segment (its work() dict), or None
+        self.work = lambda: None
         self.before: list[dict] = []
         path = rd.file(SEGMENTS_FILE)
         if resume and path.is_file():
             try:
-                self.before = [dict(wall_s=float(s["wall_s"]), cpu_s=float(s["cpu_s"]))
+                self.before = [{k: float(s[k]) for k in ("wall_s", "cpu_s", *WORK_KEYS)
+                                if k in s}
                                for s in json.loads(path.read_text())["segments"]]
             except (ValueError, KeyError, TypeError):
                 self.before = []   # a damaged record: count this segment alone
@@ -438,9 +443,26 @@ class _Segments:
     def update(self) -> tuple[float, float, list[dict]]:
         now = dict(wall_s=time.monotonic() - self.t0,
                    cpu_s=time.process_time() - self.c0 + float(self.extra_cpu()))
+        w = self.work()
+        if w:
+            now.update({k: int(w[k]) for k in WORK_KEYS if k in w})
         segs = self.before + [now]
         self.rd.write_json(SEGMENTS_FILE, {"segments": segs})
         return (sum(s["wall_s"] for s in segs), sum(s["cpu_s"] for s in segs), segs)
+
+    def total_work(self, work: dict) -> dict:
+        """``work`` (this segment's, from the grain backend) with the grain-steps of the
+        segments before it added (a resumed run did them too)."""
+        out = dict(work)
+        for k in WORK_KEYS:
+            if k in out:
+                out[k] = int(out[k] + sum(s.get(k, 0) for s in self.before))
+        if out.get("grain_steps"):
+            out["asleep_share"] = 1.0 - out.get("integrated_grain_steps", 0) / out["grain_steps"]
+        return out
+
+
+WORK_KEYS = ("grain_steps", "integrated_grain_steps")   # summed over a run's segments
 
 
 COPIES_ENV = "SANDFLOW_COPIES"   # the default of --copies (else auto)
@@ -550,8 +572,8 @@ def _finish(rd, scene, coupler, progress, start_record, segments, fluid, dem, ve
     # the CPU one flux at 10 % costs at this run's rate (docs/tradeoff.md, "Cost per answer")
     summary["cost_per_answer_cpu_s"] = cost_at_target(
         cpu_s, summary["flux_kg_per_m_s"], summary["flux_std_error_kg_per_m_s"], ANSWER_ERROR)
-    work = getattr(coupler, "dem_work", None) or (grains.work() if grains is not None
-                                                  else None)
+    work = getattr(coupler, "dem_work", None) or (segments.total_work(grains.work())
+                                                  if grains is not None else None)
     if work:                                           # grain-steps integrated / asleep
         summary["dem_work"] = work
     if coupler.launched:   # the grains the seeded start launched (a resume keeps the record)

@@ -581,9 +581,10 @@ def write_outputs(out: Path, meta: dict, points, ladders, final: bool = False) -
         atomic_write_text(out / "recommendation.md", markdown(meta, table, floors, rec, modes,
                                                               sett))
         if any(r["status"] == "ok" for r in table):
+            from .output.figures import plain
             from .output.tradeoff_figure import pareto_chart
             pareto_chart(out / "tradeoff.png", table, floors, meta["tolerance"],
-                         meta["metrics"], title=f"sandflow tradeoff {meta['scene']}",
+                         meta["metrics"], title=f"sandflow tradeoff {plain(meta['scene'])}",
                          cost_label=COST_LABEL[meta["cost"]],
                          target_error=meta["target_error"], modes=modes)
     return record

@@ -244,3 +244,47 @@ def test_random_edits_of_a_checkpoint_never_give_a_wrong_result(killed_concurren
     assert rc in (0, 2)
     if rc == 0:
         assert json.loads((out / "summary.json").read_text())["flux_kg_per_m_s"] == want
+
+
+def test_dem_work_after_a_resume_counts_every_segment(tmp_path):
+    """Issue 39, item 10: a run killed and resumed reports the grain-steps of all its
+    segments, as many as the uninterrupted run (which did the same steps once)."""
+    from killing import run_until
+    sets = _sets(TINY[:-2] + ["coupling.max_time=0.12", "output.figures=false"])
+    straight = tmp_path / "straight"
+    assert main(["run", "quick", "--out", str(straight), "--quiet", *sets]) == 0
+    out = tmp_path / "killed"
+    marker = out / CHECKPOINT_DIR / "checkpoint.json"
+    rc, _ = run_until(["run", "quick", "--out", str(out), "--quiet", *sets],
+                      lambda: marker.exists() and json.loads(marker.read_text())["block"] >= 5,
+                      signal.SIGKILL)
+    assert rc == -signal.SIGKILL
+    assert main(["run", "quick", "--out", str(out), "--quiet", "--resume", *sets]) == 0
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (straight, out))
+    assert len(b["segments"]) == 2
+    # the killed segment's steps after its last checkpoint were done again: at least the
+    # straight run's count, at most a block more (0.01 s of 60 grains)
+    steps_block = 60 * 0.01 / json.loads((straight / "check.json").read_text())["time_step_s"]
+    assert a["dem_work"]["grain_steps"] <= b["dem_work"]["grain_steps"] \
+        <= a["dem_work"]["grain_steps"] + 2 * steps_block
+
+
+def test_a_scene_name_with_mathtext_is_drawn_as_it_is(tmp_path):
+    """Issue 39, item 9: a name matplotlib would parse as mathtext ran every point of a
+    sweep, then failed (exit 3) drawing its figure."""
+    toml = tmp_path / "odd.toml"
+    toml.write_text('name = "$\\\\frac{a}$$^$"\n[bed]\ngrains = 0\n[fluid]\ncells = 20\n')
+    out = tmp_path / "sw"
+    assert main(["sweep", str(toml), "--out", str(out), "--set", "wind.u_star=0.5,0.6",
+                 "--quiet"]) == 0
+    assert (out / "flux_vs_u_star.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--u-star", "0.8:0.25:1e-9"], "more than 1000"),
+    (["--u-star", "0.8:0.25:0.05", "--seeds", "100000000"], "more than 1000 chains")])
+def test_fluxlaw_counts_its_points_before_it_builds_them(tmp_path, capsys, args, needle):
+    """Issue 39, item 5: a tiny step ran until killed, a huge seed count was a MemoryError."""
+    t0 = time.monotonic()
+    assert main(["fluxlaw", "quick", "--out", str(tmp_path / "f"), *args]) == 2
+    assert time.monotonic() - t0 < 5 and needle in capsys.readouterr().err

@@ -12,6 +12,12 @@ from ..physics import flux as pf
 from ..wind.loglaw import log_law_U
 
 
+def plain(text: str) -> str:
+    """``text`` as matplotlib draws it literally: a user's scene name with a '$' must not
+    reach mathtext (a name like '$\\frac{a}$' made every figure of a sweep fail)."""
+    return str(text).replace("$", r"\$")
+
+
 def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, constrained_layout=False, **kw):
     """``pyplot.subplots`` without pyplot: a bare Figure needs no backend, so sandflow
     never switches the caller's (a notebook's) matplotlib backend and keeps no figure

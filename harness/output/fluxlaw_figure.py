@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..physics import flux as pf
-from .figures import save_png
+from .figures import plain, save_png
 
 CLASSIC = {"kawamura_1951": ("Kawamura (1951)", "r-"), "owen_1964": ("Owen (1964)", "m-."),
            "bagnold_1941": ("Bagnold (1941)", "b:"), "lettau_1978": ("Lettau (1978)", "g--")}
@@ -83,7 +83,7 @@ def fluxlaw_figure(path: Path, scene, record: dict, dpi: int = 110) -> Path:
     ax.set_ylim(bottom=0.0)
     ax.set_xlabel("friction velocity u* (m/s)")
     ax.set_ylabel("transport rate q (kg/(m s))")
-    ax.set_title(f"Flux law by continuation: scene '{scene.name}', d = "
+    ax.set_title(f"Flux law by continuation: scene '{plain(scene.name)}', d = "
                  f"{scene.sand.diameter * 1e3:.3g} mm, {len(record.get('seeds', []))} seeds",
                  fontsize=10)
     ax.grid(alpha=0.3)

@@ -13,7 +13,7 @@ from .rundir import atomic_write_bytes
 def flux_vs_u_star(path: Path, scene, summaries: list[dict]) -> Path:
     """Counted flux (kg/(m s)) at each point's recovered u* (m/s), with the Kawamura, Lettau,
     Bagnold and Owen laws for the scene's sand and air, and the Bagnold threshold u*t."""
-    from .figures import subplots
+    from .figures import plain, subplots
 
     d, sigma, rho = scene.sand.diameter, scene.sand.density, scene.air.density
     ut = pf.bagnold_threshold_u_star(d, sigma, rho)
@@ -35,7 +35,7 @@ def flux_vs_u_star(path: Path, scene, summaries: list[dict]) -> Path:
     ax.axvline(ut, color="0.5", lw=0.8, ls="-.", label=f"threshold u*t = {ut:.3g} m/s")
     ax.set_xlabel("friction velocity u* (m/s)")
     ax.set_ylabel("transport rate q (kg/(m s))")
-    ax.set_title(f"Transport rate against u*: scene '{scene.name}', d = {d * 1e3:.3g} mm")
+    ax.set_title(f"Transport rate against u*: scene '{plain(scene.name)}', d = {d * 1e3:.3g} mm")
     ax.set_xlim(0.0, hi)
     ax.set_ylim(bottom=0.0)
     ax.legend(loc="upper left", fontsize=8)
