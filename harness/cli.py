@@ -289,19 +289,24 @@ def _tradeoff(args) -> int:
 
 
 def _on_sigterm(signum, frame):
+    """SIGTERM, or SIGHUP (the terminal a run was started from went away): the run stops
+    as on SIGTERM, with a failed summary and its checkpoint kept (exit 128 + signal)."""
+    import signal
     from .errors import Interrupted
-    raise Interrupted("SIGTERM", signum)
+    raise Interrupted(signal.Signals(signum).name, signum)
 
 
 def main(argv=None) -> int:
     """Exit codes: 0 done, 2 bad input, 3 a solver (or sandflow itself) failed, 130 SIGINT,
-    143 SIGTERM; every failure is one line on stderr (tracebacks go to the run's logs/)."""
+    143 SIGTERM, 129 SIGHUP; every failure is one line on stderr (tracebacks go to the
+    run's logs/)."""
     import signal
-    previous = None
-    try:
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    except ValueError:   # not the main thread (a worker): leave the handler alone
-        pass
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        try:
+            previous[sig] = signal.signal(sig, _on_sigterm)
+        except ValueError:   # not the main thread (a worker): leave the handlers alone
+            pass
     try:
         args = _parser().parse_args(argv)
         return {"check": _check, "run": _run, "view": _view,
@@ -330,5 +335,5 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 3
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

@@ -13,6 +13,19 @@ class SandflowError(Exception):
     exit_code = 1
 
 
+#: a message longer than this is shortened in its middle (a 900 kB value was echoed whole)
+MAX_MESSAGE = 2000
+
+
+def shortened(text: str, limit: int = MAX_MESSAGE) -> str:
+    """``text``, or its head and tail around '[... N characters ...]' if it is longer."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    head, tail = text[:limit * 2 // 3], text[-(limit // 4):]
+    return f"{head}[... {len(text) - len(head) - len(tail)} characters ...]{tail}"
+
+
 class SceneError(SandflowError):
     """Bad input: a scene key, a value, a file, a refused step."""
     exit_code = 2
@@ -20,7 +33,7 @@ class SceneError(SandflowError):
     def __init__(self, message: str, field: str | None = None, value=None):
         self.field = field
         self.value = value
-        super().__init__(message)
+        super().__init__(shortened(message))
 
 
 class SolverError(SandflowError):

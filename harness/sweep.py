@@ -63,8 +63,12 @@ def parse_sets(sets) -> tuple[list[tuple[str, list[str]]], list[str]]:
             values = [v.strip() for v in val.split(",")]
             if any(v == "" for v in values):
                 raise SceneError(f"--set {text!r}: empty value in the list", "--set", text)
-            if len(set(values)) != len(values):
-                raise SceneError(f"--set {text!r}: a value appears twice", "--set", text)
+            parsed = [parse_override(f"{key}={v}")[2] for v in values]
+            same = [(a, b) for i, a in enumerate(values) for j, b in enumerate(values)
+                    if i < j and parsed[i] == parsed[j]]
+            if same:      # '0.5' and '5e-1' are one point, run once
+                raise SceneError(f"--set {key}: {same[0][0]} and {same[0][1]} are the same "
+                                 "value, given twice", "--set", text[:200])
             if key in (k for k, _ in axes):
                 raise SceneError(f"--set {key}: given as a sweep axis twice", "--set", text)
             axes.append((key, values))
@@ -232,6 +236,7 @@ def _worker_init(n: int) -> None:
     threads.set_default(n)
     signal.signal(signal.SIGTERM, _worker_sigterm)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)     # as SIGINT: the batch stops its workers
 
 
 def _worker_sigterm(signum, frame) -> None:

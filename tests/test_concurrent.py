@@ -267,20 +267,23 @@ def test_concurrent_scene_rules_are_checked(capsys):
                  "--set", "coupling.max_time=1.0", "--json"]) == 0
 
 
-def test_sigterm_leaves_a_failed_summary_and_a_resumable_run(tmp_path):
-    """SIGTERM: exit 143, a failed summary that says so, and --resume finishes the run
-    bit-identical to an uninterrupted one."""
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_leaves_a_failed_summary_and_a_resumable_run(tmp_path, sig):
+    """SIGTERM, and SIGHUP (the terminal went away; issue 39): exit 128 + the signal, a
+    failed summary that says so, and --resume finishes the run bit-identical to an
+    uninterrupted one."""
     sets = _sets(TINY + ["coupling.max_time=0.12"])
     out = tmp_path / "run"
     marker = out / CHECKPOINT_DIR / CHECKPOINT_JSON
     rc, err = run_until(["run", "quick", "--out", str(out), "--quiet", *sets],
                         lambda: marker.exists() and json.loads(marker.read_text())["block"] >= 3,
-                        signal.SIGTERM)
-    assert rc == 143
-    assert "interrupted (SIGTERM)" in err
+                        sig)
+    name = signal.Signals(sig).name
+    assert rc == 128 + sig
+    assert f"interrupted ({name})" in err
 
     s = json.loads((out / "summary.json").read_text())
-    assert s["converged"] is False and "interrupted (SIGTERM)" in s["reason"]
+    assert s["converged"] is False and f"interrupted ({name})" in s["reason"]
     assert (out / "logs" / "traceback.txt").is_file()
     assert main(["run", "quick", "--out", str(out), "--quiet", "--resume", *sets]) == 0
     straight = tmp_path / "straight"

@@ -288,3 +288,30 @@ def test_fluxlaw_counts_its_points_before_it_builds_them(tmp_path, capsys, args,
     t0 = time.monotonic()
     assert main(["fluxlaw", "quick", "--out", str(tmp_path / "f"), *args]) == 2
     assert time.monotonic() - t0 < 5 and needle in capsys.readouterr().err
+
+
+def test_a_sweep_value_given_twice_in_two_spellings_is_refused(tmp_path, capsys):
+    assert main(["sweep", "quick", "--out", str(tmp_path / "s"), "--set",
+                 "wind.u_star=0.5,5e-1", "--set", "bed.grains=0", "--quiet"]) == 2
+    assert "same value" in capsys.readouterr().err and not (tmp_path / "s").exists()
+
+
+def test_rerun_script_follows_the_umask(tmp_path):
+    import subprocess
+    out = tmp_path / "alt"
+    code = ("import os, sys; os.umask(0o077); from harness.cli import main; "
+            f"sys.exit(main(['run', 'quick', '--out', {str(out)!r}, '--quiet', "
+            "'--set', 'coupling.mode=alternating', '--set', 'coupling.max_iterations=1', "
+            "'--set', 'bed.grains=60', '--set', 'dem.settle_time=0.02', "
+            "'--set', 'dem.max_time=0.01', '--set', 'fluid.cells=20', "
+            "'--set', 'output.figures=false']))")
+    assert subprocess.run([sys.executable, "-c", code], cwd=REPO).returncode == 0
+    mode = (out / "stages" / "iter_01" / "rerun.sh").stat().st_mode & 0o777
+    assert mode == 0o700
+
+
+def test_a_huge_value_is_not_echoed_whole(tmp_path, capsys):
+    value = "9" * 900_000
+    assert main(["check", "quick", "--set", f"wind.u_star=x{value}"]) == 2
+    err = capsys.readouterr().err
+    assert "wind.u_star" in err and len(err) < 3000 and "characters ...]" in err

@@ -132,6 +132,7 @@ def _serve(conn, args) -> None:
     until 'close' (or its parent goes away)."""
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # the run stops its copies itself
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
     try:
         worker = CopyWorker(*args)
         conn.send(("ok", None))
