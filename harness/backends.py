@@ -37,6 +37,21 @@ class Backend:
     #: a wind under MPI: below this many cells per rank --np costs more than it saves
     #: (the run warns)
     min_cells_per_rank: int | None = None
+    #: characters its input files or commands cannot take in a path (besides white
+    #: space); a run directory holding one is refused before anything is written
+    path_forbidden: str = ""
+
+    def path_refusal(self, path) -> str | None:
+        """Why this backend cannot run in the directory ``path`` (None: it can)."""
+        if not self.path_forbidden:
+            return None
+        text = str(path)
+        bad = sorted({c for c in text if c.isspace() or c in self.path_forbidden})
+        if not bad:
+            return None
+        return (f"--out {text}: holds {' '.join(map(repr, bad))}, which the "
+                f"{self.name} backend's input files and commands cannot take in a path "
+                "(comments, variables, quotes, white space); choose an --out without them")
 
     def load(self):
         """The backend's class; SceneError (exit 2) with the install line if absent."""
@@ -57,14 +72,18 @@ REGISTRY: tuple[Backend, ...] = (
             launcher="openfoam", supports=("mpi",),
             options="ranks (decomposePar + parallel simpleFoam), launcher, np_flag, timeout_s",
             # measured: an 80-cell column took 56 s on 2 ranks, 8.6 s serial (docs/openfoam.md)
-            min_cells_per_rank=2000),
+            min_cells_per_rank=2000,
+            # OpenFOAM dictionaries take # and // for comments, $ for macros, quotes and
+            # ; { } ( ) as syntax; the replay scripts pass paths through a shell
+            path_forbidden='#$"\'`&;{}()\\|<>*?'),
     Backend("dem", "native", "harness.grains.native", "NativeDEM", "built in",
             supports=("restart", "concurrent"), options="threads"),
     Backend("dem", "lammps", "harness.grains.lammps", "LammpsDEM",
             'pip install "sandflow[lammps]"',
             launcher="lammps", supports=("restart", "mpi", "concurrent"),
             options="mode = library (one rank, concurrent) | standalone (lmp, MPI ranks), "
-                    "ranks, launcher, np_flag"),
+                    "ranks, launcher, np_flag",
+            path_forbidden='#$"\'&{}\\'),    # LAMMPS's input parser (session.LAMMPS_SPECIAL)
 )
 
 

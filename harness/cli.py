@@ -213,6 +213,13 @@ def _check(args) -> int:
     from .scene import load, report
     scene = load(args.scene, args.overrides)
     rep = report(scene)
+    from .scene.derived import DEFAULT_MAX_COST_S
+    worst = rep.get("worst_case_cpu_s")
+    if worst is not None and worst > DEFAULT_MAX_COST_S:
+        rep.setdefault("warnings", []).append(
+            f"sandflow run refuses this scene as it stands: its worst case, {worst:.3g} "
+            f"CPU s, is over the default --max-cost of {DEFAULT_MAX_COST_S:.3g} s (give "
+            "--max-cost, or inf, to run it)")
     n = copies_for(scene, args.copies, args.scheduler)
     rep["copies"] = (f"{n} ({'actors on the Dask cluster ' + args.scheduler if args.scheduler else 'local processes'})"
                      if n > 1 else "1 (this process)")

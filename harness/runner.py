@@ -254,6 +254,11 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
             return finished
     else:
         RunDir.check(out, force)
+    # paths the backends cannot take are refused before anything is written
+    for role, name in [("fluid", fluid)] + ([("dem", dem)] if scene.has_grains else []):
+        why = backend(role, name).path_refusal(Path(out).expanduser().resolve())
+        if why:
+            raise SceneError(why, "--out", str(out))
     # build the solvers before touching the run directory: a missing backend is bad input
     col = column(scene)
     wind = wind_solver(fluid, scene, **wind_kw)

@@ -315,3 +315,40 @@ def test_a_huge_value_is_not_echoed_whole(tmp_path, capsys):
     assert main(["check", "quick", "--set", f"wind.u_star=x{value}"]) == 2
     err = capsys.readouterr().err
     assert "wind.u_star" in err and len(err) < 3000 and "characters ...]" in err
+
+
+@pytest.mark.parametrize("name", ["with space", "dollar$(x)", "quote'd"])
+@pytest.mark.parametrize("flag", [["--fluid", "openfoam"], ["--dem", "lammps"]])
+def test_paths_a_backend_cannot_take_are_refused_before_anything_is_written(tmp_path, capsys,
+                                                                            name, flag):
+    """Issue 39, item 8: OpenFOAM failed with exit 3 after the directory was written; the
+    LAMMPS refusal left a populated directory behind."""
+    out = tmp_path / name
+    assert main(["run", "quick", "--out", str(out), *flag, "--quiet"]) == 2
+    assert "choose an --out without them" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("toml, needle", [
+    ("[bed]\nwidth = 1e300\n", "more than bed.grains may"),        # was OverflowError, exit 3
+    ("[bed]\nwidth = 1e-300\n", "give bed.grains = 0 for a wind-only run"),  # was a wind run
+])
+def test_a_width_that_holds_no_grain_or_too_many_is_refused(tmp_path, capsys, toml, needle):
+    p = tmp_path / "w.toml"
+    p.write_text("name = 'w'\n" + toml)
+    assert main(["check", str(p)]) == 2
+    assert needle in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("value", ["fluid.c_mu=1e300", "fluid.c_mu=1e-300",
+                                   "fluid.sigma_k=1e300", "fluid.sigma_epsilon=1e-300"])
+def test_k_epsilon_constants_outside_what_the_model_takes_are_refused(capsys, value):
+    """Issue 39, items 6-7: 1e300 was a ZeroDivisionError (exit 3); C_mu = 1e-300 converged
+    to a 12 km/s wind with exit 0."""
+    assert main(["check", "quick", "--set", value]) == 2
+    assert value.split("=")[0] in capsys.readouterr().err
+
+
+def test_check_says_when_run_would_refuse_the_scene_on_cost(capsys):
+    assert main(["check", "paper", "--set", "bed.grains=400000"]) == 0
+    assert "sandflow run refuses this scene" in capsys.readouterr().out

@@ -211,7 +211,16 @@ def resolve(scene: Scene, given: dict[str, set]) -> Scene:
                              " them (the other follows from depth and packing_fraction)",
                              "bed.width", b.width)
     elif "width" in given["bed"]:
-        b = replace(b, grains=int(round(b.width * b.depth * b.packing_fraction / area)))
+        grains = b.width * b.depth * b.packing_fraction / area
+        if not grains >= 0.5:     # a width that holds no grain is not a wind-only scene
+            raise SceneError(f"bed.width = {b.width:.4g} m holds {grains:.3g} grains at "
+                             f"bed.depth = {b.depth} m: give bed.grains = 0 for a wind-only "
+                             "run, or a slab at least 3 grain diameters wide", "bed.width",
+                             b.width)
+        if grains > 2_000_000:    # (the bound of bed.grains; 1e300 m overflowed int())
+            raise SceneError(f"bed.width = {b.width:.4g} m holds {grains:.3g} grains, more "
+                             "than bed.grains may (2e6)", "bed.width", b.width)
+        b = replace(b, grains=int(round(grains)))
     elif b.grains:
         b = replace(b, width=b.grains * area / (b.packing_fraction * b.depth))
     else:
