@@ -236,7 +236,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     t_start, cpu_start = time.monotonic(), time.process_time()
     check_names(fluid, dem)
     scene = load(scene_ref, list(overrides))
-    _resource_guard(scene, max_cost_s)
+    _resource_guard(scene, max_cost_s, out)
     n_copies = copies_for(scene, copies, scheduler)
     n_threads = _threads(threads)
     if not isinstance(machine, Machine):
@@ -399,10 +399,11 @@ def available_memory_bytes() -> float | None:
     return None
 
 
-def _resource_guard(scene, max_cost_s: float | None) -> None:
+def _resource_guard(scene, max_cost_s: float | None, out=None) -> None:
     """Refuse (exit 2), before anything is written, a scene whose worst-case CPU estimate
-    exceeds max_cost_s (default DEFAULT_MAX_COST_S; --max-cost inf lifts it) or whose
-    memory estimate exceeds the memory available now."""
+    exceeds max_cost_s (default DEFAULT_MAX_COST_S; --max-cost inf lifts it), whose
+    memory estimate (grains, cells, statistics bins, the DEM's grid) exceeds the memory
+    available now, or whose output estimate exceeds the free disk under ``out``."""
     from .scene.derived import DEFAULT_MAX_COST_S, resources
     r = resources(scene)
     limit = DEFAULT_MAX_COST_S if max_cost_s is None else float(max_cost_s)
@@ -419,7 +420,26 @@ def _resource_guard(scene, max_cost_s: float | None) -> None:
         raise SceneError(
             f"this scene needs about {r['memory_estimate_bytes'] / 1e9:.3g} GB "
             f"({scene.bed.grains} grains, {r['fluid_cells']} fluid cells), more than the "
-            f"{free / 1e9:.3g} GB available on this machine", "bed.grains", scene.bed.grains)
+            f"{free / 1e9:.3g} GB available on this machine"
+            + (f"; {r['statistics_bins']} statistics bins of dem.bin_height = "
+               f"{scene.dem.bin_height:g} d take {r['statistics_bins'] * 300 / 1e9:.3g} GB "
+               "of it" if r["statistics_bins"] > 1e6 else ""),
+            "dem.bin_height" if r["statistics_bins"] > 1e6 else "bed.grains",
+            scene.dem.bin_height if r["statistics_bins"] > 1e6 else scene.bed.grains)
+    if out is not None:
+        import shutil
+        p = Path(out).expanduser().resolve()
+        while not p.exists() and p != p.parent:
+            p = p.parent
+        try:
+            disk = shutil.disk_usage(p).free
+        except OSError:
+            disk = None
+        if disk is not None and r["output_estimate_bytes"] > disk:
+            raise SceneError(
+                f"this run would write about {r['output_estimate_bytes'] / 1e9:.3g} GB "
+                f"({r['statistics_bins']} statistics bins), more than the "
+                f"{disk / 1e9:.3g} GB free under {p}", "--out", str(out))
 SEGMENTS_FILE = "stages/segments.json"
 
 

@@ -352,3 +352,20 @@ def test_k_epsilon_constants_outside_what_the_model_takes_are_refused(capsys, va
 def test_check_says_when_run_would_refuse_the_scene_on_cost(capsys):
     assert main(["check", "paper", "--set", "bed.grains=400000"]) == 0
     assert "sandflow run refuses this scene" in capsys.readouterr().out
+
+
+def test_the_memory_estimate_counts_the_statistics_bins(tmp_path, capsys, monkeypatch):
+    """Issue 39, item 4: dem.bin_height 0.1 under 100 m of air is 3.3e6 bins: about 1 GB
+    and 260 MB of output (measured 972 MB and 258 MB) that the estimate left out."""
+    sets = ["--set", "bed.grains=60", "--set", "domain.height=100", "--set",
+            "dem.bin_height=0.1"]
+    assert main(["check", "quick", "--json", *sets]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["statistics_bins"] > 3e6 and rep["memory_estimate_bytes"] > 9e8
+    assert rep["output_estimate_bytes"] > 2e8
+    import harness.runner as runner
+    monkeypatch.setattr(runner, "available_memory_bytes", lambda: 5e8)
+    assert main(["run", "quick", "--out", str(tmp_path / "x"), *sets]) == 2
+    err = capsys.readouterr().err
+    assert "dem.bin_height" in err and "statistics bins" in err
+    assert not (tmp_path / "x").exists()

@@ -62,6 +62,12 @@ def contact_parameters(scene: Scene) -> ContactParameters:
 #: CPU at 2000 cells and 63 s at 8000 (cells^3)
 BYTES_PER_GRAIN = 4000
 BYTES_PER_CELL = 4000
+#: memory and disk per height bin of the grain statistics (measured 2026-12-22: a 60-grain
+#: quick with 3.3e6 bins, dem.bin_height 0.1 under 100 m of air, took 972 MB and wrote
+#: 258 MB in a 0.1 s run; the accumulators, the profiles, the figures' and VTK's arrays)
+BYTES_PER_BIN = 300
+OUTPUT_BYTES_PER_BIN = 80
+OUTPUT_BYTES_PER_CELL = 2000
 FLUID_SOLVE_CPU_S_AT_2000_CELLS = 1.0
 FLUID_SOLVE_MIN_CPU_S = 0.05
 #: `sandflow run` refuses a scene whose worst-case CPU estimate exceeds this (--max-cost);
@@ -91,10 +97,29 @@ def resources(scene: Scene) -> dict:
         sim = scene.dem.settle_time + (cpl.max_time if cpl.mode == "concurrent"
                                        else cpl.max_iterations * scene.dem.max_time)
         dem_cpu = sim / cp.time_step_s * scene.bed.grains / 5.0e6
+    bins = statistics_bins(scene)
+    grid = 0.0
+    if scene.has_grains:     # the DEM's cell grid: rows x columns (neighbours.cell_grid)
+        dmax = scene.sand.diameter * (1.0 + scene.sand.polydispersity)
+        rows = math.ceil((scene.bed.depth + scene.domain.height) / dmax) + 3
+        nx = max(3, math.floor(scene.bed.width / dmax))
+        grid = 8.0 * (rows * nx + min(scene.bed.grains, rows) * nx + rows)
     return {"fluid_cells": cells, "worst_case_fluid_cpu_s": fluid_cpu,
-            "worst_case_cpu_s": dem_cpu + fluid_cpu,
+            "worst_case_cpu_s": dem_cpu + fluid_cpu, "statistics_bins": bins,
             "memory_estimate_bytes": float(scene.bed.grains * BYTES_PER_GRAIN
-                                           + cells * BYTES_PER_CELL)}
+                                           + cells * BYTES_PER_CELL + bins * BYTES_PER_BIN
+                                           + grid),
+            "output_estimate_bytes": float(bins * OUTPUT_BYTES_PER_BIN
+                                           + cells * OUTPUT_BYTES_PER_CELL)}
+
+
+def statistics_bins(scene: Scene) -> int:
+    """Height bins of the grain statistics (dem.bin_height diameters from the floor to the
+    top of the domain): 0 without grains."""
+    if not scene.has_grains:
+        return 0
+    top = scene.bed.depth + scene.domain.height
+    return int(math.ceil(top / (scene.dem.bin_height * scene.sand.diameter)))
 
 
 def report(scene: Scene) -> dict:
