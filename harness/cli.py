@@ -151,6 +151,9 @@ def _view(args) -> int:
     except ValueError:
         raise SceneError(f"--size {args.size!r}: expected WxH in pixels, e.g. 1000x1000",
                          "--size", args.size) from None
+    if w > 20000 or h > 20000 or w * h > 100e6:   # 1e5 x 1e5 was a MemoryError
+        raise SceneError(f"--size {args.size}: at most 20000 pixels a side and 1e8 in all "
+                         f"({w * h:.3g} asked)", "--size", args.size)
     out = render(args.run_dir, args.png, args.time, (w, h))
     print(out)
     return 0

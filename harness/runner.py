@@ -429,11 +429,11 @@ def _resource_guard(scene, max_cost_s: float | None, out=None) -> None:
     if out is not None:
         import shutil
         p = Path(out).expanduser().resolve()
-        while not p.exists() and p != p.parent:
-            p = p.parent
         try:
+            while not p.exists() and p != p.parent:
+                p = p.parent
             disk = shutil.disk_usage(p).free
-        except OSError:
+        except OSError:       # a name too long, no such place: RunDir.check says which
             disk = None
         if disk is not None and r["output_estimate_bytes"] > disk:
             raise SceneError(

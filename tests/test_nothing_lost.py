@@ -369,3 +369,29 @@ def test_the_memory_estimate_counts_the_statistics_bins(tmp_path, capsys, monkey
     err = capsys.readouterr().err
     assert "dem.bin_height" in err and "statistics bins" in err
     assert not (tmp_path / "x").exists()
+
+
+def test_outs_that_cannot_be_written_are_bad_input(tmp_path, capsys):
+    """Issue 39, item 6: --out under a file, a name longer than a file system takes, and a
+    read-only file system were internal errors (exit 3)."""
+    f = tmp_path / "file"
+    f.write_text("x")
+    for out, needle in ((f / "run", "is a file"), (tmp_path / ("a" * 300), "255")):
+        assert main(["run", "quick", "--out", str(out), *W, "--quiet"]) == 2
+        assert needle in capsys.readouterr().err
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    import subprocess
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m,ro", "tmpfs", str(ro)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a read-only file system here")
+    try:
+        assert main(["run", "quick", "--out", str(ro / "run"), *W, "--quiet"]) == 2
+        assert "Read-only" in capsys.readouterr().err
+    finally:
+        subprocess.run(["umount", str(ro)])
+
+
+def test_view_refuses_an_image_too_large_to_draw(tmp_path, capsys):
+    assert main(["view", str(tmp_path), "--size", "100000x100000"]) == 2
+    assert "at most 20000" in capsys.readouterr().err

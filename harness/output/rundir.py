@@ -163,6 +163,17 @@ class RunDir:
         ``force``, a directory that holds anything sandflow does not write (nothing is
         deleted then)."""
         p = Path(path).expanduser().resolve()
+        long = [part for part in p.parts if len(part.encode()) > 255]
+        if long:
+            raise SceneError(f"--out: the name {long[0][:40]}... is {len(long[0].encode())} "
+                             "bytes long; a file system takes at most 255", "--out",
+                             str(path)[:300])
+        for parent in p.parents:       # the first existing one must be a directory
+            if parent.exists():
+                if not parent.is_dir():
+                    raise SceneError(f"--out {path}: {parent} is a file, not a directory",
+                                     "--out", str(path))
+                break
         if p.exists():
             if not p.is_dir():
                 raise SceneError(f"--out {path}: exists and is not a directory", "--out", str(path))
@@ -237,7 +248,14 @@ class RunLock:
 
     def acquire(self) -> "RunLock":
         import socket
-        self.dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self.dir.mkdir(parents=True, exist_ok=True)
+            probe = self.dir / f".sandflow-write-test.{os.getpid()}"
+            probe.write_bytes(b"")
+            probe.unlink()
+        except OSError as exc:   # read-only, no permission, no space: bad input, not a crash
+            raise SceneError(f"--out {self.dir}: cannot be written ({exc.strerror or exc})",
+                             "--out", str(self.dir)) from None
         text = json.dumps(self._mine())
         for _ in range(3):
             try:
