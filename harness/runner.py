@@ -368,12 +368,20 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         except BaseException as exc:
             # one boundary: whatever went wrong, the run directory says so (a failed summary
             # with the history so far, the traceback in logs/) and the run stays resumable
-            _write_failure(rd, scene, coupler, exc, t_start, fluid, dem, vers, parallel,
-                           start_record)
+            written = _write_failure(rd, scene, coupler, exc, t_start, fluid, dem, vers,
+                                     parallel, start_record)
             if isinstance(exc, (SandflowError, KeyboardInterrupt, SystemExit)):
                 raise
-            raise SolverError(f"internal error: {type(exc).__name__}: {exc} (the traceback is in "
-                              f"{rd.file(TRACEBACK_FILE)})", solver="sandflow") from exc
+            where = (f"the traceback is in {rd.file(TRACEBACK_FILE)}"
+                     if written.get(TRACEBACK_FILE) else "no traceback could be written")
+            import errno
+            if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT,
+                                                          errno.EROFS, errno.EACCES):
+                raise SolverError(f"the run directory could not be written: "
+                                  f"{exc.strerror} ({exc.filename or rd.path}); {where}; "
+                                  "free space and --resume", solver="sandflow") from exc
+            raise SolverError(f"internal error: {type(exc).__name__}: {exc} ({where})",
+                              solver="sandflow") from exc
         finally:
             if grains is not None:
                 try:
@@ -545,9 +553,10 @@ def failed(summary: dict) -> bool:
 
 
 def _write_failure(rd, scene, coupler, exc, t_start, fluid, dem, vers, parallel,
-                   start_record) -> None:
-    """The failed summary.json and logs/traceback.txt; never raises (a full disk or a
-    read-only directory must not hide the original error)."""
+                   start_record) -> dict:
+    """The failed summary.json, logs/traceback.txt and the history so far, each on its own;
+    never raises (a full disk or a read-only directory must not hide the original error).
+    Returns {file: whether it was written}."""
     import traceback
     if isinstance(exc, KeyboardInterrupt):
         reason = FAILED + "interrupted (SIGINT); resumable with --resume"
@@ -555,21 +564,32 @@ def _write_failure(rd, scene, coupler, exc, t_start, fluid, dem, vers, parallel,
         reason = f"{FAILED}{exc}; resumable with --resume"
     elif isinstance(exc, SandflowError):
         reason = f"{FAILED}{exc}"
+    elif isinstance(exc, OSError) and exc.strerror:
+        reason = f"{FAILED}the run directory could not be written: {exc.strerror} ({exc})"
     else:
         reason = f"{FAILED}internal error: {type(exc).__name__}: {exc}"
-    try:
-        rd.write_text(TRACEBACK_FILE, "".join(traceback.format_exception(exc)))
-        tables.write_history(rd, coupler.history)
-        rd.write_json("summary.json", {
-            "scene": scene.name, "converged": False, "reason": reason,
-            "coupling_mode": scene.coupling.mode,
-            "coupling_iterations": max(len(coupler.history) - 1, 0),
-            "wall_time_s": time.monotonic() - t_start,
-            "backends": {"fluid": fluid, "dem": dem}, "versions": vers,
-            "parallel": parallel, "start": start_record})
-    except Exception as second:  # noqa: BLE001 - report, keep the first error
-        print(f"sandflow: warning: could not write the failed summary into {rd.path} "
-              f"({type(second).__name__}: {second})", file=sys.stderr)
+    written = {}
+    # the summary first: it is what --resume, a batch and a user read (on a full disk the
+    # small files may still fit where the traceback does not)
+    for name, write in (
+            ("summary.json", lambda: rd.write_json("summary.json", {
+                "scene": scene.name, "converged": False, "reason": reason,
+                "coupling_mode": scene.coupling.mode,
+                "coupling_iterations": max(len(coupler.history) - 1, 0),
+                "wall_time_s": time.monotonic() - t_start,
+                "backends": {"fluid": fluid, "dem": dem}, "versions": vers,
+                "parallel": parallel, "start": start_record})),
+            (TRACEBACK_FILE, lambda: rd.write_text(
+                TRACEBACK_FILE, "".join(traceback.format_exception(exc)))),
+            ("history.csv", lambda: tables.write_history(rd, coupler.history))):
+        try:
+            write()
+            written[name] = True
+        except Exception as second:  # noqa: BLE001 - report, keep the first error
+            written[name] = False
+            print(f"sandflow: warning: could not write {name} into {rd.path} "
+                  f"({type(second).__name__}: {second})", file=sys.stderr)
+    return written
 
 
 def _finish(rd, scene, coupler, progress, start_record, segments, fluid, dem, vers,

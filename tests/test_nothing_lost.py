@@ -395,3 +395,20 @@ def test_outs_that_cannot_be_written_are_bad_input(tmp_path, capsys):
 def test_view_refuses_an_image_too_large_to_draw(tmp_path, capsys):
     assert main(["view", str(tmp_path), "--size", "100000x100000"]) == 2
     assert "at most 20000" in capsys.readouterr().err
+
+
+def test_a_full_disk_says_so_and_leaves_a_summary(tmp_path, monkeypatch, capsys):
+    """Issue 39, item 6: a full disk said 'see logs/traceback.txt', which was not written,
+    and left no summary. Here every history write fails as on a full disk."""
+    import errno
+    import harness.runner as runner
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device", "history.csv")
+    monkeypatch.setattr(runner.tables, "write_history", full)
+    out = tmp_path / "run"
+    assert main(["run", "quick", "--out", str(out), "--quiet", *_sets(TINY)]) == 3
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and "internal error" not in err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["reason"].startswith("failed") and "No space" in s["reason"]
