@@ -297,7 +297,11 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         if ranks > 1 and not parallel_codes:
             progress.say(f"note: --np {ranks} has no effect: the native backends run serially")
         if grains is not None and grains.name == "native":
-            from .grains.native.jitcache import NOTICE, cached
+            from .grains.native.jitcache import NOTICE, cached, repair
+            damaged = repair()
+            if damaged:
+                progress.say(f"warning: numba's cache of {', '.join(damaged)} could not be "
+                             "read (damaged); removed, to be compiled afresh")
             if cached() is False:
                 progress.say(NOTICE)
         from .scene.derived import fluid_cells

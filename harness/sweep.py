@@ -82,7 +82,15 @@ def point_name(assignments) -> str:
     if not assignments:
         return "base"
     text = "__".join(f"{k}={v}" for k, v in assignments)
-    return re.sub(r"[^A-Za-z0-9._=+-]", "_", text)
+    name = re.sub(r"[^A-Za-z0-9._=+-]", "_", text)
+    if len(name) > MAX_NAME:   # a 300-digit value made a name no file system takes
+        import hashlib
+        digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+        name = f"{name[:MAX_NAME - 14]}__{digest}"
+    return name
+
+
+MAX_NAME = 120    # characters of a point's directory name (file systems take 255 bytes)
 
 
 def grid(sets) -> tuple[list[tuple[str, list[str]]], list[Point]]:

@@ -412,3 +412,35 @@ def test_a_full_disk_says_so_and_leaves_a_summary(tmp_path, monkeypatch, capsys)
     assert "No space left on device" in err and "internal error" not in err
     s = json.loads((out / "summary.json").read_text())
     assert s["reason"].startswith("failed") and "No space" in s["reason"]
+
+
+def test_a_damaged_numba_cache_is_cleared_and_compiled_afresh(tmp_path, capsys):
+    """Issue 39, item 6: a corrupted numba cache file (UnpicklingError) was an internal
+    error; now it is removed, with a warning, and the function compiled again."""
+    from harness.grains.native import jitcache, sampling
+    d = sampling._sample
+    files = sorted(Path(d._cache._cache_path).glob(
+        d._cache._cache_file._index_name[:-len(".nbi")] + ".*.nbc"))
+    if not files:     # not compiled yet: compile it by a run first
+        assert main(["run", "quick", "--out", str(tmp_path / "first"), "--quiet",
+                     *_sets(TINY)]) == 0
+        files = sorted(Path(d._cache._cache_path).glob(
+            d._cache._cache_file._index_name[:-len(".nbi")] + ".*.nbc"))
+    assert files
+    for f in files:
+        f.write_bytes(b"\x80\x04garbage that is no pickle")
+    assert main(["run", "quick", "--out", str(tmp_path / "run"), *_sets(TINY)]) == 0
+    assert "could not be read (damaged)" in capsys.readouterr().err
+    assert jitcache.repair() == []          # compiled and cached anew
+
+
+def test_a_sweep_value_of_300_digits_runs_as_a_point(tmp_path):
+    """Issue 39, item 6: its directory name was longer than a file system takes, and the
+    OSError aborted the whole sweep (exit 3)."""
+    out = tmp_path / "sw"
+    value = "0." + "1" * 300
+    assert main(["sweep", "quick", "--out", str(out), "--set", "bed.grains=0",
+                 "--set", f"wind.u_star=0.5,{value}", "--set", "fluid.cells=20",
+                 "--quiet"]) == 0
+    names = [p.name for p in (out / "points").iterdir()]
+    assert len(names) == 2 and all(len(n) <= 120 for n in names)
