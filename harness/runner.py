@@ -280,7 +280,10 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
                     version=__version__)
         if not resume:   # (a --force rerun starts empty: RunDir(empty=True) removed the old state)
             rd.write_text("scene.toml", dumps(scene))
-            rd.write_json("check.json", report(scene))
+            rep = report(scene)
+            rd.write_json("check.json", rep)
+            for text in rep.get("warnings", []):     # what check warns of, the run says too
+                print(f"sandflow: warning: {text}", file=sys.stderr)
             rd.write_json(BACKENDS_FILE, {"fluid": fluid, "dem": dem})
         if start is not None and not (resume and rd.file(START_COPY_DIR).is_dir()):
             save_start_copy(rd.path, scene, start, {"fluid": fluid, "dem": dem})

@@ -444,3 +444,10 @@ def test_a_sweep_value_of_300_digits_runs_as_a_point(tmp_path):
                  "--quiet"]) == 0
     names = [p.name for p in (out / "points").iterdir()]
     assert len(names) == 2 and all(len(n) <= 120 for n in names)
+
+
+def test_a_dem_stage_shorter_than_its_interval_is_warned_of(capsys):
+    """Issue 38, item 6: dem.max_time = 0.02 ran 0.05 s (one dem.check_interval) unsaid."""
+    assert main(["check", "quick", "--set", "coupling.mode=alternating",
+                 "--set", "dem.max_time=0.02"]) == 0
+    assert "shorter than one dem.check_interval" in capsys.readouterr().out

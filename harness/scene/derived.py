@@ -176,6 +176,11 @@ def report(scene: Scene) -> dict:
         "weights (dem.sleep = false integrates every grain)" if dem.sleep else
         "off: every grain integrated (dem.sleep = false)")
     cpl = scene.coupling
+    if cpl.mode == "alternating" and dem.max_time < dem.check_interval * (1 - 1e-9):
+        out.setdefault("warnings", []).append(
+            f"dem.max_time = {dem.max_time:g} s is shorter than one dem.check_interval "
+            f"({dem.check_interval:g} s): a DEM stage runs whole intervals, so each runs "
+            f"{dem.check_interval:g} s")
     if cpl.mode == "alternating" and 2 * cpl.window > cpl.max_iterations:
         out.setdefault("warnings", []).append(
             f"coupling.window = {cpl.window}: convergence compares two windows, and 2 x "
