@@ -40,6 +40,8 @@ class Backend:
     #: characters its input files or commands cannot take in a path (besides white
     #: space); a run directory holding one is refused before anything is written
     path_forbidden: str = ""
+    #: who takes those characters for syntax, named in the refusal
+    path_reader: str = ""
 
     def path_refusal(self, path) -> str | None:
         """Why this backend cannot run in the directory ``path`` (None: it can)."""
@@ -49,9 +51,10 @@ class Backend:
         bad = sorted({c for c in text if c.isspace() or c in self.path_forbidden})
         if not bad:
             return None
-        return (f"--out {text}: holds {' '.join(map(repr, bad))}, which the "
-                f"{self.name} backend's input files and commands cannot take in a path "
-                "(comments, variables, quotes, white space); choose an --out without them")
+        reader = self.path_reader or f"the {self.name} backend's input files and commands"
+        return (f"--out {text}: holds {' '.join(map(repr, bad))}, which {reader} cannot "
+                "take in a path (comments, variables, quotes, white space); choose an --out "
+                "without them")
 
     def load(self):
         """The backend's class; SceneError (exit 2) with the install line if absent."""
@@ -75,7 +78,8 @@ REGISTRY: tuple[Backend, ...] = (
             min_cells_per_rank=2000,
             # OpenFOAM dictionaries take # and // for comments, $ for macros, quotes and
             # ; { } ( ) as syntax; the replay scripts pass paths through a shell
-            path_forbidden='#$"\'`&;{}()\\|<>*?'),
+            path_forbidden='#$"\'`&;{}()\\|<>*?',
+            path_reader="OpenFOAM's dictionaries and the shell of the replay scripts"),
     Backend("dem", "native", "harness.grains.native", "NativeDEM", "built in",
             supports=("restart", "concurrent"), options="threads"),
     Backend("dem", "lammps", "harness.grains.lammps", "LammpsDEM",
@@ -83,7 +87,8 @@ REGISTRY: tuple[Backend, ...] = (
             launcher="lammps", supports=("restart", "mpi", "concurrent"),
             options="mode = library (one rank, concurrent) | standalone (lmp, MPI ranks), "
                     "ranks, launcher, np_flag",
-            path_forbidden='#$"\'&{}\\'),    # LAMMPS's input parser (session.LAMMPS_SPECIAL)
+            path_forbidden='#$"\'&{}\\',    # session.LAMMPS_SPECIAL
+            path_reader="the LAMMPS input parser"),
 )
 
 

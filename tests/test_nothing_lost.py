@@ -246,10 +246,13 @@ def test_random_edits_of_a_checkpoint_never_give_a_wrong_result(killed_concurren
         assert json.loads((out / "summary.json").read_text())["flux_kg_per_m_s"] == want
 
 
-def test_dem_work_after_a_resume_counts_every_segment(tmp_path):
+def test_dem_work_after_a_resume_counts_every_segment(tmp_path, monkeypatch, capsys):
     """Issue 39, item 10: a run killed and resumed reports the grain-steps of all its
     segments, as many as the uninterrupted run (which did the same steps once)."""
     from killing import run_until
+    # both runs pour and settle their bed (a bed cached by the first would spare the second
+    # its settling steps, and the counts would differ by them)
+    monkeypatch.setenv("SANDFLOW_BED_CACHE", "off")
     sets = _sets(TINY[:-2] + ["coupling.max_time=0.12", "output.figures=false"])
     straight = tmp_path / "straight"
     assert main(["run", "quick", "--out", str(straight), "--quiet", *sets]) == 0
@@ -259,7 +262,8 @@ def test_dem_work_after_a_resume_counts_every_segment(tmp_path):
                       lambda: marker.exists() and json.loads(marker.read_text())["block"] >= 5,
                       signal.SIGKILL)
     assert rc == -signal.SIGKILL
-    assert main(["run", "quick", "--out", str(out), "--quiet", "--resume", *sets]) == 0
+    rc = main(["run", "quick", "--out", str(out), "--quiet", "--resume", *sets])
+    assert rc == 0, capsys.readouterr().err
     a, b = (json.loads((d / "summary.json").read_text()) for d in (straight, out))
     assert len(b["segments"]) == 2
     # the killed segment's steps after its last checkpoint were done again: at least the

@@ -163,7 +163,8 @@ def test_a_checkpoint_of_another_run_is_refused(straight, tmp_path, capsys):
     other = tmp_path / "other"
     assert main(["run", "quick", "--out", str(other), "--quiet", *SETS,
                  "--set", "coupling.max_iterations=2", "--set", "bed.seed=2"]) == 0
-    for name in ("checkpoint.npz", "checkpoint.json", "done.json"):
+    # the whole set, its digest too: a consistent checkpoint, only not this run's
+    for name in ("checkpoint.npz", "checkpoint.json", "checkpoint.sha256", "done.json"):
         (out / "stages" / "iter_02" / name).write_bytes(
             (other / "stages" / "iter_02" / name).read_bytes())
     assert main(["run", "quick", "--out", str(out), "--resume", "--quiet", *SETS]) == 2

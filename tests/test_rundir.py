@@ -36,11 +36,18 @@ def test_paths_are_confined(tmp_path):
 
 
 def test_force_allows_reuse(tmp_path):
+    """--force empties a directory sandflow marked of what it wrote; a file it did not
+    write there stops it (docs/rundir.md)."""
     out = tmp_path / "r"
-    RunDir(out).write_text("a.txt", "1")
+    RunDir(out).write_text("summary.json", "{}")
     with pytest.raises(SceneError, match="not empty"):
         RunDir(out)
-    RunDir(out, force=True)
+    RunDir(out, force=True, empty=True)
+    assert not (out / "summary.json").exists()
+    (out / "a.txt").write_text("1")
+    with pytest.raises(SceneError, match="did not write"):
+        RunDir(out, force=True)
+    assert (out / "a.txt").read_text() == "1"
     f = tmp_path / "file"
     f.write_text("x")
     with pytest.raises(SceneError, match="not a directory"):

@@ -252,7 +252,7 @@ def _tiled_engines(copies, kick):
 def test_a_tiled_state_is_the_same_slab_repeated():
     """K copies side by side, every contact (those across the old periodic edge joining
     neighbouring copies) with its history: without the kick, every copy then moves as
-    the original does, to round-off, for 1000 steps; with it, the copies part."""
+    the original does, to round-off, for 500 steps; with it, the copies part."""
     one, three, st, tiled, W = _tiled_engines(3, kick=0.0)
     n = st.n
     assert tiled.n == 3 * n
@@ -267,23 +267,24 @@ def test_a_tiled_state_is_the_same_slab_repeated():
     assert np.any(np.abs(dx) > 0.5 * W)              # the state has contacts across the edge
     assert np.abs(np.asarray(h["shear_x"])).max() > 0  # with a history to carry
     for e in (one, three):
-        e.step(1000)
+        e.step(500)
     a, b = one.get_state(), three.get_state()
     for c in range(3):
         sl = slice(c * n, (c + 1) * n)
         dxc = np.mod(b.x_m[sl] - c * W - a.x_m + 0.5 * W, W) - 0.5 * W
         # 1e-9 m = 3e-6 d: far above the round-off the copies' other summation order
-        # grows in 1000 steps, far below what a lost history does (below). The growth is
-        # exponential, about 1000 times per 1000 steps, and its size depends on the
-        # machine: 2.7e-12 m after 2000 steps on one, 2.6e-9 on another (2026-12-17:
-        # 8e-15 after 500 steps, 3.3e-12 after 1000; a lost history 5e-5 m after 1000)
+        # grows in 500 steps, far below what a lost history does (below). The growth is
+        # exponential, about 1000 times per 500 steps, and its size depends on the machine
+        # and the kernel's order of summation (2026-12-22, column chunks: 2.6e-15 m after
+        # 250 steps, 1.2e-13 after 500, 2.6e-9 after 1000; a lost history 2.6e-5 m after
+        # 500). 1000 steps, the length this test had, left no margin on either side.
         assert np.max(np.abs(dxc)) < 1e-9 and np.max(np.abs(b.y_m[sl] - a.y_m)) < 1e-9
     from dataclasses import replace
     from harness.grains.native.engine import Engine
     lost = replace(tiled, history={**tiled.history, "shear_x": 0 * tiled.history["shear_x"],
                                    "shear_y": 0 * tiled.history["shear_y"]})
     e = Engine(three.scene, three.cp, lost)
-    e.step(1000)
+    e.step(500)
     assert np.max(np.abs(e.get_state().y_m[:n] - a.y_m)) > 1e-8   # the test can fail
     _, three_k, _, kicked, _ = _tiled_engines(3, kick=1e-6)
     moving = np.abs(kicked.vx_m_per_s - tiled.vx_m_per_s)

@@ -322,8 +322,10 @@ class ConcurrentCoupler(Voice):
                 self.warnings.append(f"block {st.block}: {text}")
                 stream = getattr(self.progress, "stream", None) or sys.stderr
                 print(f"sandflow: warning: block {st.block}: {text}", file=stream, flush=True)
-            self._save_checkpoint(st, wind)
+            # the record of the work first: a run killed between the two counts the block
+            # it then does again (CPU spent twice), never one it did not
             self.on_iteration(self.history)
+            self._save_checkpoint(st, wind)
             if st.block % max(1, int(round(0.5 / block_s))) == 0 or self.converged:
                 extra = (f"; window {verdict['window_s']:.3g} s, flux {verdict['mean']:.4g} "
                          f"+- {verdict['std_error']:.2g} kg/(m s)" if verdict else

@@ -272,12 +272,14 @@ class Coupler:
             else:
                 row = self._row(it, new_wind, stage, applied, time.monotonic() - t0, du, dq)
                 self.history.append(row)
+                # the record of the work first: a run killed between the two counts the
+                # iteration it then does again (CPU spent twice), never one it did not
+                self.on_iteration(self.history)
                 if self.checkpoint_dir is not None:
                     save_checkpoint(self.checkpoint_dir(it), it, {
                         "iteration": it, "identity": self.identity, "stage": stage,
                         "applied": applied,
                         "wind": new_wind, "row": row, "grain_state": self.grains.state})
-                self.on_iteration(self.history)
                 self.on_wind(it, new_wind, applied, clock)
             if self.progress is not None and restored is None:
                 self.progress.say(f"    iteration {it}: flux {stage.stats.flux_kg_per_m_s:.4g} "

@@ -314,7 +314,8 @@ BOUNDS: dict[str, tuple] = {
     "fluid.c4": (None, 10.0, "a k-epsilon constant"),
     "fluid.sigma_k": (0.1, 10.0, "a turbulent Prandtl number (1.0 standard)"),
     "fluid.sigma_epsilon": (0.1, 10.0, "a turbulent Prandtl number (1.3 standard)"),
-    "fluid.schmidt": (0.1, 10.0, "a turbulent Schmidt number (1.0 standard)"),
+    "fluid.schmidt": (0.1, None, "a turbulent Schmidt number (1.0 standard; a large one, "
+                      "e.g. 1e12, switches the grains' stratification term off)"),
     "fluid.k_drag_closure": (None, 100.0, "a closure coefficient"),
     "fluid.cells": (None, 100_000, "a 1-D column"),
     "fluid.first_cell_height": (1e-7, None, "a cell the wall function can use"),
