@@ -10,7 +10,8 @@ see the same machine: as it was configured on 2026-12-21 (``TODAY``: 148 N/m spr
 steps per contact, quick's 600-grain 5 d bed, a pour and a 1.5 s spin-up from rest) and
 with today's defaults (the scene as it stands: whatever start, springs and bed it
 chooses). It prints, per configuration, every run's flux, error, CPU and cost per answer,
-their mean, and the ratio of the mean costs (new / today), and whether the two mean
+their mean, the pours pooled as one answer (summed CPU x (pooled error / 0.1 mean)^2), the
+ratios of both (new / today), and whether the two mean
 fluxes agree within 2 combined standard errors (the seeds' scatter). Finished runs in
 --out are reused (rerun to resume). Each run is a plain ``sandflow run`` directory under
 --out/{today,new}/seed_N.
@@ -65,7 +66,12 @@ def _stats(rows: list[dict]) -> dict:
             "flux_sd_kg_per_m_s": sd, "flux_sem_kg_per_m_s": sd / math.sqrt(len(q)),
             "cost_per_answer_mean_cpu_s": statistics.mean(c) if c else math.nan,
             "cost_per_answer_median_cpu_s": statistics.median(c) if c else math.nan,
-            "cpu_mean_s": statistics.mean(r["cpu_time_s"] for r in rows)}
+            "cpu_mean_s": statistics.mean(r["cpu_time_s"] for r in rows),
+            # the pours as one answer: their summed CPU x (pooled error / (0.1 x mean))^2,
+            # the pooled error sqrt(sum SE_i^2) / n (less noisy than a mean of the runs' own)
+            "cost_per_answer_pooled_cpu_s": sum(r["cpu_time_s"] for r in rows) * (
+                math.sqrt(sum(r["flux_std_error_kg_per_m_s"] ** 2 for r in rows)) / len(rows)
+                / statistics.mean(q) / 0.1) ** 2}
 
 
 def main() -> int:
@@ -97,6 +103,8 @@ def main() -> int:
         "today": t, "new": n,
         "cost_per_answer_ratio_new_over_today": n["cost_per_answer_mean_cpu_s"]
         / t["cost_per_answer_mean_cpu_s"],
+        "cost_per_answer_pooled_ratio_new_over_today": n["cost_per_answer_pooled_cpu_s"]
+        / t["cost_per_answer_pooled_cpu_s"],
         "flux_difference_kg_per_m_s": d, "flux_difference_combined_sem": d / comb
         if comb > 0 else math.nan,
         "timing": "CPU seconds of each run (summary cpu_time_s), the two configurations "
