@@ -24,13 +24,22 @@ _WARM = ["bed.grains=40", "fluid.cells=12", "dem.settle_time=0.01",
 
 def warm() -> float:
     """Compile (or load) every kernel by two tiny runs; the wall seconds it took."""
+    import contextlib
+    import io
+
     from .runner import run_scene
     t0 = time.monotonic()
-    with tempfile.TemporaryDirectory(prefix="sandflow-compile-") as td:
-        for k, extra in enumerate((["dem.sleep=true", "bed.floor=grains"],
-                                   ["dem.sleep=false"])):
-            run_scene("quick", f"{td}/run{k}", overrides=_WARM + extra, quiet=True,
-                      copies=1, threads=None)
+    said = io.StringIO()      # the tiny runs' own warnings (a slab of 40 grains) are no news
+    try:
+        with tempfile.TemporaryDirectory(prefix="sandflow-compile-") as td, \
+                contextlib.redirect_stderr(said):
+            for k, extra in enumerate((["dem.sleep=true", "bed.floor=grains"],
+                                       ["dem.sleep=false"])):
+                run_scene("quick", f"{td}/run{k}", overrides=_WARM + extra, quiet=True,
+                          copies=1, threads=None)
+    except BaseException:
+        sys.stderr.write(said.getvalue())
+        raise
     return time.monotonic() - t0
 
 
