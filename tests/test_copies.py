@@ -167,6 +167,14 @@ def test_two_copies_pool_into_one_answer(tmp_path):
     assert u["copies_chi2_per_dof"] == pytest.approx(want["chi2_per_dof"], rel=1e-9)
     # the counted flux of the pooled window is the mean of the copies' samples
     assert s["flux_kg_per_m_s"] == pytest.approx(want["mean"], rel=0.02)
+    # the recovered u* pooled the same way, with its error
+    us = [np.array([r[3] for r in json.loads((out / "stages" / "copies" / f"copy_{k}" /
+                                              "checkpoint.json").read_text())["series"]
+                    if r[4] > 0]) for k in range(2)]
+    want_u = ts.pooled(us, 0.01)
+    assert u["u_star_mean_m_per_s"] == pytest.approx(want_u["mean"], rel=1e-9)
+    assert u["u_star_std_error_m_per_s"] == pytest.approx(want_u["std_error"], rel=1e-9)
+    assert u["u_star_std_error_m_per_s"] > 0
     assert s["cpu_time_s"] > 0 and s["dem_work"]["copies"] == 2
     assert json.loads((out / "stages" / "machine.json").read_text())["copies"]["n"] == 2
     assert (out / "state" / "meta.json").is_file() and (out / "vtk" / "grains.pvd").is_file()

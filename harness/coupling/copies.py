@@ -449,6 +449,11 @@ class CopiesCoupler(Voice):
             if p is not None and 2 * p > len(x):
                 swing = True
         out.update(halves_z=z, wind_halves_change=du_max)
+        # the u* recovered from the Reynolds stress, pooled as the flux is
+        us = [w[:, 3][np.isfinite(w[:, 3])] for w in win]
+        if all(len(u) >= 4 for u in us):
+            ust = ts.pooled(us, block_s)
+            out.update(u_star_mean=ust["mean"], u_star_std_error=ust["std_error"])
         ok = (est["batches"] >= MIN_WINDOW_BATCHES and rel <= cp.target_error
               and window >= cp.min_window * (1 - 1e-9) and agree
               and du_max < cp.wind_tolerance and not swing)
@@ -512,8 +517,10 @@ class CopiesCoupler(Voice):
             "copies_flux_kg_per_m_s": [c["mean"] for c in verdict.get("copies", [])],
             "copies_std_error_kg_per_m_s": [c["std_error"] for c in verdict.get("copies", [])],
             "copies_chi2_per_dof": chi, "copies_consistency_p": verdict.get("consistency_p"),
-            "u_star_mean_m_per_s": float(final.u_star_recovered_m_per_s),
-            "u_star_std_error_m_per_s": math.nan, "cycle_s": None}
+            "u_star_mean_m_per_s": verdict.get("u_star_mean",
+                                               float(final.u_star_recovered_m_per_s)),
+            "u_star_std_error_m_per_s": verdict.get("u_star_std_error", math.nan),
+            "cycle_s": None}
         snaps = parts[0]["snapshots"]
         stage = GrainStageResult(
             stats=stats, sources=sources, converged=converged,
