@@ -135,3 +135,18 @@ def test_output_files_follow_the_umask(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert (p.stat().st_mode & 0o777) == (0o666 & ~mask)
+
+
+def test_a_temporary_file_a_killed_write_left_is_sandflows_own(tmp_path):
+    """A run killed inside an atomic write leaves .NAME.XXXXXXXX.tmp beside NAME: it is
+    sandflow's (--force and --resume take the directory, --force removes it); the same
+    shape around a name sandflow does not write is not."""
+    out = tmp_path / "r"
+    RunDir(out).write_text("summary.json", "{}")
+    left = out / ".history.csv.k2j4h_9x.tmp"
+    left.write_text("half a table")
+    RunDir(out, force=True, empty=True)
+    assert not left.exists()
+    (out / ".thesis.tex.k2j4h_9x.tmp").write_text("mine")
+    with pytest.raises(SceneError, match="did not write"):
+        RunDir(out, force=True)

@@ -10,6 +10,7 @@ import io
 import json
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -114,6 +115,10 @@ MARK_FILE = ".sandflow-run.json"   # written first into every run directory
 LOCK_FILE = ".sandflow-lock"       # held by the one process writing the directory
 
 
+#: the temporary file atomic_write_bytes makes beside NAME (tempfile.mkstemp's random part)
+_TEMP_NAME = re.compile(r"^\.(.+)\.[A-Za-z0-9_]{6,}\.tmp$")
+
+
 class RunDir:
     """A run directory. A non-empty existing directory is refused unless ``force``, and
     ``force`` clears only a directory that holds nothing but what sandflow writes."""
@@ -158,6 +163,16 @@ class RunDir:
         self.units: dict[str, dict[str, str]] = {}
 
     @staticmethod
+    def owned(name: str) -> bool:
+        """Whether a name at the top of a run directory is one sandflow writes: one of OWN,
+        or the temporary file of an atomic write of one (``.NAME.XXXXXXXX.tmp``), which a
+        run killed mid-write leaves behind."""
+        if name in RunDir.OWN:
+            return True
+        m = _TEMP_NAME.match(name)
+        return bool(m) and m.group(1) in RunDir.OWN
+
+    @staticmethod
     def check(path: str | Path, force: bool = False) -> Path:
         """Refuse a path that is a file, or a non-empty directory unless ``force``; with
         ``force``, a directory that holds anything sandflow does not write (nothing is
@@ -187,7 +202,7 @@ class RunDir:
                                      "this one is not a sandflow run directory (no "
                                      f"{MARK_FILE}, scene.toml, summary.json or stages/): "
                                      "refused, nothing was deleted", "--out", str(path))
-                foreign = [n for n in names if n not in RunDir.OWN]
+                foreign = [n for n in names if not RunDir.owned(n)]
                 if foreign:
                     shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more"
                                                       if len(foreign) > 5 else "")

@@ -30,22 +30,16 @@ def gauss_gradient(a, column: Column) -> np.ndarray:
 
 
 def non_increasing_fit(a, weights) -> np.ndarray:
-    """The weighted least-squares non-increasing sequence closest to a (pool adjacent
-    violators): a concentration profile without its bin-to-bin inversions."""
-    vals, wts, counts = [], [], []
-    for v, w in zip(np.asarray(a, float), np.asarray(weights, float)):
-        vals.append(v)
-        wts.append(w)
-        counts.append(1)
-        while len(vals) > 1 and vals[-2] < vals[-1]:      # a rise: pool the two blocks
-            w2 = wts[-2] + wts[-1]
-            v2 = (vals[-2] * wts[-2] + vals[-1] * wts[-1]) / w2
-            c2 = counts[-2] + counts[-1]
-            del vals[-2:], wts[-2:], counts[-2:]
-            vals.append(v2)
-            wts.append(w2)
-            counts.append(c2)
-    return np.repeat(vals, counts)
+    """The weighted least-squares non-increasing sequence closest to a (isotonic
+    regression, scipy's pool-adjacent-violators): a concentration profile without its
+    bin-to-bin inversions. (sandflow's own loop until 2026-12-22 gave the same to 1e-15:
+    tests/test_libraries.py.)"""
+    from scipy.optimize import isotonic_regression
+    a = np.asarray(a, float)
+    if a.size == 0:
+        return a.copy()
+    return np.asarray(isotonic_regression(a, weights=np.asarray(weights, float),
+                                          increasing=False).x)
 
 
 def buoyancy_gradient(concentration, column: Column, mode: str = "monotone") -> np.ndarray:
