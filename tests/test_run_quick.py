@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,8 @@ import pytest
 from harness.cli import main
 from harness.output.rundir import read_table
 from harness.scene import load
+
+ROOT = Path(__file__).resolve().parents[1]
 
 pytestmark = pytest.mark.slow
 
@@ -211,6 +214,13 @@ def test_view_puts_grains_and_wind_on_one_height_axis(run, tmp_path):
     assert main(["run", "quick", "--set", "bed.grains=0", "--out", str(wind_only), "--quiet"]) == 0
     assert main(["view", str(wind_only), "--png", str(tmp_path / "w.png")]) == 0
     assert (tmp_path / "w.png").stat().st_size > 5000
+    # the air on a log height axis, beside the log law it should follow (issue 38, item 8)
+    fig, ax_g, ax_w, g, _ = figure(wind_only)
+    assert ax_g is None and g is None and ax_w.get_yscale() == "log"
+    (run_line, law), lo = ax_w.get_lines(), ax_w.get_ylim()[0]
+    assert lo > 0 and np.all(run_line.get_ydata() > 0)
+    top = np.argmax(run_line.get_ydata())
+    assert law.get_xdata()[top] == pytest.approx(run_line.get_xdata()[top], rel=0.1)
 
 
 def test_view_errors(tmp_path, capsys):
@@ -317,3 +327,31 @@ def test_each_iteration_can_be_rerun_by_hand_and_matches_its_record(run, tmp_pat
     par = json.loads((run / "stages" / "machine.json").read_text())
     assert par["np"] == 1 and par["applies_to"] == [] and par["machine"] == "local"
     assert sys.executable in text   # the run's interpreter, when sandflow is not on PATH
+
+
+def test_the_pyvista_recipe_of_docs_view_md_shows_the_bed(run, tmp_path):
+    """docs/view.md's pyvista recipe, run off-screen on a quick run: it renders, and the
+    camera frames the bed (issue 38, item 8: fitted to the 1 m column, the bed was a line
+    at the bottom)."""
+    pv = pytest.importorskip("pyvista")
+    text = (ROOT / "docs" / "view.md").read_text()
+    code = text.split("## pyvista")[1].split("```python")[1].split("```")[0]
+    png = tmp_path / "pv.png"
+    code = (code.replace("DIR/", f"{run}/").replace("pv.Plotter()", "pv.Plotter(off_screen=True)")
+            .replace("p.show()", f"p.screenshot({str(png)!r})"))
+    scope: dict = {}
+    exec(compile(code, "docs/view.md", "exec"), scope)
+    assert png.stat().st_size > 5000
+    p, bed = scope["p"], scope["bed"]
+    ren = p.renderer
+    height = p.window_size[1]
+
+    def row(y_m: float) -> float:     # the display row of a height on the slab's centre line
+        ren.SetWorldPoint(0.5 * (bed[0] + bed[1]), y_m, 0.0, 1.0)
+        ren.WorldToDisplay()
+        return ren.GetDisplayPoint()[1]
+
+    # the bed surface is in the picture, 0.1 m of air is not (fitted to the 1 m column, or
+    # to the highest grain, it was, and the bed a line at the bottom)
+    assert 0 <= row(0.0) <= height
+    assert row(0.1) > height

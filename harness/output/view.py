@@ -54,11 +54,25 @@ def figure(run_dir, time_s: float | None = None, size: tuple[int, int] = (1000, 
     dpi = 100
     fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi, layout="constrained")
     if not snaps:
+        # the air above the bed on a log height axis: the log law a wind-only run should
+        # give is a straight line there (on a linear axis it is a flat curve at the bottom)
         ax_w = fig.add_subplot(1, 1, 1)
-        ax_w.plot(wind["U"], wind["y_over_d"], color="black", lw=2)
+        air = wind["y_over_d"] > 0
+        ax_w.plot(wind["U"][air], wind["y_over_d"][air], color="black", lw=2, marker=".",
+                  label="U(y), the run")
+        w = scene.get("wind", {})
+        u_star, kappa = float(w.get("u_star", np.nan)), float(w.get("von_karman", 0.41))
+        y0 = float(w.get("roughness_length") or d / 30.0)
+        y_m = wind["y_over_d"][air] * d
+        ax_w.plot(u_star / kappa * np.log((y_m + y0) / y0), wind["y_over_d"][air],
+                  color="tab:blue", lw=1, ls="--",
+                  label=f"log law, u* = {u_star:g} m/s, y0 = {y0:.2g} m")
+        ax_w.set_yscale("log")
         ax_w.set_xlabel("mean wind U (m/s)")
-        ax_w.set_ylabel("y/d (from the initial bed surface)")
+        ax_w.set_ylabel("y/d above the initial bed surface (log)")
         ax_w.set_title("wind (a wind-only run: no grains)")
+        ax_w.grid(alpha=0.3, which="both")
+        ax_w.legend(loc="upper left")
         return fig, None, ax_w, None, None
     t, path = snaps[-1] if time_s is None else min(snaps, key=lambda e: abs(e[0] - time_s))
     g = _grains(path)
