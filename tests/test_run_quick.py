@@ -333,7 +333,7 @@ def test_the_pyvista_recipe_of_docs_view_md_shows_the_bed(run, tmp_path):
     """docs/view.md's pyvista recipe, run off-screen on a quick run: it renders, and the
     camera frames the bed (issue 38, item 8: fitted to the 1 m column, the bed was a line
     at the bottom)."""
-    pv = pytest.importorskip("pyvista")
+    import pyvista  # noqa: F401  (the view extra: a test dependency)
     text = (ROOT / "docs" / "view.md").read_text()
     code = text.split("## pyvista")[1].split("```python")[1].split("```")[0]
     png = tmp_path / "pv.png"
