@@ -279,6 +279,8 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         rd = RunDir(out, force=force or resume, empty=force and not resume, identity=identity,
                     version=__version__)
         if not resume:   # (a --force rerun starts empty: RunDir(empty=True) removed the old state)
+            from .output import readme
+            rd.write_text(readme.README_NAME, readme.text(scene.name, identity, __version__))
             rd.write_text("scene.toml", dumps(scene))
             rep = report(scene)
             rd.write_json("check.json", rep)

@@ -17,3 +17,11 @@ def test_ci_runs_the_readme_test_command():
     ci = (ROOT / ".ci" / "run").read_text()
     cmd = "bash scripts/setup.sh --tests && .venv/bin/python -m pytest -q -ra"
     assert cmd in readme and cmd in ci
+
+
+def test_the_run_directory_table_of_docs_rundir_md_is_the_packages():
+    from harness.output import readme
+    text = (ROOT / "docs" / "rundir.md").read_text()
+    block = text.split(readme.BEGIN)[1].split(readme.END)[0]
+    assert block.strip() == readme.markdown().strip(), \
+        "regenerate: python -m harness.output.readme"

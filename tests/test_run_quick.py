@@ -355,3 +355,15 @@ def test_the_pyvista_recipe_of_docs_view_md_shows_the_bed(run, tmp_path):
     # to the highest grain, it was, and the bed a line at the bottom)
     assert 0 <= row(0.0) <= height
     assert row(0.1) > height
+
+
+def test_the_run_directory_explains_itself_in_readme_txt(run):
+    """Issue 38, item 9: README.txt says what each file is; every name at the top of the
+    run directory is in it (a new file no one documented fails this)."""
+    text = (run / "README.txt").read_text()
+    assert text.startswith("A sandflow run directory: scene 'quick'")
+    names = sorted(p.name for p in run.iterdir() if p.name != ".sandflow-lock")
+    assert "summary.json" in names and "stages" in names
+    missing = [n for n in names if n not in text]
+    assert not missing, f"not in README.txt (add them to harness/output/readme.py): {missing}"
+    assert "`" not in text and "](" not in text           # plain text, not markdown
