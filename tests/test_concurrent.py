@@ -306,3 +306,15 @@ def test_an_internal_error_is_a_failed_summary_and_exit_3(tmp_path, monkeypatch,
     s = json.loads((out / "summary.json").read_text())
     assert s["converged"] is False and "ZeroDivisionError" in s["reason"]
     assert "planted" in (out / "logs" / "traceback.txt").read_text()
+
+
+def test_the_progress_line_gives_the_error_against_its_target_and_an_eta():
+    """Issue 38, item 5: the error so far, the target, and the wall time still needed at
+    the rate the window grew (an error falls as one over the square root of the window)."""
+    from harness.coupling.concurrent import error_progress
+    # 20 % after 2 s of window in 10 s of wall: 10 % needs 8 s of window, 6 more, 30 s
+    assert error_progress(0.2, 0.1, 2.0, 5.0, 10.0) == "20.0%; target 10%, ETA ~30 s"
+    # below the target, but the window is shorter than coupling.min_window: 3 s more, 15 s
+    assert error_progress(0.05, 0.1, 2.0, 5.0, 10.0) == "5.0%; target 10%, ETA ~15 s"
+    assert error_progress(0.05, 0.1, 6.0, 5.0, 10.0) == "5.0%; target 10%"
+    assert "not yet known" in error_progress(float("inf"), 0.1, 0.0, 5.0, 0.0)

@@ -114,6 +114,21 @@ def died_out(all_flux, window_flux, block_s: float, law_flux: float,
             f"{what}, {ref:.3g} kg/(m s)")
 
 
+def error_progress(rel: float, target: float, window_s: float, min_window_s: float,
+                   wall_in_window_s: float) -> str:
+    """'12.3%; target 15%, ETA ~40 s': the flux's relative error so far, the target, and
+    the wall time the window still needs at the rate it has grown (an error falls as one
+    over the square root of the window; at least coupling.min_window in all)."""
+    if not math.isfinite(rel):
+        return f"error not yet known; target {target:.0%}"
+    text = f"{rel:.1%}; target {target:.0%}"
+    if window_s > 0 and wall_in_window_s > 0:
+        need = max(window_s * (rel / target) ** 2, min_window_s) - window_s
+        if need > 0:
+            text += f", ETA ~{need * wall_in_window_s / window_s:.0f} s"
+    return text
+
+
 def law_flux(scene: Scene) -> float:
     """Owen's (1964) flux at the scene's u* (kg/(m s)): the death rule's yardstick."""
     sand, air = scene.sand, scene.air
@@ -249,6 +264,7 @@ class ConcurrentCoupler(Voice):
             self.on_iteration(self.history)
             self.on_wind(0, wind, None, float(self.grains.state.time_s))
         self._st, self._wind = st, wind
+        self._t_window0 = None     # wall clock when this process's averaging window began
         self.converged = False
         self.status = "running"
         self.reason = f"not converged in coupling.max_time = {cp.max_time} s"
@@ -326,10 +342,17 @@ class ConcurrentCoupler(Voice):
             # it then does again (CPU spent twice), never one it did not
             self.on_iteration(self.history)
             self._save_checkpoint(st, wind)
+            if in_window and self._t_window0 is None:
+                self._t_window0 = t_block0
             if st.block % max(1, int(round(0.5 / block_s))) == 0 or self.converged:
-                extra = (f"; window {verdict['window_s']:.3g} s, flux {verdict['mean']:.4g} "
-                         f"+- {verdict['std_error']:.2g} kg/(m s)" if verdict else
-                         " (spin-up)")
+                extra = " (spin-up)"
+                if verdict:
+                    m, se = verdict["mean"], verdict["std_error"]
+                    rel = se / abs(m) if m else math.inf
+                    eta = error_progress(rel, cp.target_error, verdict["window_s"],
+                                         cp.min_window, time.monotonic() - self._t_window0)
+                    extra = (f"; window {verdict['window_s']:.3g} s, flux {m:.4g} "
+                             f"+- {se:.2g} kg/(m s) ({eta})")
                 self._line(f"    t = {st.t:.4g} s: block flux {q:.4g} kg/(m s), U_top "
                            f"{wind.U_m_per_s[-1]:.4g} m/s{extra}{asleep_text(*work)}")
         return self.status

@@ -40,7 +40,8 @@ from ..analysis import timeseries as ts
 from ..errors import SceneError, SolverError
 from ..grains.stats import Accumulator, Geometry
 from ..output.rundir import atomic_write_json
-from .concurrent import MIN_WINDOW_BATCHES, ConcurrentCoupler, Voice, died_out, law_flux
+from .concurrent import (MIN_WINDOW_BATCHES, ConcurrentCoupler, Voice, died_out,
+                         error_progress, law_flux)
 from .coupler import CouplingResult
 from .start import STATE_DIR, save_final_state
 
@@ -394,18 +395,13 @@ class CopiesCoupler(Voice):
         if v.get("mean") is None or not math.isfinite(v.get("mean", math.nan)):
             self._line(f"    t = {t:.4g} s per copy ({self.where}): spin-up")
             return
-        rel = v.get("relative_error", math.nan)
-        target = self.scene.coupling.target_error
-        eta = ""
-        if math.isfinite(rel) and rel > target and v["window_s"] > 0:
-            need = v["window_s"] * (rel / target) ** 2 - v["window_s"]
-            rate = v["window_s"] / max(wall, 1e-9)
-            eta = f", ETA ~{need / rate:.0f} s"
+        cp = self.scene.coupling
+        eta = error_progress(v.get("relative_error", math.nan), cp.target_error,
+                             v["window_s"], cp.min_window, wall)
         chi = v.get("chi2_per_dof", math.nan)
         self._line(f"    t = {t:.4g} s per copy ({self.where}): pooled flux {v['mean']:.4g} "
-                   f"+- {v['std_error']:.2g} kg/(m s) ({rel:.1%}; target {target:.0%}"
-                   f"{eta}), window {v['window_s']:.3g} s in all, copies' chi^2/dof "
-                   f"{chi:.2f}")
+                   f"+- {v['std_error']:.2g} kg/(m s) ({eta}), window {v['window_s']:.3g} s "
+                   f"in all, copies' chi^2/dof {chi:.2f}")
 
     # ------------------------------------------------------------------ verdict
     def _judge(self, reps: list[dict], block_s: float) -> dict:
