@@ -77,6 +77,23 @@ class Run:
         v = self.summary.get("flux_std_error_kg_per_m_s")
         return math.nan if v is None else float(v)
 
+    def figure(self, name: str):
+        """The figure ``name`` (a key of ``figures``, e.g. "fig1_wind") as a matplotlib
+        Figure, to show in a notebook or save again (the PNG the run drew, on axes
+        without ticks; the data of each figure is the CSV beside it in figures/)."""
+        if name not in self.figures:
+            raise SceneError(f"{self.path}: no figure {name!r}; the run drew "
+                             f"{', '.join(sorted(self.figures)) or 'none'}", "name", name)
+        from matplotlib.figure import Figure
+        from matplotlib.image import imread
+        img = imread(self.figures[name])
+        dpi = 100
+        fig = Figure(figsize=(img.shape[1] / dpi, img.shape[0] / dpi), dpi=dpi)
+        ax = fig.add_axes((0, 0, 1, 1))
+        ax.imshow(img)
+        ax.set_axis_off()
+        return fig
+
     def __repr__(self) -> str:
         s = self.summary
         return (f"Run({str(self.path)!r}: {s.get('scene')}, "
@@ -102,15 +119,29 @@ def open_run(path) -> Run:
                figures=figures)
 
 
+def in_notebook() -> bool:
+    """Whether this Python runs under IPython (a Jupyter kernel or the IPython shell)."""
+    import sys
+    ip = sys.modules.get("IPython")
+    try:
+        return ip is not None and ip.get_ipython() is not None
+    except Exception:     # an IPython too old or half imported: not a notebook we know
+        return False
+
+
 def run(scene, out, *, fluid: str = "native", dem: str = "native", force: bool = False,
-        resume: bool = False, from_run=None, quiet: bool = True, threads: int | None = None,
-        np: int | None = None, machine=None, **sets) -> Run:
+        resume: bool = False, from_run=None, quiet: bool | None = None,
+        threads: int | None = None, np: int | None = None, machine=None, **sets) -> Run:
     """Run `scene` (a built-in name or a TOML path) into `out`, as `sandflow run` does, and
     open it. Scene keys go as keyword arguments with their dotted names:
     ``run("quick", "runs/q", **{"wind.u_star": 0.5, "bed.seed": 2})``. Bad input raises
     SceneError (the command line's exit 2), a failed solver SolverError (exit 3); a run
-    that ends unconverged returns normally (``r.converged`` is False)."""
+    that ends unconverged returns normally (``r.converged`` is False). ``quiet``: None (the
+    default) shows the progress lines in a notebook (under IPython) and nothing in a plain
+    script; True or False says so for both. The lines are in ``out/logs/run.log`` either way."""
     from .runner import run_scene
+    if quiet is None:
+        quiet = not in_notebook()
     run_scene(scene, out, overrides=overrides_of(sets), force=force, fluid=fluid, dem=dem,
               quiet=quiet, resume=resume, ranks=np, machine=machine, from_run=from_run,
               threads=threads)

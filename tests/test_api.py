@@ -28,6 +28,14 @@ def test_the_documented_session_runs(tmp_path, monkeypatch):
     assert len(env["U"]) == len(env["y"]) and np.all(np.diff(env["y"]) > 0)
     assert r.units["wind_profile.csv"]["U"] == "m/s"
     assert "fig1_wind" in r.figures and r.figures["fig1_wind"].is_file()
+    # the history's row 0 is the clear-air wind (docs/api.md), then one row per iteration
+    h = r.history["flux_kg_per_m_s"]
+    assert len(h) == 3 and np.isnan(h[0]) and np.all(np.isfinite(h[1:]))
+    from matplotlib.figure import Figure
+    fig = env["fig"]
+    assert isinstance(fig, Figure) and fig.get_size_inches()[0] > 1
+    with pytest.raises(SceneError, match="no figure 'nope'"):
+        r.figure("nope")
     # a second call with the same keys is the same run (the API is the command line)
     again = harness.run("quick", out="runs/api_quick", force=True,
                         **{"coupling.mode": "alternating", "coupling.max_iterations": 2,
@@ -50,3 +58,21 @@ def test_open_batch_reads_a_sweep_and_bad_keys_are_scene_errors(tmp_path):
     with pytest.raises(SceneError, match="no summary.json"):
         harness.open_run(tmp_path)
     assert not os.path.exists(tmp_path / "bad")
+
+
+def test_a_notebook_shows_the_progress_and_a_script_does_not(tmp_path, monkeypatch, capsys):
+    """Issue 38, item 4: harness.run was silent by default (124 s with no output); under
+    IPython it now shows the progress lines, in a plain script it stays quiet."""
+    import harness.api as api
+    sets = {"bed.grains": 0, "fluid.cells": 20}          # a wind-only run: seconds
+    monkeypatch.setattr(api, "in_notebook", lambda: True)
+    harness.run("quick", out=tmp_path / "nb", **sets)
+    shown = capsys.readouterr().err
+    assert "wind with no sand" in shown
+    assert shown.strip() and shown.strip().splitlines()[0] in \
+        (tmp_path / "nb" / "logs" / "run.log").read_text()
+    monkeypatch.setattr(api, "in_notebook", lambda: False)
+    harness.run("quick", out=tmp_path / "script", **sets)
+    assert "wind with no sand" not in capsys.readouterr().err
+    monkeypatch.undo()
+    assert api.in_notebook() is False          # pytest is no IPython session
