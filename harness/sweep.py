@@ -261,6 +261,26 @@ def _worker_sigterm(signum, frame) -> None:
         raise Interrupted("SIGTERM", signum)
 
 
+#: the name of the Dask lock each worker's points take in turn (one_point_per_worker)
+POINT_LOCK = "sandflow-point-{address}"
+
+
+def one_point_per_worker(fn, *args):
+    """``fn(*args)`` on a Dask worker, one point at a time per worker, on every thread the
+    worker has. A worker of ``cores=2, processes=1`` has two threads, and Dask gives it two
+    tasks at once: two points whose DEM threads then competed for the job's two cores
+    (docs/hpc.md ran twice what it said). Each point takes its worker's lock first (the
+    second waits; the scheduler's other workers are not held up) and sets the native DEM's
+    threads to the worker's thread count, the cores of its job."""
+    from distributed import Lock, get_worker
+    from .grains.native import threads
+    w = get_worker()
+    n = getattr(getattr(w, "state", None), "nthreads", None) or getattr(w, "nthreads", 1)
+    with Lock(POINT_LOCK.format(address=w.address)):
+        threads.set_default(int(n))
+        return fn(*args)
+
+
 def executor(workers: int, scheduler: str | None):
     """(submit(fn, *args) -> future, as_completed(futures), close()) for the chosen engine."""
     if scheduler:
@@ -274,8 +294,8 @@ def executor(workers: int, scheduler: str | None):
         except (OSError, TimeoutError, ValueError) as exc:
             raise SceneError(f"--scheduler {scheduler}: cannot connect ({exc})",
                              "--scheduler", scheduler) from None
-        return (lambda fn, *a: client.submit(fn, *a, pure=False), as_completed,
-                lambda abort=False: client.close())
+        return (lambda fn, *a: client.submit(one_point_per_worker, fn, *a, pure=False),
+                as_completed, lambda abort=False: client.close())
     if workers > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed

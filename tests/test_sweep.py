@@ -299,3 +299,37 @@ def test_a_signalled_pool_sweep_stops_its_workers_at_once(tmp_path, how):
         assert reason.startswith("failed: interrupted (SIGTERM)"), reason
     # the third point, already queued to a worker, did not run after the signal
     assert not (out / "points" / "bed.seed=3" / "stages" / "iter_01" / "done.json").exists()
+
+
+_SPANS = []
+
+
+def _hold(k: int, seconds: float) -> dict:
+    """A stand-in point: when it ran, on how many DEM threads."""
+    import time as _t
+    from harness.grains.native import threads
+    t0 = _t.monotonic()
+    _t.sleep(seconds)
+    _SPANS.append((k, t0, _t.monotonic(), threads._default))
+    return {"status": "done"}
+
+
+def test_a_dask_worker_never_holds_two_points_and_gives_each_its_threads():
+    """Issue 38, item 3: a worker of 2 threads (cores=2, processes=1) took two points at
+    once, their DEM threads competing. One worker, two threads, three points: they run one
+    after another, each with the worker's 2 threads."""
+    distributed = pytest.importorskip("distributed")
+    from harness.sweep import executor
+    _SPANS.clear()
+    # in one process (inproc://: no network), so the stand-in's record is seen here
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        submit, as_completed, close = executor(1, cluster.scheduler_address)
+        futures = [submit(_hold, k, 0.5) for k in range(3)]
+        assert all(f.result()["status"] == "done" for f in as_completed(futures))
+        close()
+    spans = sorted(_SPANS, key=lambda s: s[1])
+    assert len(spans) == 3
+    for (_, _, end, _), (_, start, _, _) in zip(spans, spans[1:]):
+        assert start >= end - 1e-3, spans                 # no two at once
+    assert all(s[3] == 2 for s in spans), spans
