@@ -669,6 +669,9 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
 
     n_total = sum(len(ch.points) for ch in chains)
     count = [0]
+    n_todo = [n_total]        # the points this invocation runs (set below, before any runs)
+    from .output.progress import batch_eta
+    t_batch0 = time.monotonic()
 
     def finish(ch: Chain, p: FluxPoint, rec: dict) -> None:
         p.status, p.error, p.summary = rec["status"], rec["error"], rec["summary"] or {}
@@ -683,7 +686,9 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
                 + ("sustained" if sustained(p.summary, p.derived) else
                    "converged, not sustained" if p.summary.get("converged") else
                    "transport died out" if _died(p.summary) else
-                   "not converged") + f" ({p.summary.get('wall_time_s', math.nan):.1f} s)")
+                   "not converged") + f" ({p.summary.get('wall_time_s', math.nan):.1f} s"
+                + batch_eta(count[0], n_todo[0], time.monotonic() - t_batch0, upper=True)
+                + ")")
             if _end_if_died(ch, p):
                 say(f"      chain {p.seed} ends: its transport died out at u* {p.u_star:g} m/s")
         else:
@@ -697,6 +702,7 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
 
     heads = {ch.seed: next_point(ch) for ch in chains}
     todo = sum(len(ch.points) - ch.i for ch in chains)
+    n_todo[0] = todo
     if report:
         not_run = sum(1 for ch in chains for p in ch.points if p.status == "pending")
         todo = 0

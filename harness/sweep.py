@@ -400,13 +400,17 @@ def sweep(scene_ref, out, sets=(), *, workers: int = 1, scheduler: str | None = 
         f"{len(points) - len(todo) - n_bad} already done, {n_bad} invalid ({meta['engine']})"
         + (f"; each point's progress: {out / 'points'}/NAME/logs/run.log" if todo else ""))
 
+    from .output.progress import batch_eta
+    t_batch0 = time.monotonic()
+
     def finish(pt: Point, rec: dict, i: int) -> None:
         pt.status, pt.error, pt.summary = rec["status"], rec["error"], rec["summary"]
         s = pt.summary
         tail = (f"flux {s.get('flux_kg_per_m_s', float('nan')):.4g} kg/(m s), "
                 f"{s.get('wall_time_s', float('nan')):.1f} s" if pt.status == "ok"
                 else pt.error.splitlines()[0] if pt.error else "")
-        say(f"  [{i}/{len(todo)}] {pt.name}: {pt.status} {tail}")
+        say(f"  [{i}/{len(todo)}] {pt.name}: {pt.status} {tail}"
+            f"{batch_eta(i, len(todo), time.monotonic() - t_batch0)}")
         _write_outputs(out, meta, axes, points)  # the table is current after every point
 
     run_all(engine, todo, run_point, lambda pt: (ref, str(out / "points" / pt.name),

@@ -333,3 +333,18 @@ def test_a_dask_worker_never_holds_two_points_and_gives_each_its_threads():
     for (_, _, end, _), (_, start, _, _) in zip(spans, spans[1:]):
         assert start >= end - 1e-3, spans                 # no two at once
     assert all(s[3] == 2 for s in spans), spans
+
+
+def test_batch_lines_give_an_eta(tmp_path, capsys):
+    """Issue 38, item 5: sweep and fluxlaw said how many points were done, not when the
+    rest would be."""
+    from harness.output.progress import batch_eta
+    assert batch_eta(1, 4, 30.0) == "; ETA ~90 s"
+    assert batch_eta(2, 4, 3600.0) == "; ETA ~60 min"
+    assert batch_eta(1, 3, 7200.0, upper=True) == "; ETA <= 4.0 h"
+    assert batch_eta(0, 4, 10.0) == "" and batch_eta(4, 4, 10.0) == ""
+    out = tmp_path / "eta"
+    assert main(["sweep", "quick", "--out", str(out), "--set", "wind.u_star=0.5,0.6",
+                 "--set", "bed.grains=0", "--set", "fluid.cells=20"]) == 0
+    lines = [x for x in capsys.readouterr().out.splitlines() if x.strip().startswith("[")]
+    assert len(lines) == 2 and "ETA ~" in lines[0] and "ETA" not in lines[1], lines

@@ -48,3 +48,16 @@ class Progress:
         eta = max(total - done, 0.0) / rate if rate > 0 else float("nan")
         self.say(f"[{self.elapsed():7.1f} s] {self._stage or ''}: {done:.3g}/{total:.3g} s "
                  f"simulated ({rate:.3g} s/s, ETA <= {eta:.0f} s) {message}")
+
+
+def batch_eta(done: int, total: int, elapsed_s: float, upper: bool = False) -> str:
+    """'; ETA ~12 min' for a batch of ``total`` points of which ``done`` finished in
+    ``elapsed_s`` of wall time (however many run at once); '' when nothing is left or
+    nothing finished yet. ``upper``: the total may shrink (a flux-law chain that ends early
+    skips its points), so the ETA is at most that."""
+    left = total - done
+    if done <= 0 or left <= 0 or not elapsed_s > 0:
+        return ""
+    s = elapsed_s * left / done
+    shown = f"{s:.0f} s" if s < 120 else f"{s / 60:.0f} min" if s < 7200 else f"{s / 3600:.1f} h"
+    return f"; ETA {'<= ' if upper else '~'}{shown}"
