@@ -201,3 +201,16 @@ def test_sources_of_a_coupled_run_agree_with_native(tmp_path):
     assert prof.extra["relax_k"] < foam_case.RELAX_TURBULENCE
     assert prof.extra["relax_k"] <= max(foam_case.RELAX_TURBULENCE_MIN,
                                         1.0 / (1.0 + prof.extra["k_sink_ratio"])) + 1e-12
+
+
+@pytest.mark.openfoam
+def test_a_wind_only_openfoam_run_says_what_it_is_doing(tmp_path, capsys):
+    """Issue 38, item 5: a wind-only OpenFOAM solve printed nothing while simpleFoam ran
+    (minutes on a tall column): now a line when it starts (with its log), after each
+    segment, and when it is steady."""
+    from harness.cli import main
+    assert main(["run", "quick", "--fluid", "openfoam", "--out", str(tmp_path / "w"),
+                 "--set", "bed.grains=0", "--set", "fluid.cells=20"]) == 0
+    err = capsys.readouterr().err
+    assert "openfoam wind: simpleFoam, up to" in err and "log.simpleFoam" in err
+    assert "openfoam wind: steady after" in err

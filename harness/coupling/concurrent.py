@@ -235,7 +235,8 @@ class ConcurrentCoupler(Voice):
         sc, cp = self.scene, self.scene.coupling
         self._t_wall0 = time.monotonic()
         self._say(f"wind with no sand ({self.wind.name}, steady)")
-        clear = self.wind.solve(None, workdir=self.stage_dir(0, "wind"))
+        clear = self.wind.solve(None, workdir=self.stage_dir(0, "wind"),
+                                progress=self.progress)
         self._clear = clear
         if self.grains is None or not sc.has_grains:
             self.history.append(_row(0, 0.0, clear, None, 0.0, 0))

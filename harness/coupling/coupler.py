@@ -196,7 +196,8 @@ class Coupler:
         t0 = time.monotonic()
         if self.grains is None or not sc.has_grains:
             self._say("wind with no sand")
-            wind = self.wind.solve(None, workdir=self.stage_dir(0, "wind"))
+            wind = self.wind.solve(None, workdir=self.stage_dir(0, "wind"),
+                                   progress=self.progress)
             self.history.append(self._row(0, wind, None, None, time.monotonic() - t0))
             self.on_iteration(self.history)
             self.on_wind(0, wind, None, 0.0)
@@ -335,7 +336,8 @@ class Coupler:
                 stats.samples[:occupied[-1]] == 0)) if occupied.size else 0
         mean_sources = average_sources(applied_hist[-n:])
         final_wind = self.wind.solve(mean_sources, initial=wind,
-                                     workdir=self.stage_dir(len(stages), "wind_mean"))
+                                     workdir=self.stage_dir(len(stages), "wind_mean"),
+                                     progress=self.progress)
         snapshots = [snap for s in stages[-n:] for snap in s.snapshots]
         snap_winds = [w for s, w in zip(stages[-n:], stage_winds[-n:]) for _ in s.snapshots]
         final_stage = GrainStageResult(

@@ -424,6 +424,8 @@ class OpenFOAMWind(WindSolver):
 
     def _iterate_case(self, case: Path, sources, previous, rows, plan, ceiling
                       ) -> WindProfile:
+        self._say(case, f"simpleFoam, up to {plan.first_iterations} SIMPLE iterations "
+                  f"first (its log: {case / 'log.simpleFoam'})")
         logs = [self.run_case(case)]
         control = Continuation(extrapolate=self.extrapolate and self.nprocs == 1)
         previous_U, before = None, None
@@ -434,6 +436,7 @@ class OpenFOAMWind(WindSolver):
                 profile.extra.update(relax_k=plan.relax_k, relax_epsilon=plan.relax_epsilon,
                                      k_sink_ratio=plan.sink_ratio,
                                      extrapolations=control.jumps)
+                self._say(case, f"steady after {profile.iterations} SIMPLE iterations")
                 return profile
             # residualControl never fired (k/epsilon residuals bounce where k is bounded)
             # or fired too early: continue from the latest time without it
