@@ -421,7 +421,7 @@ def _resource_guard(scene, max_cost_s: float | None, out=None) -> None:
     exceeds max_cost_s (default DEFAULT_MAX_COST_S; --max-cost inf lifts it), whose
     memory estimate (grains, cells, statistics bins, the DEM's grid) exceeds the memory
     available now, or whose output estimate exceeds the free disk under ``out``."""
-    from .scene.derived import DEFAULT_MAX_COST_S, resources
+    from .scene.derived import BYTES_PER_BIN, DEFAULT_MAX_COST_S, resources
     r = resources(scene)
     limit = DEFAULT_MAX_COST_S if max_cost_s is None else float(max_cost_s)
     if not limit > 0:
@@ -434,15 +434,16 @@ def _resource_guard(scene, max_cost_s: float | None, out=None) -> None:
             "raise --max-cost (or give --max-cost inf) to run it anyway", "--max-cost", limit)
     free = available_memory_bytes()
     if free is not None and r["memory_estimate_bytes"] > free:
+        bins = r["statistics_bins"]
+        by_bins = bins > 1e6          # the bins, not the grains, fill the memory
         raise SceneError(
             f"this scene needs about {r['memory_estimate_bytes'] / 1e9:.3g} GB "
             f"({scene.bed.grains} grains, {r['fluid_cells']} fluid cells), more than the "
             f"{free / 1e9:.3g} GB available on this machine"
-            + (f"; {r['statistics_bins']} statistics bins of dem.bin_height = "
-               f"{scene.dem.bin_height:g} d take {r['statistics_bins'] * 300 / 1e9:.3g} GB "
-               "of it" if r["statistics_bins"] > 1e6 else ""),
-            "dem.bin_height" if r["statistics_bins"] > 1e6 else "bed.grains",
-            scene.dem.bin_height if r["statistics_bins"] > 1e6 else scene.bed.grains)
+            + (f"; {bins} statistics bins of dem.bin_height = {scene.dem.bin_height:g} d "
+               f"take {bins * BYTES_PER_BIN / 1e9:.3g} GB of it" if by_bins else ""),
+            "dem.bin_height" if by_bins else "bed.grains",
+            scene.dem.bin_height if by_bins else scene.bed.grains)
     if out is not None:
         import shutil
         p = Path(out).expanduser().resolve()
