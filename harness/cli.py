@@ -241,13 +241,15 @@ def _check(args) -> int:
 
 
 def _run(args) -> int:
+    """0 for a result, NO_RESULT_EXIT (4) for a run that ended without one."""
+    from .errors import NO_RESULT_EXIT
     from .runner import run_scene
-    run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
+    summary = run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
               fluid=args.fluid, dem=args.dem, quiet=args.quiet, resume=args.resume,
               ranks=args.np, machine=args.machine, from_run=args.from_run,
               tile=args.tile, threads=args.threads, max_cost_s=args.max_cost,
               copies=args.copies, scheduler=args.scheduler)
-    return 0
+    return 0 if summary.get("converged") else NO_RESULT_EXIT
 
 
 def _rerun(args) -> int:
@@ -258,20 +260,28 @@ def _rerun(args) -> int:
 
 
 def _sweep(args) -> int:
+    """3 if a point failed, else 4 (NO_RESULT_EXIT) if a point ended without a result
+    (recorded as converged false; the other points ran on), else 0."""
+    from .errors import NO_RESULT_EXIT
     from .sweep import sweep
     rec = sweep(args.scene, args.out, args.overrides, workers=args.workers,
                 scheduler=args.scheduler, fluid=args.fluid, dem=args.dem, quiet=args.quiet,
                 ranks=args.np, machine=args.machine)
     failed = [p for p in rec["points"] if p["status"] != "ok"]
+    empty = [p for p in rec["points"] if p["status"] == "ok" and not p.get("converged")]
     if not args.quiet:
-        print(f"{len(rec['points']) - len(failed)} of {len(rec['points'])} points ok; "
-              f"see {args.out}/sweep.csv")
+        print(f"{len(rec['points']) - len(failed)} of {len(rec['points'])} points ok"
+              + (f", {len(empty)} of them without a result" if empty else "")
+              + f"; see {args.out}/sweep.csv")
+    for p in empty:
+        print(f"sandflow: point {p['point']} ended without a result: {p.get('reason')}",
+              file=sys.stderr)
     if failed:
         for p in failed:
             print(f"sandflow: point {p['point']} failed: {p['error'].splitlines()[0]}",
                   file=sys.stderr)
         return 3
-    return 0
+    return NO_RESULT_EXIT if empty else 0
 
 
 def _crosscheck(args) -> int:
@@ -307,7 +317,8 @@ def _on_sigterm(signum, frame):
 
 
 def main(argv=None) -> int:
-    """Exit codes: 0 done, 2 bad input, 3 a solver (or sandflow itself) failed, 130 SIGINT,
+    """Exit codes: 0 done, 2 bad input, 3 a solver (or sandflow itself) failed, 4 a run (or
+    a sweep's point) ended without a result, 130 SIGINT,
     143 SIGTERM, 129 SIGHUP; every failure is one line on stderr (tracebacks go to the
     run's logs/)."""
     import signal

@@ -5,8 +5,16 @@ SolverError -> exit 3: a solver failed or diverged (names what, where, and the r
   CommandFailed: an external command (OpenFOAM, LAMMPS) exited non-zero;
   TimedOut: an external command ran past its time limit and was killed;
   Runaway: a solve ran away (OpenFOAM's k beyond its bound) without the command failing.
+
+A run that ends without a result is not an error (its run directory is whole and explains
+itself) but exits with NO_RESULT_EXIT, so that a batch script tells it from a result.
 """
 from __future__ import annotations
+
+
+#: exit code of a run that finished without a result: transport died out, or the time or
+#: iteration cap came before the flux was steady (summary.json: converged false, reason)
+NO_RESULT_EXIT = 4
 
 
 class SandflowError(Exception):

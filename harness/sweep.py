@@ -409,6 +409,8 @@ def sweep(scene_ref, out, sets=(), *, workers: int = 1, scheduler: str | None = 
         tail = (f"flux {s.get('flux_kg_per_m_s', float('nan')):.4g} kg/(m s), "
                 f"{s.get('wall_time_s', float('nan')):.1f} s" if pt.status == "ok"
                 else pt.error.splitlines()[0] if pt.error else "")
+        if pt.status == "ok" and not s.get("converged"):   # ran, but gave no result
+            tail = f"without a result ({s.get('reason')}); {tail}"
         say(f"  [{i}/{len(todo)}] {pt.name}: {pt.status} {tail}"
             f"{batch_eta(i, len(todo), time.monotonic() - t_batch0)}")
         _write_outputs(out, meta, axes, points)  # the table is current after every point

@@ -88,7 +88,7 @@ def main() -> int:
         procs = [_run(out / "today" / f"seed_{k}", args.scene, TODAY + seed),
                  _run(out / "new" / f"seed_{k}", args.scene, seed)]
         for p in procs:
-            if p is not None and p.wait() != 0:
+            if p is not None and p.wait() not in (0, 4):   # 4: no result, still a cost
                 print(f"bench_cost: a run failed (exit {p.returncode}); see {out}",
                       file=sys.stderr)
     res = {}

@@ -51,7 +51,8 @@ def main() -> int:
                        "--set", "output.figures=false"]
                 for s in sets:
                     cmd += ["--set", s]
-                if subprocess.run(cmd, cwd=ROOT, capture_output=True).returncode != 0:
+                # 4: no result (these runs stop at the time cap by design); the cost is measured
+                if subprocess.run(cmd, cwd=ROOT, capture_output=True).returncode not in (0, 4):
                     print(f"bench_settings: case {label} failed", file=sys.stderr)
                     return 3
                 s = json.loads((out / "summary.json").read_text())

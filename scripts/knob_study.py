@@ -82,7 +82,7 @@ def run(args) -> int:
         return subprocess.run(_cmd(n, k, out), cwd=ROOT).returncode
     with ThreadPoolExecutor(args.workers) as pool:
         codes = list(pool.map(one, todo))
-    return 3 if any(codes) else 0
+    return 3 if any(c not in (0, 4) for c in codes) else 0   # 4: died out, which is data
 
 
 def report(args) -> int:

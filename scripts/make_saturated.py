@@ -38,7 +38,7 @@ def main() -> int:
     for s in args.sets:
         cmd += ["--set", s]
     env = {**os.environ, "SANDFLOW_STATE_CACHE": "off"}
-    if subprocess.run(cmd, cwd=ROOT, env=env).returncode != 0:
+    if subprocess.run(cmd, cwd=ROOT, env=env).returncode not in (0, 4):   # 4: see below
         return 3
     summary = json.loads((out / "summary.json").read_text())
     if not summary.get("converged"):

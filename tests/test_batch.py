@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from reference import REFERENCE_SCENE
+from reference import REFERENCE_SCENE, exit_code_of
 from harness import launch
 from harness.backends import launcher_keys, parallel_options
 from harness.cli import main
@@ -142,7 +142,7 @@ def test_lammps_two_ranks_recorded_and_commands_kept(tmp_path):
             for a in ("--set", s)]
     out = tmp_path / "run"
     assert main(["run", "quick", "--dem", "lammps", "--np", "2", "--out", str(out),
-                 "--quiet", *sets]) == 0
+                 "--quiet", *sets]) == exit_code_of(out)
     summary = json.loads((out / "summary.json").read_text())
     par = summary["parallel"]
     assert par["np"] == 2 and par["applies_to"] == ["lammps"]

@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from reference import exit_code_of
 from harness.cli import main
 from harness.grains.native import NativeDEM, bed_cache
 from harness.grains.state_io import load_state
@@ -22,7 +23,7 @@ SETS = [a for t in TINY for a in ("--set", t)]
 
 def _run(out, env_dir, monkeypatch):
     monkeypatch.setenv(bed_cache.ENV_VAR, str(env_dir))
-    assert main(["run", "quick", "--out", str(out), "--quiet", *SETS]) == 0
+    assert main(["run", "quick", "--out", str(out), "--quiet", *SETS]) == exit_code_of(out)
     return json.loads((out / "summary.json").read_text())
 
 
@@ -38,7 +39,7 @@ def test_a_bed_from_the_cache_ends_where_a_settled_one_does(tmp_path, monkeypatc
                         ("hits", tmp_path / "cache")):
         monkeypatch.setenv(bed_cache.ENV_VAR, str(cache))
         out = tmp_path / name
-        assert main(["run", "quick", "--out", str(out), "--quiet", *sets, *extra]) == 0
+        assert main(["run", "quick", "--out", str(out), "--quiet", *sets, *extra]) == exit_code_of(out)
         runs[name] = (json.loads((out / "summary.json").read_text()),
                       load_state(out / "state" / "grains.npz")[0])
     src = {k: s["dem_work"]["settled_bed"] for k, (s, _) in runs.items()}

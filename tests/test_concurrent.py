@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from reference import exit_code_of
 from harness.cli import main
 from harness.coupling.concurrent import (CHECKPOINT_DIR, CHECKPOINT_JSON, CHECKPOINT_NPZ,
                                         META_KEY, ConcurrentCoupler, died_out)
@@ -138,7 +139,7 @@ def test_concurrent_run_resumed_after_a_kill_is_bit_identical(tmp_path, damage):
     walks carried in docs/data hold such checkpoints)."""
     sets = _sets(TINY + ["coupling.max_time=0.12"])
     straight = tmp_path / "straight"
-    assert main(["run", "quick", "--out", str(straight), "--quiet", *sets]) == 0
+    assert main(["run", "quick", "--out", str(straight), "--quiet", *sets]) == exit_code_of(straight)
     out = tmp_path / "killed"
     marker = out / CHECKPOINT_DIR / CHECKPOINT_JSON
     rc, _ = run_until(["run", "quick", "--out", str(out), "--quiet", *sets],
@@ -158,7 +159,7 @@ def test_concurrent_run_resumed_after_a_kill_is_bit_identical(tmp_path, damage):
         assert len(arrays) == len(z.files) - 2
         with open(npz, "wb") as fh:
             np.savez(fh, **arrays)
-    assert main(["run", "quick", "--out", str(out), "--quiet", "--resume", *sets]) == 0
+    assert main(["run", "quick", "--out", str(out), "--quiet", "--resume", *sets]) == exit_code_of(out)
     a = json.loads((straight / "summary.json").read_text())
     b = json.loads((out / "summary.json").read_text())
     assert _numbers(a) == _numbers(b)
@@ -170,7 +171,7 @@ def test_concurrent_run_writes_a_full_run_directory(tmp_path):
     out = tmp_path / "run"
     sets = _sets([s for s in TINY if not s.startswith("output.")] + ["output.figures=true",
                                                                     "output.snapshot_interval=0.01"])
-    assert main(["run", "quick", "--out", str(out), "--quiet", *sets]) == 0
+    assert main(["run", "quick", "--out", str(out), "--quiet", *sets]) == exit_code_of(out)
     s = json.loads((out / "summary.json").read_text())
     assert s["coupling_mode"] == "concurrent"
     assert s["flux_std_error_kg_per_m_s"] is not None and s["flux_std_error_kg_per_m_s"] >= 0
@@ -236,7 +237,7 @@ def test_concurrent_with_lammps_library_runs(tmp_path):
     """LAMMPS in library mode exchanges through fix external every interval."""
     out = tmp_path / "r"
     assert main(["run", "quick", "--out", str(out), "--quiet", "--dem", "lammps",
-                 *_sets(TINY)]) == 0
+                 *_sets(TINY)]) == exit_code_of(out)
     s = json.loads((out / "summary.json").read_text())
     assert s["coupling_mode"] == "concurrent" and s["backends"]["dem"] == "lammps"
     assert s["coupling_iterations"] >= 8 and math.isfinite(s["flux_kg_per_m_s"])
@@ -285,9 +286,9 @@ def test_sigterm_leaves_a_failed_summary_and_a_resumable_run(tmp_path, sig):
     s = json.loads((out / "summary.json").read_text())
     assert s["converged"] is False and f"interrupted ({name})" in s["reason"]
     assert (out / "logs" / "traceback.txt").is_file()
-    assert main(["run", "quick", "--out", str(out), "--quiet", "--resume", *sets]) == 0
+    assert main(["run", "quick", "--out", str(out), "--quiet", "--resume", *sets]) == exit_code_of(out)
     straight = tmp_path / "straight"
-    assert main(["run", "quick", "--out", str(straight), "--quiet", *sets]) == 0
+    assert main(["run", "quick", "--out", str(straight), "--quiet", *sets]) == exit_code_of(straight)
     a = json.loads((straight / "summary.json").read_text())
     b = json.loads((out / "summary.json").read_text())
     assert _numbers(a) == _numbers(b)

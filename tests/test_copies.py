@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from reference import exit_code_of
 from harness.analysis import timeseries as ts
 from harness.cli import main
 from harness.coupling import saturated
@@ -85,7 +86,7 @@ def _converged_like(run_dir: Path, cache: Path, monkeypatch) -> Path:
 @pytest.fixture(scope="module")
 def source_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("src") / "run"
-    assert main(["run", "quick", "--out", str(out), "--quiet", *_sets(TINY)]) == 0
+    assert main(["run", "quick", "--out", str(out), "--quiet", *_sets(TINY)]) == exit_code_of(out)
     return out
 
 
@@ -93,7 +94,7 @@ def test_a_saturated_start_is_used_recorded_and_resumable(source_run, tmp_path, 
     cache = tmp_path / "cache"
     entry = _converged_like(source_run, cache, monkeypatch)
     out = tmp_path / "sat"
-    assert main(["run", "quick", "--out", str(out), "--quiet", *_sets(TINY)]) == 0
+    assert main(["run", "quick", "--out", str(out), "--quiet", *_sets(TINY)]) == exit_code_of(out)
     rec = json.loads((out / "stages" / "start.json").read_text())
     assert rec["saturated"] == str(entry) and rec["from"] is None
     assert rec["spin_up_s"] == pytest.approx(0.03) and rec["launch_grains"] == 0
@@ -106,7 +107,7 @@ def test_a_saturated_start_is_used_recorded_and_resumable(source_run, tmp_path, 
     # another seed starts from the same state with another kick: a different run
     out2 = tmp_path / "sat2"
     assert main(["run", "quick", "--out", str(out2), "--quiet",
-                 *_sets(TINY + ["bed.seed=2"])]) == 0
+                 *_sets(TINY + ["bed.seed=2"])]) == exit_code_of(out2)
     s2 = json.loads((out2 / "summary.json").read_text())
     assert s2["flux_kg_per_m_s"] != s["flux_kg_per_m_s"]
     # the cache gone, a resume still starts from the run's own copy: bit for bit
@@ -116,7 +117,7 @@ def test_a_saturated_start_is_used_recorded_and_resumable(source_run, tmp_path, 
     ck = out / "stages" / "concurrent"
     shutil.rmtree(ck)
     assert main(["run", "quick", "--out", str(out), "--quiet", "--resume",
-                 *_sets(TINY)]) == 0
+                 *_sets(TINY)]) == exit_code_of(out)
     assert json.loads((out / "summary.json").read_text())["flux_kg_per_m_s"] == \
         s["flux_kg_per_m_s"]
 
@@ -126,11 +127,11 @@ def test_saturated_starts_off_and_other_scenes_start_from_rest(source_run, tmp_p
     _converged_like(source_run, tmp_path / "cache", monkeypatch)
     out = tmp_path / "off"
     assert main(["run", "quick", "--out", str(out), "--quiet",
-                 *_sets(TINY + ["coupling.saturated_start=false"])]) == 0
+                 *_sets(TINY + ["coupling.saturated_start=false"])]) == exit_code_of(out)
     assert "saturated" not in json.loads((out / "stages" / "start.json").read_text())
     out = tmp_path / "other"   # another u*: another key
     assert main(["run", "quick", "--out", str(out), "--quiet",
-                 *_sets(TINY + ["wind.u_star=0.5"])]) == 0
+                 *_sets(TINY + ["wind.u_star=0.5"])]) == exit_code_of(out)
     assert "saturated" not in json.loads((out / "stages" / "start.json").read_text())
 
 
@@ -152,7 +153,7 @@ def test_a_cache_entry_that_does_not_fit_its_scene_is_refused(source_run, tmp_pa
 def test_two_copies_pool_into_one_answer(tmp_path):
     out = tmp_path / "two"
     assert main(["run", "quick", "--out", str(out), "--quiet", "--copies", "2",
-                 *_sets(TINY)]) == 0
+                 *_sets(TINY)]) == exit_code_of(out)
     s = json.loads((out / "summary.json").read_text())
     u = s["uncertainty"]
     assert u["copies"] == 2 and len(u["copies_flux_kg_per_m_s"]) == 2
@@ -220,7 +221,7 @@ def test_a_killed_copy_fails_the_run_and_resume_finishes_it(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["reason"].startswith("failed") and "copy 1" in s["reason"]
     assert (out / "stages" / "copies" / "copy_0" / "checkpoint.npz").is_file()
-    assert main(args + ["--resume"]) == 0
+    assert main(args + ["--resume"]) == exit_code_of(out)
     s = json.loads((out / "summary.json").read_text())
     assert s["uncertainty"]["copies"] == 2 and not s["reason"].startswith("failed")
     assert len(s["segments"]) == 2
@@ -232,7 +233,7 @@ def test_copies_on_a_dask_local_cluster(tmp_path):
                                   dashboard_address=None, host="127.0.0.1") as cluster:
         out = tmp_path / "dask"
         assert main(["run", "quick", "--out", str(out), "--quiet", "--copies", "2",
-                     "--scheduler", cluster.scheduler_address, *_sets(TINY)]) == 0
+                     "--scheduler", cluster.scheduler_address, *_sets(TINY)]) == exit_code_of(out)
         s = json.loads((out / "summary.json").read_text())
         assert s["uncertainty"]["copies"] == 2
         assert "Dask" in s["uncertainty"]["where"]
@@ -268,7 +269,7 @@ def test_copies_on_a_real_scheduler_with_two_workers_on_loopback(tmp_path):
             c.wait_for_workers(2, timeout=60)
         out = tmp_path / "real"
         assert main(["run", "quick", "--out", str(out), "--quiet", "--copies", "2",
-                     "--scheduler", addr, *_sets(TINY)]) == 0
+                     "--scheduler", addr, *_sets(TINY)]) == exit_code_of(out)
         s = json.loads((out / "summary.json").read_text())
         assert s["uncertainty"]["copies"] == 2 and addr in s["uncertainty"]["where"]
     finally:

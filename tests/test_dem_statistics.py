@@ -247,8 +247,9 @@ def test_cli_resume_of_a_lammps_run_repeats_the_uninterrupted_one(tmp_path):
     straight, cut = tmp_path / "straight", tmp_path / "cut"
 
     def run(out, *extra):
-        subprocess.run([sys.executable, "-m", "harness", "run", "quick", "--dem", "lammps",
-                        "--out", str(out), "--quiet", *sets, *extra], cwd=repo, check=True)
+        rc = subprocess.run([sys.executable, "-m", "harness", "run", "quick", "--dem", "lammps",
+                             "--out", str(out), "--quiet", *sets, *extra], cwd=repo).returncode
+        assert rc == 4    # the iteration cap, by design: a run without a result
     run(straight)
     shutil.copytree(straight, cut)
     (cut / "stages" / "iter_03" / "done.json").unlink()

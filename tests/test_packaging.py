@@ -99,6 +99,7 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
               "--set", "coupling.max_iterations=1",
               "--set", "dem.settle_time=0.02", "--set", "dem.max_time=0.01", "--out", "lammps_short",
               "--quiet"], cwd=elsewhere, env=env)
-    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.returncode == 4, r.stderr[-3000:]   # one iteration: a run without a result
     summary = json.loads((elsewhere / "lammps_short" / "summary.json").read_text())
+    assert summary["converged"] is False
     assert summary["backends"]["dem"] == "lammps" and summary["coupling_iterations"] == 1

@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from reference import exit_code_of
 from harness.cli import main
 from harness.coupling import Coupler
 from harness.coupling.start import (launch_choice, load_start, save_final_state,
@@ -35,7 +36,7 @@ STATE_FIELDS = ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s", "di
 @pytest.fixture(scope="module")
 def run_a(tmp_path_factory):
     out = tmp_path_factory.mktemp("a") / "run"
-    assert main(["run", "quick", "--out", str(out), "--quiet", *SETS]) == 0
+    assert main(["run", "quick", "--out", str(out), "--quiet", *SETS]) == exit_code_of(out)
     return out
 
 
@@ -44,7 +45,7 @@ def run_b(run_a, tmp_path_factory):
     """A continuation of run_a at another u*."""
     out = tmp_path_factory.mktemp("b") / "run"
     assert main(["run", "quick", "--out", str(out), "--quiet", *SETS, "--set",
-                 "wind.u_star=0.5", "--from", str(run_a)]) == 0
+                 "wind.u_star=0.5", "--from", str(run_a)]) == exit_code_of(out)
     return out
 
 
@@ -186,7 +187,7 @@ def test_a_continuation_resumes_and_reruns_identically(run_a, run_b, tmp_path, c
     (c / "summary.json").unlink()
     # resume without --from: the run's own record and copy of its start are used
     assert main(["run", "quick", "--out", str(c), "--quiet", "--resume", *SETS,
-                 "--set", "wind.u_star=0.5"]) == 0
+                 "--set", "wind.u_star=0.5"]) == exit_code_of(c)
     a = json.loads((run_b / "summary.json").read_text())
     b = json.loads((c / "summary.json").read_text())
     for k in ("flux_kg_per_m_s", "u_star_m_per_s", "coupling_iterations", "wind", "grains"):
@@ -305,7 +306,7 @@ def test_a_wider_scene_starts_tiled_only_when_asked(run_a, tmp_path, capsys):
     assert "give --from" in capsys.readouterr().err
     out = tmp_path / "t"
     assert main(["run", "quick", "--out", str(out), *SETS, *wide, "--from", str(run_a),
-                 "--tile"]) == 0
+                 "--tile"]) == exit_code_of(out)
     assert "tiled 2 times across x (60 grains" in capsys.readouterr().err
     s = json.loads((out / "summary.json").read_text())
     assert s["start"]["tiled"]["copies"] == 2 and s["start"]["grains"] == 120
@@ -317,6 +318,6 @@ def test_a_wider_scene_starts_tiled_only_when_asked(run_a, tmp_path, capsys):
     shutil.copytree(out, c)
     (c / "stages" / "iter_03" / "done.json").unlink()
     (c / "summary.json").unlink()
-    assert main(["run", "quick", "--out", str(c), "--quiet", "--resume", *SETS, *wide]) == 0
+    assert main(["run", "quick", "--out", str(c), "--quiet", "--resume", *SETS, *wide]) == exit_code_of(c)
     b = json.loads((c / "summary.json").read_text())
     assert b["flux_kg_per_m_s"] == s["flux_kg_per_m_s"]

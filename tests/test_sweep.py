@@ -189,10 +189,11 @@ def test_an_interrupted_point_continues_from_its_checkpoint(tmp_path):
     out = tmp_path / "sw"
     args = ["sweep", "quick", "--out", str(out), "--set", "bed.seed=1,2",
             *[a for t in TINY_DEM for a in ("--set", t)], "--quiet"]
-    assert main(args) == 0
+    from harness.errors import NO_RESULT_EXIT
+    assert main(args) == NO_RESULT_EXIT          # 3 iterations: points without a result
     pt = out / "points" / "bed.seed=1"
     whole, kept = stop_midway(pt, 3)
-    assert main(args) == 0
+    assert main(args) == NO_RESULT_EXIT
     again = json.loads((pt / "summary.json").read_text())
     assert {p: p.stat().st_mtime_ns for p in kept} == kept      # not recomputed
     assert len(again["segments"]) == 2
@@ -348,3 +349,28 @@ def test_batch_lines_give_an_eta(tmp_path, capsys):
                  "--set", "bed.grains=0", "--set", "fluid.cells=20"]) == 0
     lines = [x for x in capsys.readouterr().out.splitlines() if x.strip().startswith("[")]
     assert len(lines) == 2 and "ETA ~" in lines[0] and "ETA" not in lines[1], lines
+
+
+def test_a_run_without_a_result_exits_4_and_a_sweep_records_it_and_goes_on(tmp_path, capsys):
+    """Issue 36: a run that ended without a result (here the iteration cap came before
+    the coupling converged) exited 0, so a batch script took it for a result. It exits
+    NO_RESULT_EXIT; a sweep with such a point runs the others, records it as unconverged
+    and exits 4 (3 if a point also failed)."""
+    from harness.errors import NO_RESULT_EXIT
+    sets = [a for t in TINY_DEM for a in ("--set", t)]
+    out = tmp_path / "capped"
+    assert main(["run", "quick", "--out", str(out), "--quiet", *sets]) == NO_RESULT_EXIT == 4
+    s = json.loads((out / "summary.json").read_text())
+    assert s["converged"] is False and "3 iterations" in s["reason"], s["reason"]
+    # a sweep of one capped point and one wind-only point: both ran, exit 4
+    sw = tmp_path / "sweep"
+    capsys.readouterr()
+    assert main(["sweep", "quick", "--out", str(sw), *sets,
+                 "--set", "bed.grains=60,0"]) == NO_RESULT_EXIT
+    cap = capsys.readouterr()
+    tab = read_table(sw / "sweep.csv")
+    rows = dict(zip(tab["point"], zip(tab["status"], tab["converged"])))
+    assert rows == {"bed.grains=60": ("ok", "false"), "bed.grains=0": ("ok", "true")}, rows
+    assert "1 of them without a result" in cap.out
+    assert "point bed.grains=60 ended without a result" in cap.err
+    assert "without a result" in next(x for x in cap.out.splitlines() if "[1/2]" in x)

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from reference import exit_code_of
 from harness.cli import main
 from harness.output.rundir import table_text
 from harness.output.tradeoff_figure import pareto_front
@@ -308,7 +309,7 @@ def test_seeds_from_saturated_states_give_each_setting_a_mean_and_a_cost_per_ans
     for k in (1, 2):
         d = tmp_path / f"start{k}"
         assert main(["run", "quick", "--out", str(d), "--quiet", *sets,
-                     "--set", f"bed.seed={k}"]) == 0
+                     "--set", f"bed.seed={k}"]) == exit_code_of(d)
         starts.append(str(d))
     out = tmp_path / "t"
     rc = main(["tradeoff", "quick", "--out", str(out), *sets, "--knobs", "stiffness",
