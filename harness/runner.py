@@ -236,7 +236,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     t_start, cpu_start = time.monotonic(), time.process_time()
     check_names(fluid, dem)
     scene = load(scene_ref, list(overrides))
-    _resource_guard(scene, max_cost_s, out)
+    _resource_guard(scene, max_cost_s, out, scene_ref, overrides)
     n_copies = copies_for(scene, copies, scheduler)
     n_threads = _threads(threads)
     if not isinstance(machine, Machine):
@@ -416,11 +416,50 @@ def available_memory_bytes() -> float | None:
     return None
 
 
-def _resource_guard(scene, max_cost_s: float | None, out=None) -> None:
+def _cost_driver(scene, scene_ref, overrides) -> tuple[str, str]:
+    """(the key that drives the worst-case cost, a sentence saying how): the ``--set``
+    that alone raises the scene's own worst case the most, or, if none does, the largest
+    factor of the DEM's estimate (grains x steps per simulated second x simulated time)."""
+    from .scene.derived import DEM_COST_RATE, resources
+    best = None
+    if scene_ref is not None and overrides:
+        try:
+            base = resources(load(scene_ref, []))["worst_case_cpu_s"]
+        except SceneError:
+            base = None
+        for text in overrides:
+            try:
+                cost = resources(load(scene_ref, [text]))["worst_case_cpu_s"]
+            except SceneError:          # valid only with the others: not alone
+                continue
+            if base and cost > base * (1 + 1e-9) and (best is None or cost > best[1]):
+                best = (text, cost)
+        if best is not None:
+            return (best[0].split("=", 1)[0].strip(),
+                    f"the key that drives it: --set {best[0]} (alone it raises the scene's "
+                    f"worst case from {base:.3g} to {best[1]:.3g} s)")
+    from .scene.derived import contact_parameters
+    if not scene.has_grains:
+        return "fluid.cells", f"the fluid's solves on {scene.fluid.cells} cells (fluid.cells)"
+    cp, c = contact_parameters(scene), scene.coupling
+    if c.mode == "concurrent":
+        key, sim = "coupling.max_time", f"coupling.max_time = {c.max_time:g} s"
+    else:
+        key, sim = "coupling.max_iterations", (f"coupling.max_iterations = {c.max_iterations}"
+                                                f" x dem.max_time = {scene.dem.max_time:g} s")
+    return (key, f"the DEM's estimate: bed.grains = {scene.bed.grains} x "
+                 f"{1 / cp.time_step_s:.3g} steps per simulated second (dem.time_step "
+                 f"{cp.time_step_s:.3g} s, from contact.stiffness and dem.steps_per_contact) "
+                 f"x {sim} at {DEM_COST_RATE:.3g} grain-steps per CPU second")
+
+
+def _resource_guard(scene, max_cost_s: float | None, out=None, scene_ref=None,
+                    overrides=()) -> None:
     """Refuse (exit 2), before anything is written, a scene whose worst-case CPU estimate
-    exceeds max_cost_s (default DEFAULT_MAX_COST_S; --max-cost inf lifts it), whose
-    memory estimate (grains, cells, statistics bins, the DEM's grid) exceeds the memory
-    available now, or whose output estimate exceeds the free disk under ``out``."""
+    exceeds max_cost_s (default DEFAULT_MAX_COST_S; --max-cost inf lifts it), naming the
+    key that drives the cost (``_cost_driver``), whose memory estimate (grains, cells,
+    statistics bins, the DEM's grid) exceeds the memory available now, or whose output
+    estimate exceeds the free disk under ``out``."""
     from .scene.derived import BYTES_PER_BIN, DEFAULT_MAX_COST_S, resources
     r = resources(scene)
     limit = DEFAULT_MAX_COST_S if max_cost_s is None else float(max_cost_s)
@@ -428,10 +467,12 @@ def _resource_guard(scene, max_cost_s: float | None, out=None) -> None:
         raise SceneError(f"--max-cost {max_cost_s}: must be > 0 (seconds)", "--max-cost",
                          max_cost_s)
     if r["worst_case_cpu_s"] > limit:
+        key, how = _cost_driver(scene, scene_ref, overrides)
         raise SceneError(
             f"this scene may cost up to {r['worst_case_cpu_s']:.3g} CPU seconds in the worst "
             f"case (sandflow check prints the estimate), over --max-cost {limit:.3g} s; "
-            "raise --max-cost (or give --max-cost inf) to run it anyway", "--max-cost", limit)
+            f"{how}; raise --max-cost (or give --max-cost inf) to run it anyway", key,
+            r["worst_case_cpu_s"])
     free = available_memory_bytes()
     if free is not None and r["memory_estimate_bytes"] > free:
         bins = r["statistics_bins"]
@@ -624,6 +665,8 @@ def _finish(rd, scene, coupler, progress, start_record, segments, fluid, dem, ve
     summary = summarise(scene, result, wall_s, fluid, dem, vers)
     summary["parallel"] = parallel
     summary["cpu_time_s"] = cpu_s
+    # how many batches the profiles' bands (figures/*.csv *_std_error) come from
+    summary["profile_batches"] = (getattr(result, "profile_errors", None) or {}).get("batches")
     summary["segments"] = record
     # the CPU one flux at 10 % costs at this run's rate (docs/tradeoff.md, "Cost per answer")
     summary["cost_per_answer_cpu_s"] = cost_at_target(

@@ -96,13 +96,21 @@ def test_run_refuses_what_would_cost_too_much_or_not_fit(tmp_path, monkeypatch):
     passes), the memory estimate against the memory available."""
     from harness import runner
     from harness.scene import load, report
-    assert report(load("paper"))["worst_case_cpu_s"] < 1e4
+    from harness.scene.derived import DEFAULT_MAX_COST_S
+    assert report(load("paper"))["worst_case_cpu_s"] < DEFAULT_MAX_COST_S
     out = tmp_path / "r"
     rc, err = _main(["run", "quick", "--set", "bed.grains=2000000", "--set", "bed.depth=0.9",
                      "--out", str(out)])
     assert rc == 2 and "--max-cost" in err and "CPU seconds" in err, err
+    # issue 36: the refusal names the key that drives the cost (not the bed's depth)
+    assert "the key that drives it: --set bed.grains=2000000" in err, err
     rc, err = _main(["run", "quick", "--max-cost", "10", "--out", str(out)])
     assert rc == 2 and "over --max-cost 10 s" in err, err
+    assert "bed.grains = 600 x" in err and "coupling.max_time = 30 s" in err, err
+    # a paper override that makes it cost more than --max-cost: refused before any work
+    rc, err = _main(["run", "paper", "--set", "coupling.max_time=300", "--set",
+                     "wind.u_star=0.5", "--out", str(out)])
+    assert rc == 2 and "--set coupling.max_time=300" in err and not out.exists(), err
     rc, err = _main(["run", "quick", "--set", "fluid.cells=100000", "--set",
                      "fluid.first_cell_height=1e-7", "--out", str(out)])
     assert rc == 2 and "--max-cost" in err, err       # the fluid's cost counts too

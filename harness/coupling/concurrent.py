@@ -66,6 +66,7 @@ from ..grains.stats import Accumulator, Geometry
 from ..physics import flux as pf
 from ..scene.model import Scene
 from ..wind.base import GrainSources, WindProfile, WindSolver
+from .bands import _ACC_ARRAYS, _ACC_SCALARS, BatchProfiles, std_errors
 from .checkpoint_io import atomic_file
 from .coupler import CouplingResult, _stage_warning
 
@@ -76,8 +77,6 @@ CHECKPOINT_DIR = "stages/concurrent"
 CHECKPOINT_NPZ = "checkpoint.npz"
 CHECKPOINT_JSON = "checkpoint.json"
 META_KEY = "meta_json"    # the block's record inside checkpoint.npz (UTF-8 JSON bytes)
-_ACC_ARRAYS = ("count", "volume", "u_sum", "onsets", "cell_c", "cell_cu", "cell_vol")
-_ACC_SCALARS = ("samples", "time_s", "floor_onsets", "flux_sum", "near_top", "below_floor")
 _STATE_FIELDS = ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s", "diameter_m")
 #: checkpoint arrays that must be finite (a NaN there is damage, not a state)
 _CHECKED_FINITE = tuple(f"g_{f}" for f in _STATE_FIELDS) + ("wind_U", "wind_k", "wind_eps",
@@ -298,6 +297,7 @@ class ConcurrentCoupler(Voice):
             in_window = st.t >= self.spin_up * (1 - 1e-12)
             newton = 0
             work = [0, 0]      # grain-steps of the block, of which integrated (awake)
+            U_b, tau_b = 0.0, 0.0   # the block's wind sums, for the profiles' bands
             for _ in range(n_ex):
                 ex = Accumulator(geom)
                 accs = [block, ex] + ([st.window] if in_window else [])
@@ -315,12 +315,16 @@ class ConcurrentCoupler(Voice):
                 st.t += info["time_s"]
                 if in_window:
                     st.add_wind(src, wind)
+                    U_b = U_b + wind.U_m_per_s
+                    tau_b = tau_b + wind.reynolds_stress_m2_per_s2
                     if st.t >= st.next_snap - 1e-12:
                         st.snapshots.append((self.grains.state, wind.U_m_per_s.copy()))
                         st.snapshots = st.snapshots[-MAX_SNAPSHOTS:]
                         st.next_snap = st.t + sc.output.snapshot_interval
             self._wind = wind
             st.block += 1
+            if in_window:
+                st.bands.add_block(block, U_b, tau_b, n_ex)
             q = block.flux_kg_per_m_s
             st.series.append([st.t, q, float(wind.U_m_per_s[-1]),
                               float(wind.u_star_recovered_m_per_s), float(in_window)])
@@ -440,7 +444,8 @@ class ConcurrentCoupler(Voice):
             stage_wind = replace(wind, U_m_per_s=st.snapshots[-1][1])
         return CouplingResult(converged, reason, st.block, clear, final, stage, sources,
                               self.history, stage_wind, list(self.warnings),
-                              uncertainty=dict(self.uncertainty))
+                              uncertainty=dict(self.uncertainty),
+                              profile_errors=std_errors(st.bands.profiles()))
 
     # ------------------------------------------------------------------ checkpoint
     def _save_checkpoint(self, st: "_RunState", wind: WindProfile) -> None:
@@ -506,6 +511,7 @@ class _RunState:
 
     def __init__(self, geom: Geometry, ncells: int):
         self.window = Accumulator(geom)
+        self.bands = BatchProfiles(geom, ncells)    # the window in batches (bands.py)
         self.beta_sum = np.zeros(ncells)
         self.mom_sum = np.zeros(ncells)
         self.conc_sum = np.zeros(ncells)
@@ -540,6 +546,7 @@ class _RunState:
         out.update(beta_sum=self.beta_sum, mom_sum=self.mom_sum, conc_sum=self.conc_sum,
                    U_sum=self.U_sum)
         out.update(_state_arrays("g_", grains))
+        out.update(self.bands.arrays())
         for k, (g, u) in enumerate(self.snapshots):
             out.update(_state_arrays(f"s{k}_", g, history=False))
             out[f"s{k}_U"] = u
@@ -563,6 +570,7 @@ class _RunState:
         st.grain_state = _state_from("g_", data)
         st.snapshots = [(_state_from(f"s{k}_", data), np.array(data[f"s{k}_U"]))
                         for k in range(int(meta["snapshots"]))]
+        st.bands = BatchProfiles.from_arrays(geom, ncells, data)
         return st
 
 

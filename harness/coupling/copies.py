@@ -39,6 +39,7 @@ import numpy as np
 from ..analysis import timeseries as ts
 from ..errors import SceneError, SolverError
 from ..grains.stats import Accumulator, Geometry
+from .bands import std_errors
 from ..output.rundir import atomic_write_json
 from .concurrent import (MIN_WINDOW_BATCHES, ConcurrentCoupler, Voice, died_out,
                          error_progress, law_flux)
@@ -122,6 +123,7 @@ class CopyWorker:
                 "n_wind": st.n_wind, "top_hits": st.top_hits, "steps": st.steps,
                 "blocks": st.block, "wind": c._wind, "grains": self.grains.state,
                 "snapshots": st.snapshots if self.k == 0 else [],
+                "band_batches": st.bands.profiles(),
                 "work": self.grains.work(), "cpu_s": self._cpu()}
 
     def close(self) -> None:
@@ -535,7 +537,9 @@ class CopiesCoupler(Voice):
         stage_wind = replace(last, U_m_per_s=snaps[-1][1]) if snaps else last
         return CouplingResult(converged, reason, len(self.history) - 1, clear, final, stage,
                               sources, self.history, stage_wind, list(self.warnings),
-                              uncertainty=dict(self.uncertainty))
+                              uncertainty=dict(self.uncertainty),
+                              profile_errors=std_errors(   # the copies' batches, pooled
+                                  [b for p in parts for b in p.get("band_batches", [])]))
 
 
 def default_copies() -> int:

@@ -43,6 +43,7 @@ import numpy as np
 from ..errors import SceneError, SolverError
 from ..grains.base import GrainSolver, GrainStageResult
 from .averaging import average_sources, average_statistics
+from .bands import stage_batches, std_errors
 from ..scene.model import Scene
 from ..wind.base import GrainSources, WindProfile, WindSolver
 from ..wind.loglaw import log_law_wind
@@ -150,6 +151,8 @@ class CouplingResult:
     stage_wind: WindProfile | None = None   # the frozen wind the final DEM stage ran under
     warnings: list = field(default_factory=list)   # grains at the top/below the floor, ...
     uncertainty: dict = field(default_factory=dict)  # the flux's standard error, its method
+    #: per-bin standard errors of the window's profiles (coupling/bands.py), by profile name
+    profile_errors: dict = field(default_factory=dict)
 
 
 class Coupler:
@@ -356,7 +359,10 @@ class Coupler:
                               final_stage, mean_sources, self.history, stage_wind,
                               list(self.warnings),
                               uncertainty=window_uncertainty(q_all, [
-                                  r["u_star_recovered_m_per_s"] for r in self.history[1:]], K))
+                                  r["u_star_recovered_m_per_s"] for r in self.history[1:]], K),
+                              # the window's stages as batches (correlated: a lower bound)
+                              profile_errors=std_errors(stage_batches(
+                                  [s.stats for s in stages[-n:]], stage_winds[-n:])))
 
     def _seed(self) -> None:
         """The seeded start from rest: launch bed.launch_grains surface grains once."""

@@ -36,6 +36,53 @@ def save_png(fig, path, dpi: int = 110) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+#: the band drawn about each profile: this many standard errors (batch means, bands.py)
+BAND_ERRORS = 2.0
+
+
+def paper_features(figure: str) -> list[dict]:
+    """What the paper's text states for ``figure`` (heights y/d and what is there), from
+    harness/output/data/paper_features.json (docs/data/paper_features.json)."""
+    import json
+    from importlib import resources
+    text = resources.files(__package__).joinpath("data/paper_features.json").read_text()
+    return [f for f in json.loads(text)["features"] if f["figure"] == figure]
+
+
+def _draw_paper(ax, figure: str, panel: str | None = None) -> None:
+    """The paper's stated heights as dotted orange lines, labelled, on ``ax``."""
+    for f in paper_features(figure):
+        if panel is not None and f["panel"] != panel:
+            continue
+        lo, hi = ax.get_ylim()
+        if not lo <= f["y_over_d"] <= hi:
+            continue
+        ax.axhline(f["y_over_d"], color="tab:orange", ls=(0, (1, 2)), lw=1.0)
+        ax.annotate(f"paper: {f['label']}", (0.99, f["y_over_d"]),
+                    xycoords=("axes fraction", "data"), ha="right", va="bottom",
+                    fontsize=6, color="tab:orange")
+
+
+def _band(ax, values, err, yd, color="0.4", label=None) -> None:
+    """values +- BAND_ERRORS standard errors, shaded, where the error is known."""
+    if err is None:
+        return
+    err = np.asarray(err, dtype=float)
+    ok = np.isfinite(err) & np.isfinite(values)
+    if not ok.any():
+        return
+    lo = np.where(ok, values - BAND_ERRORS * err, np.nan)
+    hi = np.where(ok, values + BAND_ERRORS * err, np.nan)
+    ax.fill_betweenx(yd, lo, hi, color=color, alpha=0.3, lw=0,
+                     label=label or f"+- {BAND_ERRORS:g} standard errors (batch means)")
+
+
+def _errors(result, key):
+    """The per-bin standard error of profile ``key`` (None if the run has none)."""
+    errs = getattr(result, "profile_errors", None) or {}
+    return errs.get(key)
+
+
 def _save(fig, rd: RunDir, name: str) -> None:
     save_png(fig, rd.file(f"figures/{name}.png"))
     fig.clf()
@@ -49,19 +96,26 @@ def fig1_wind(rd, scene, result):
     ulog = log_law_U(y, scene.wind.u_star, scene.wind.von_karman, scene.wind.roughness_length)
     h = scene.domain.height
     lin = w.u_star_recovered_m_per_s ** 2 * (1.0 - y / h)
+    nan = np.full_like(y, np.nan)
+    eU = _errors(result, "U_m_per_s")
+    etau = _errors(result, "reynolds_stress_m2_per_s2")
     rd.write_table("figures/fig1_wind.csv", {
-        "y_over_d": yd, "U": w.U_m_per_s, "U_clear_air": clear.U_m_per_s, "U_log_law": ulog,
+        "y_over_d": yd, "U": w.U_m_per_s, "U_std_error": nan if eU is None else eU,
+        "U_clear_air": clear.U_m_per_s, "U_log_law": ulog,
         "reynolds_stress": w.reynolds_stress_m2_per_s2,
+        "reynolds_stress_std_error": nan if etau is None else etau,
         "reynolds_stress_clear_air": clear.reynolds_stress_m2_per_s2,
         "linear_fit": lin},
-        {"y_over_d": "1", "U": "m/s", "U_clear_air": "m/s", "U_log_law": "m/s",
-         "reynolds_stress": "m^2/s^2", "reynolds_stress_clear_air": "m^2/s^2",
+        {"y_over_d": "1", "U": "m/s", "U_std_error": "m/s", "U_clear_air": "m/s",
+         "U_log_law": "m/s", "reynolds_stress": "m^2/s^2",
+         "reynolds_stress_std_error": "m^2/s^2", "reynolds_stress_clear_air": "m^2/s^2",
          "linear_fit": "m^2/s^2"})
     fig, ax = subplots(1, 3, figsize=(13, 5.2))
     zoom = (y.min() / d, min(400.0, yd.max()))
     for a, lim, title in ((ax[0], (yd.min(), yd.max()), "whole column"),
                           (ax[1], zoom, "near the bed")):
         a.plot(w.U_m_per_s, yd, "k-", lw=1.8, label="coupled (with grains)")
+        _band(a, w.U_m_per_s, eU, yd)
         if not np.allclose(clear.U_m_per_s, ulog):
             a.plot(clear.U_m_per_s, yd, "b--", lw=1.2, label="clear air (no grains)")
         a.plot(ulog, yd, "r:", lw=1.2, label="initial log law")
@@ -72,9 +126,11 @@ def fig1_wind(rd, scene, result):
         a.set_ylabel("y/d (from the initial bed surface)")
         a.set_title(f"Mean wind, {title}")
         a.axhline(0, color="0.6", lw=0.8)
+        _draw_paper(a, "fig1_wind", "mean wind")
         a.legend(loc="upper left", fontsize=8)
     a = ax[2]
     a.plot(w.reynolds_stress_m2_per_s2, yd, "k-", lw=1.8, label="coupled")
+    _band(a, w.reynolds_stress_m2_per_s2, etau, yd)
     a.plot(clear.reynolds_stress_m2_per_s2, yd, "b--", lw=1.2,
            label="clear air" if not np.allclose(clear.U_m_per_s, ulog) else "initial log law")
     a.plot(lin, yd, "g:", lw=1.2, label=f"linear fit, u* = {w.u_star_recovered_m_per_s:.3f} m/s")
@@ -83,6 +139,7 @@ def fig1_wind(rd, scene, result):
     a.set_xlabel("Reynolds stress nu_t dU/dy (m^2/s^2)")
     a.set_ylabel("y/d")
     a.set_title("Reynolds stress")
+    _draw_paper(a, "fig1_wind", "Reynolds stress")
     a.legend(loc="center left", fontsize=8)   # the stress curve runs up the right half
     fig.tight_layout()
     _save(fig, rd, "fig1_wind")
@@ -172,11 +229,16 @@ def fig2_snapshot(rd, scene, result):
 
 
 def _profile_fig(rd, scene, stats, key, values, xlabel, title, name, unit, zoom10=False,
-                 log_panel=False):
+                 log_panel=False, err=None):
+    """One of figures 3-5: the profile with its band (err: per-bin standard errors, None
+    if the run has none) and the paper's stated features; the data as CSV beside it."""
     d = scene.sand.diameter
     yd = stats.y_m / d
-    rd.write_table(f"figures/{name}.csv", {"y_over_d": yd, key: values, "samples": stats.samples},
-                   {"y_over_d": "1", key: unit, "samples": "1"})
+    table = {"y_over_d": yd, key: values,
+             f"{key}_std_error": np.full_like(yd, np.nan) if err is None else err,
+             "samples": stats.samples}
+    rd.write_table(f"figures/{name}.csv", table, {"y_over_d": "1", key: unit,
+                                                   f"{key}_std_error": unit, "samples": "1"})
     fig, axes = subplots(1, 2 if log_panel else 1, figsize=(11 if log_panel else 6, 6),
                          squeeze=False)
     occupied = stats.samples > 0
@@ -184,12 +246,14 @@ def _profile_fig(rd, scene, stats, key, values, xlabel, title, name, unit, zoom1
     for k, a in enumerate(axes[0]):
         shown = values if k == 0 else np.where(values > 0, values, np.nan)
         a.plot(shown, yd, "k.-", lw=1.2, ms=3, label=key)
+        _band(a, shown, err, yd)
         if zoom10 and k == 0:
             near = yd <= 50.0
             a.plot(10.0 * values[near], yd[near], "r--", lw=1.2,
                    label=f"{key} x 10 (y/d <= 50)")
-            a.legend(loc="lower right", fontsize=8)
         a.set_ylim(yd.min(), top + 10)
+        _draw_paper(a, name)
+        a.legend(loc="lower right", fontsize=7)
         a.axhline(0, color="0.6", lw=0.8)
         a.set_xlabel(xlabel + (" (log scale)" if k == 1 else ""))
         a.set_ylabel("y/d (from the initial bed surface)")
@@ -248,10 +312,12 @@ def write_all(rd: RunDir, scene, result) -> None:
     st = result.stage.stats
     fig2_snapshot(rd, scene, result)
     _profile_fig(rd, scene, st, "u_p", st.u_p_m_per_s, "mean grain velocity u_p (m/s)",
-                 "Fig. 3: mean grain velocity", "fig3_grain_velocity", "m/s", zoom10=True)
+                 "Fig. 3: mean grain velocity", "fig3_grain_velocity", "m/s", zoom10=True,
+                 err=_errors(result, "u_p_m_per_s"))
     _profile_fig(rd, scene, st, "f_B", st.f_B_per_m, "grain existence probability "
                  "density f_B (1/m)", "Fig. 4: grain existence probability density",
-                 "fig4_existence", "1/m", log_panel=True)
+                 "fig4_existence", "1/m", log_panel=True, err=_errors(result, "f_B_per_m"))
     _profile_fig(rd, scene, st, "collision_rate", st.collision_rate_per_m3_s,
                  "collision frequency (1/(m^3 s))", "Fig. 5: grain-grain collision frequency",
-                 "fig5_collisions", "1/(m^3 s)", log_panel=True)
+                 "fig5_collisions", "1/(m^3 s)", log_panel=True,
+                 err=_errors(result, "collision_rate_per_m3_s"))

@@ -27,7 +27,8 @@ FILES: tuple[tuple[str, str], ...] = (
      'share x transport efficiency, [figures.md](figures.md)), `wall_time_s`, '
      '`cpu_time_s`, `cost_per_answer_cpu_s` (the CPU seconds a flux at 10 % '
      "relative standard error costs at this run's rate: `cpu_time_s` x (relative "
-     'error / 0.10)^2, [tradeoff.md](tradeoff.md)), `backends`, `versions`'),
+     'error / 0.10)^2, [tradeoff.md](tradeoff.md)), `profile_batches` (the '
+     "batches behind the profiles' bands), `backends`, `versions`"),
     ('`wind_profile.csv`',
      'one row per fluid cell: `y_m`, `y_over_d` (from the initial bed surface), '
      '`U`, `k`, `epsilon`, `nu_t`, `reynolds_stress`, `viscous_stress`, '
@@ -43,7 +44,9 @@ FILES: tuple[tuple[str, str], ...] = (
      'the unit of every column of every CSV (SI; stresses kinematic, m^2/s^2)'),
     ('`figures/`',
      "the paper's five figures and a convergence figure (PNG), with the data of "
-     'each as CSV'),
+     'each as CSV; each profile with its standard error per bin (`*_std_error`, '
+     'batch means over the averaging window, drawn as a band of 2 errors) and the '
+     "heights the paper's text names for it (dotted)"),
     ('`stages/iter_NN/{wind,dem}/`',
      'what each coupling stage wrote (OpenFOAM cases, LAMMPS inputs, DEM states); '
      'every directory where an external code ran has `commands.sh`, the exact '

@@ -74,6 +74,10 @@ FLUID_SOLVE_MIN_CPU_S = 0.05
 #: the paper scene's is about 2e3 s
 DEFAULT_MAX_COST_S = 1.0e5
 
+#: grain-steps per CPU second the worst-case estimate assumes (a conservative native rate
+#: on one core)
+DEM_COST_RATE = 5.0e6
+
 
 def fluid_cells(scene: Scene) -> int:
     """Cells of the fluid column: those above the initial bed surface and the bed's."""
@@ -96,7 +100,7 @@ def resources(scene: Scene) -> dict:
         cp = contact_parameters(scene)
         sim = scene.dem.settle_time + (cpl.max_time if cpl.mode == "concurrent"
                                        else cpl.max_iterations * scene.dem.max_time)
-        dem_cpu = sim / cp.time_step_s * scene.bed.grains / 5.0e6
+        dem_cpu = sim / cp.time_step_s * scene.bed.grains / DEM_COST_RATE
     bins = statistics_bins(scene)
     grid = 0.0
     if scene.has_grains:     # the DEM's cell grid: rows x columns (neighbours.cell_grid)
@@ -145,7 +149,7 @@ def report(scene: Scene) -> dict:
         sim_time = scene.dem.settle_time + scene.coupling.max_time
     else:
         sim_time = scene.dem.settle_time + scene.coupling.max_iterations * scene.dem.max_time
-    rate = 5.0e6  # grain-steps/s, a conservative native-solver rate on one core
+    rate = DEM_COST_RATE
     out.update({
         "inertial_mass_kg": cp.mass_kg,
         "kn_n_per_m": cp.kn_n_per_m, "kt_n_per_m": cp.kt_n_per_m,
