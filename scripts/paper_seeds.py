@@ -1,0 +1,144 @@
+"""The paper's run over seeds (issue 36): `sandflow run paper` from rest, the defaults, one
+pour per seed, one after the other; then a table of what they gave.
+
+    .venv/bin/python scripts/paper_seeds.py run [--seeds 1,2,3,4,5] [--out runs/paper_seeds]
+                                                [--set KEY=VALUE ...]
+    .venv/bin/python scripts/paper_seeds.py report [--out runs/paper_seeds]
+                                                   [--archive docs/data/paper_seeds]
+
+``run`` starts each seed as ``sandflow run paper --out OUT/seed_K --set bed.seed=K`` with
+no saturated start (``SANDFLOW_STATE_CACHE=off``: from rest, as the issue asks) and the
+machine otherwise as it is; a seed that finished is skipped, one that was stopped
+continues with ``--resume`` (the study is resumable: rerun the same command). Each run's
+own wall and CPU time are in its summary.json.
+
+``report`` prints one JSON document: per seed the verdict, flux +- standard error, its
+relative error, u*, wall and CPU time, grain-steps and the asleep share, and over the seeds
+how many converged, the median wall time, the seeds' mean flux with the standard error of
+that mean, and its difference from ``quick`` at the same u* (QUICK_REFERENCE) in combined
+standard errors. ``--archive DIR`` copies each seed's summary.json, history.csv and
+figures/*.csv (not the PNGs, not the states) into DIR/seed_K and writes DIR/report.json.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+#: quick at u* = 0.6 m/s, today's defaults, 4 seeds from the walk's saturated states
+#: (docs/tradeoff.md, "Cost per answer"; docs/data/bench_cost): mean and its error, kg/(m s)
+QUICK_REFERENCE = {"flux_kg_per_m_s": 0.0430, "flux_std_error_kg_per_m_s": 0.0015,
+                   "source": "docs/data/bench_cost (scripts/bench_cost.py --seeds 4), quick, "
+                             "u* = 0.6 m/s, 2026-12-22"}
+
+
+def _finished(d: Path) -> bool:
+    s = d / "summary.json"
+    if not s.is_file():
+        return False
+    return not json.loads(s.read_text()).get("reason", "").startswith("failed")
+
+
+def run(args) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = {**os.environ, "SANDFLOW_STATE_CACHE": "off"}
+    for k in args.seeds:
+        d = out / f"seed_{k}"
+        if _finished(d):
+            print(f"seed {k}: finished before, skipped", flush=True)
+            continue
+        cmd = [sys.executable, "-m", "harness", "run", "paper", "--out", str(d),
+               "--set", f"bed.seed={k}"]
+        for s in args.sets:
+            cmd += ["--set", s]
+        cmd.append("--resume" if (d / "stages").is_dir() else "--force")
+        print(f"seed {k}: {' '.join(cmd[2:])}", flush=True)
+        with open(out / f"seed_{k}.log", "a") as log:
+            rc = subprocess.run(cmd, cwd=ROOT, env=env, stdout=log,
+                                stderr=subprocess.STDOUT).returncode
+        print(f"seed {k}: exit {rc} (log {out / f'seed_{k}.log'})", flush=True)
+        if rc not in (0, 4):      # 4: no result (died out, a cap): a finding, not a failure
+            return rc
+    return 0
+
+
+def _row(d: Path) -> dict:
+    s = json.loads((d / "summary.json").read_text())
+    q, se = s.get("flux_kg_per_m_s"), s.get("flux_std_error_kg_per_m_s")
+    work = s.get("dem_work") or {}
+    return {"seed": int(d.name.split("_")[1]), "converged": s.get("converged"),
+            "reason": s.get("reason"), "flux_kg_per_m_s": q,
+            "flux_std_error_kg_per_m_s": se,
+            "relative_error": se / q if q and se is not None else None,
+            "u_star_m_per_s": s.get("u_star_m_per_s"),
+            "wall_time_s": s.get("wall_time_s"), "cpu_time_s": s.get("cpu_time_s"),
+            "cost_per_answer_cpu_s": s.get("cost_per_answer_cpu_s"),
+            "grain_steps": work.get("grain_steps"), "asleep_share": work.get("asleep_share"),
+            "copies": (s.get("uncertainty") or {}).get("copies"),
+            "window_s": (s.get("uncertainty") or {}).get("window_s"),
+            "profile_batches": s.get("profile_batches")}
+
+
+def report(args) -> int:
+    out = Path(args.out)
+    dirs = sorted((d for d in out.glob("seed_*") if d.is_dir() and _finished(d)),
+                  key=lambda d: int(d.name.split("_")[1]))
+    rows = [_row(d) for d in dirs]
+    ok = [r for r in rows if r["converged"]]
+    res = {"scene": "paper", "seeds": len(rows), "converged": len(ok), "rows": rows,
+           "quick_reference": QUICK_REFERENCE}
+    if rows:
+        res["median_wall_time_s"] = statistics.median(r["wall_time_s"] for r in rows)
+        res["median_cpu_time_s"] = statistics.median(r["cpu_time_s"] for r in rows)
+    if ok:
+        q = [r["flux_kg_per_m_s"] for r in ok]
+        mean = statistics.fmean(q)
+        # the error of the seeds' mean: their scatter if there are several, else the one
+        # run's own error
+        se = (statistics.stdev(q) / math.sqrt(len(q)) if len(q) > 1
+              else ok[0]["flux_std_error_kg_per_m_s"])
+        ref = QUICK_REFERENCE
+        res.update(mean_flux_kg_per_m_s=mean, mean_flux_std_error_kg_per_m_s=se,
+                   z_vs_quick=(mean - ref["flux_kg_per_m_s"]) / math.hypot(
+                       se, ref["flux_std_error_kg_per_m_s"]))
+    text = json.dumps(res, indent=1)
+    print(text)
+    if args.archive:
+        arch = Path(args.archive)
+        for d in dirs:
+            dest = arch / d.name
+            (dest / "figures").mkdir(parents=True, exist_ok=True)
+            for name in ("summary.json", "history.csv", "scene.toml"):
+                if (d / name).is_file():
+                    shutil.copy2(d / name, dest / name)
+            for f in (d / "figures").glob("*.csv"):
+                shutil.copy2(f, dest / "figures" / f.name)
+        (arch / "report.json").write_text(text + "\n")
+    return 0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("--seeds", type=lambda t: [int(x) for x in t.split(",")],
+                   default=[1, 2, 3, 4, 5])
+    r.add_argument("--out", default="runs/paper_seeds")
+    r.add_argument("--set", dest="sets", action="append", default=[])
+    q = sub.add_parser("report")
+    q.add_argument("--out", default="runs/paper_seeds")
+    q.add_argument("--archive", default=None)
+    args = p.parse_args(argv)
+    return run(args) if args.command == "run" else report(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
