@@ -57,7 +57,10 @@ FILES: tuple[tuple[str, str], ...] = (
      'session of the whole run `stages/iter_00/dem/lammps/` (one `lmp` per DEM '
      'check interval, each continuing from the restart the previous one left; '
      "every interval's `input.NNNN.lammps`, `log.NNNN.lammps` and "
-     '`stdout.NNNN.lammps` are kept)'),
+     '`stdout.NNNN.lammps` are kept); a library-mode LAMMPS stage keeps '
+     '`start.restart`, `start_state.npz`, `final_state.npz`, `replay.json` and '
+     '`replay.py` (`python replay.py` reruns it in a fresh LAMMPS, bit for bit: '
+     '[lammps.md](lammps.md))'),
     ('`stages/iter_NN/rerun.sh`, `checkpoint.{npz,json,sha256}`, `done.json`',
      'alternating mode: rerun this iteration by hand (`sandflow rerun`); the state '
      '`--resume` and `rerun` continue from, with the digest of both files (written '

@@ -129,6 +129,13 @@ class _Base:
         return drag_linear_coefficient(rel, st.diameter_m, a.density, a.kinematic_viscosity)
 
 
+#: the first lines of a library session's input.lammps: why `lmp -in` alone cannot run it
+LIBRARY_NOTE = ("# library mode: the wind's drag comes from sandflow's Python callback (fix "
+                "external),\n# so `lmp -in` alone stops at the first run. To rerun a stage: "
+                "python replay.py\n# in its directory stages/iter_NN/dem/ "
+                "(harness/grains/lammps/replay.py).\n")
+
+
 class LibrarySession(_Base):
     """In-process LAMMPS through the ``lammps`` module (one rank)."""
 
@@ -149,7 +156,7 @@ class LibrarySession(_Base):
                               from_restart=self.restart_given,
                               pour_damping_per_s=pour_damping_per_s)
         text = writer.input_text(scene, column, self.wind_U, spec)
-        (self.workdir / "input.lammps").write_text(text)
+        (self.workdir / "input.lammps").write_text(LIBRARY_NOTE + text)
         for cmd in writer.commands(text):
             self.command(cmd)
         self.command(f"reset_timestep {int(state.step)}")

@@ -214,6 +214,14 @@ class LammpsDEM(GrainSolver):
             self.prepare(workdir, progress)
         s = self._session
         s.set_wind(None if wind is None else wind.U_m_per_s)
+        rec = None
+        if workdir is not None and self.mode == "library":
+            # what a replay needs (replay.py): the stage begins from a restart it writes
+            # (LAMMPS then sets up exactly as a fresh process reading it does)
+            from .replay import START_RESTART, Recorder
+            Path(workdir).mkdir(parents=True, exist_ok=True)
+            s.write_restart(Path(workdir) / START_RESTART)
+            rec = Recorder(workdir, s.wind_U, s.state)
         dem, dt = self.scene.dem, self.cp.time_step_s
         depth = self.scene.bed.depth
         wall0 = time.perf_counter()
@@ -230,6 +238,8 @@ class LammpsDEM(GrainSolver):
         for k in range(max_intervals):
             acc = Accumulator(self.geom)
             samples = s.run(chunks * every, sample_every=every)
+            if rec is not None:
+                rec.run(chunks * every, every)
             for c, smp in enumerate(samples):
                 st = smp.state
                 acc.add_sample(st.y_m - depth, st.vx_m_per_s, st.diameter_m,
@@ -254,6 +264,8 @@ class LammpsDEM(GrainSolver):
         if getattr(s, "pair_history_restored", None) is not None:
             # started from a checkpoint's restart: were the pair contact histories restored?
             extra["lammps_pair_history_restored"] = bool(s.pair_history_restored)
+        if rec is not None:
+            rec.finish(s.state)
         if workdir is not None:
             Path(workdir).mkdir(parents=True, exist_ok=True)
             s.write_restart(Path(workdir) / "state.restart")
