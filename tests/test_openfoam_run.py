@@ -91,6 +91,7 @@ def test_dense_bed_drag_converges_balances_and_agrees_with_native(tmp_path):
     src = dense_bed_sources(solver.column, nu_t=first.nu_t_m2_per_s)
     prof = solver.solve(src, initial=first, workdir=tmp_path / "w1")
     assert prof.momentum_residual < MOMENTUM_TOLERANCE
+    _grain_fields_read_back(tmp_path / "w1", scene, src, prof)
     _replays_itself(tmp_path / "w1", tmp_path / "copy", prof)
     # the bed's drag takes nearly all of the drive, the floor almost nothing
     assert prof.extra["drag_integral_m2_per_s2"] > 0.99 * prof.extra["drive_integral_m2_per_s2"]
@@ -108,6 +109,40 @@ def test_dense_bed_drag_converges_balances_and_agrees_with_native(tmp_path):
     assert np.max(np.abs(prof.U_m_per_s[air] / native.U_m_per_s[air] - 1)) < 0.01
     assert np.max(np.abs(prof.reynolds_stress_m2_per_s2 - native.reynolds_stress_m2_per_s2)) \
         < 0.05 * scene.wind.u_star ** 2
+
+
+def _grain_fields_read_back(case, scene, src, prof):
+    """Issue 38, item 2: the drag was only per-row constants in constant/fvOptions. The
+    case's last time directory (and 0/) has the grains' fields, read back by pyvista (as
+    ParaView reads case.foam) with the values given: beta, C, u_p exactly, the force
+    density rho beta (u_p - U) with the solved U; the large logs but the last gzipped."""
+    import gzip
+    import pyvista as pv
+    latest = max((p for p in case.iterdir() if p.name.isdigit() and p.name != "0"),
+                 key=lambda p: int(p.name))
+    from harness.wind.openfoam import _read_field
+    reader = pv.OpenFOAMReader(str(case / "case.foam"))
+    reader.set_active_time_value(float(latest.name))
+    mesh = reader.read()["internalMesh"]
+    order = np.argsort(mesh.cell_centers().points[:, 1])
+    got = {k: np.asarray(mesh.cell_data[k])[order] for k in foam_case.GRAIN_FIELDS}
+    f = scene.air.density * src.beta_per_s * (src.u_p_m_per_s - prof.U_m_per_s)
+    want = {"sandflow_dragCoefficient": src.beta_per_s,
+            "sandflow_grainVolumeFraction": src.concentration,
+            "sandflow_grainVelocity": src.u_p_m_per_s, "sandflow_dragForceDensity": f}
+    for k, v in want.items():
+        g = got[k] if got[k].ndim == 1 else got[k][:, 0]
+        # VTK's reader gives float32; the files hold the doubles exactly
+        assert np.array_equal(g, np.asarray(v).astype(np.float32)), k
+        text = _read_field(latest / k)
+        assert np.array_equal(text if text.ndim == 1 else text[:, 0], v), k
+    assert np.all(got["sandflow_dragForceDensity"][:, 1:] == 0)
+    assert all((case / "0" / k).is_file() for k in foam_case.GRAIN_FIELDS)
+    n = prof.extra["segments"]
+    last = case / ("log.simpleFoam" if n == 1 else f"log.simpleFoam.{n}")
+    assert [p for p in case.glob("log.simpleFoam*") if p.suffix != ".gz"] == [last]
+    gz = sorted(case.glob("log.simpleFoam*.gz"))
+    assert len(gz) == n - 1 and all(b"Time = " in gzip.decompress(p.read_bytes()) for p in gz)
 
 
 def _replays_itself(case, copy, prof):
@@ -131,7 +166,9 @@ def _replays_itself(case, copy, prof):
                  key=lambda p: int(p.name))
     for name in ("U", "k", "epsilon", "nut"):
         assert (replay / latest.name / name).read_text() == (latest / name).read_text(), name
-    assert sorted(p.name for p in replay.glob("log.*")) == sorted(p.name for p in case.glob("log.*"))
+    # the run keeps its long logs but the last compressed (log.NAME.gz); the replay all whole
+    assert sorted(p.name for p in replay.glob("log.*")) == sorted(
+        p.name.removesuffix(".gz") for p in case.glob("log.*"))
 
 
 def test_stratified_sources_without_previous_profile_use_a_predictor(tmp_path):

@@ -53,7 +53,11 @@ FILES: tuple[tuple[str, str], ...] = (
      'command lines with the environment sandflow set, and its logs: each OpenFOAM '
      'case `stages/iter_NN/wind/` (with `case.foam`; `sh commands.sh` replays the '
      'whole solve, dictionary edits included, in a fresh `replay/`, never '
-     'overwriting a log: [openfoam.md](openfoam.md)); the standalone LAMMPS '
+     'overwriting a log; the grains as fields `sandflow_dragCoefficient`, '
+     '`sandflow_grainVolumeFraction`, `sandflow_grainVelocity`, '
+     '`sandflow_dragForceDensity` in `0/` and the last time directory; its long '
+     "logs but the last segment's gzipped, `log.NAME.gz`: [openfoam.md](openfoam.md)); "
+     'the standalone LAMMPS '
      'session of the whole run `stages/iter_00/dem/lammps/` (one `lmp` per DEM '
      'check interval, each continuing from the restart the previous one left; '
      "every interval's `input.NNNN.lammps`, `log.NNNN.lammps` and "

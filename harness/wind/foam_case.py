@@ -357,6 +357,66 @@ def case_files(scene: Scene, column: Column, sources: GrainSources | None, *,
     return out
 
 
+#: the grains' fields sandflow writes into a case (0/ and the last time directory), for
+#: ParaView and pyvista: name -> (class, OpenFOAM dimensions, what, unit). Prefixed, so they
+#: never clash with OpenFOAM's own (its ``C`` is the cell centres, sandflow's C the grain
+#: volume fraction)
+GRAIN_FIELDS = {
+    "sandflow_dragCoefficient": ("volScalarField", "[0 0 -1 0 0 0 0]",
+                                 "drag coefficient beta of the grains on the air", "1/s"),
+    "sandflow_grainVolumeFraction": ("volScalarField", "[0 0 0 0 0 0 0]",
+                                     "grain volume fraction C", "1"),
+    "sandflow_grainVelocity": ("volVectorField", "[0 1 -1 0 0 0 0]",
+                               "drag-weighted grain velocity u_p (x)", "m/s"),
+    "sandflow_dragForceDensity": ("volVectorField", "[1 -2 -2 0 0 0 0]",
+                                  "drag force density on the air rho beta (u_p - U) (x)",
+                                  "N/m^3"),
+}
+
+
+def grain_field_values(scene: Scene, sources: GrainSources | None, U_m_per_s,
+                       n: int) -> dict[str, np.ndarray]:
+    """The values of GRAIN_FIELDS per cell (column order) for these sources under the wind
+    U (the force density's U; zeros without sources)."""
+    src = sources if sources is not None else GrainSources.none(n)
+    beta = np.asarray(src.beta_per_s, float)
+    u_p = np.asarray(src.u_p_m_per_s, float)
+    return {"sandflow_dragCoefficient": beta,
+            "sandflow_grainVolumeFraction": np.asarray(src.concentration, float),
+            "sandflow_grainVelocity": u_p,
+            "sandflow_dragForceDensity": scene.air.density * beta * (u_p - np.asarray(
+                U_m_per_s, float)) + 0.0}          # + 0.0: no "-0.0" where beta is 0
+
+
+def grain_field_files(scene: Scene, sources: GrainSources | None, U_m_per_s, n: int,
+                      location: str) -> dict[str, str]:
+    """{field name: file text} of GRAIN_FIELDS for the time directory ``location``."""
+    values = grain_field_values(scene, sources, U_m_per_s, n)
+    out = {}
+    for name, (cls, dims, what, unit) in GRAIN_FIELDS.items():
+        vector = cls == "volVectorField"
+        zero = "uniform (0 0 0)" if vector else "uniform 0"
+        out[name] = (
+            "/*--------------------------------*- C++ -*----------------------------------*\\\n"
+            f"  Written by sandflow (harness/wind/foam_case.py): {what}, {unit}.\n"
+            "  Not read by simpleFoam; for ParaView and pyvista (docs/openfoam.md).\n"
+            "\\*---------------------------------------------------------------------------*/\n"
+            f"FoamFile\n{{\n    version     2.0;\n    format      ascii;\n"
+            f"    class       {cls};\n    location    \"{location}\";\n"
+            f"    object      {name};\n}}\n\n"
+            f"dimensions      {dims};\n\n"
+            f"internalField   {_internal_field(values[name], vector=vector)};\n\n"
+            "boundaryField\n{\n"
+            f"    floor\n    {{\n        type            calculated;\n"
+            f"        value           {zero};\n    }}\n"
+            f"    top\n    {{\n        type            calculated;\n"
+            f"        value           {zero};\n    }}\n"
+            "    left\n    {\n        type            cyclic;\n    }\n"
+            "    right\n    {\n        type            cyclic;\n    }\n"
+            "    frontAndBack\n    {\n        type            empty;\n    }\n}\n")
+    return out
+
+
 #: the dictionaries sandflow edits between segments; each is kept as written in NAME.orig
 EDITED = ("system/controlDict", "system/fvSolution")
 FOAM_FILE = "case.foam"   # empty: what ParaView's OpenFOAM reader opens

@@ -108,6 +108,36 @@ def _latest_time_dir(case: Path) -> Path:
     return max(times)[1]
 
 
+def _write_grain_fields(time_dir: Path, scene: Scene, sources, U_m_per_s) -> None:
+    """The grains' fields (foam_case.GRAIN_FIELDS) into one time directory of the case."""
+    n = len(np.asarray(U_m_per_s))
+    for name, text in foam_case.grain_field_files(scene, sources, U_m_per_s, n,
+                                                  time_dir.name).items():
+        (time_dir / name).write_text(text)
+
+
+#: logs at least this long (bytes) are kept gzip-compressed once their solve is accepted,
+#: except the last simpleFoam segment's, which stays whole (docs/rundir.md)
+TRIM_LOGS_ABOVE_BYTES = 64 * 1024
+
+
+def _trim_logs(case: Path, last_log: Path) -> None:
+    """gzip every large log of the case but the last segment's (a steady solve of
+    quick's column wrote 1.3 MB + 5 x 0.43 MB of simpleFoam logs; compressed about a
+    tenth); the originals are removed once the .gz is whole."""
+    import gzip
+    for log in sorted(case.glob("log.*")):
+        if (log == last_log or log.suffix == ".gz" or not log.is_file()
+                or log.stat().st_size < TRIM_LOGS_ABOVE_BYTES):
+            continue
+        gz = log.with_name(log.name + ".gz")
+        tmp = gz.with_name(f".{gz.name}.tmp")
+        with open(log, "rb") as src, gzip.open(tmp, "wb", compresslevel=6) as dst:
+            shutil.copyfileobj(src, dst)
+        tmp.replace(gz)
+        log.unlink()
+
+
 def _clean_stale(case: Path, keep_attempts: bool = False) -> None:
     """Remove results of an earlier run in this case dir (time dirs > 0, processors, its
     replay and extrapolations; its failed attempts unless keep_attempts: a retry keeps
@@ -125,6 +155,8 @@ def _clean_stale(case: Path, keep_attempts: bool = False) -> None:
         if stale and p.is_dir():
             shutil.rmtree(p)
         elif p.name == launch.COMMANDS_FILE:   # a new solve records its own commands
+            p.unlink()
+        elif p.name.startswith("log.") and p.name.endswith(".gz"):   # an earlier solve's
             p.unlink()
 
 
@@ -395,8 +427,10 @@ class OpenFOAMWind(WindSolver):
         plan = foam_case.solve_plan(self.scene, self.column, rows,
                                     foam_case.initial_fields(self.scene, self.column, initial))
         sinks = rows.k_Sp.min(initial=0.0) < 0 or rows.epsilon_Sp.min(initial=0.0) < 0
+        U0 = foam_case.initial_fields(self.scene, self.column, initial)["U"]
         for attempt in range(1, MAX_ATTEMPTS + 1):
             foam_case.write_case(files, case)
+            _write_grain_fields(case / "0", self.scene, sources, U0)
             if attempt > 1:
                 self._edit_case(case, plan, min(plan.first_iterations, plan.max_iterations))
             try:
@@ -437,6 +471,9 @@ class OpenFOAMWind(WindSolver):
                                      k_sink_ratio=plan.sink_ratio,
                                      extrapolations=control.jumps)
                 self._say(case, f"steady after {profile.iterations} SIMPLE iterations")
+                _write_grain_fields(_latest_time_dir(case), self.scene, sources,
+                                    profile.U_m_per_s)
+                _trim_logs(case, logs[-1])
                 return profile
             # residualControl never fired (k/epsilon residuals bounce where k is bounded)
             # or fired too early: continue from the latest time without it
