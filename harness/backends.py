@@ -66,6 +66,21 @@ class Backend:
                              f"--{self.role}", self.name) from None
 
 
+#: the parts of the native DEM the batch code reaches through the registry (never by
+#: importing the backend: lint-imports forbids it): the force loop's thread setting and
+#: numba's compile cache
+NATIVE_DEM_PARTS = ("threads", "jitcache")
+
+
+def native_dem(part: str):
+    """``harness.grains.native.<part>`` for a part of NATIVE_DEM_PARTS, loaded lazily: the
+    runner, the sweeps, the copies and the compile command set the DEM's threads and check
+    its cache through here."""
+    if part not in NATIVE_DEM_PARTS:
+        raise ValueError(f"native_dem({part!r}): one of {NATIVE_DEM_PARTS}")
+    return importlib.import_module(f"harness.grains.native.{part}")
+
+
 REGISTRY: tuple[Backend, ...] = (
     Backend("fluid", "native", "harness.wind.native", "NativeWind", "built in",
             supports=("concurrent",)),

@@ -14,7 +14,7 @@ import sys
 import tempfile
 import time
 
-from .grains.native.jitcache import NOTICE, cached
+from .backends import native_dem
 
 _WARM = ["bed.grains=40", "fluid.cells=12", "dem.settle_time=0.01",
          "dem.check_interval=0.005", "coupling.mode=concurrent",
@@ -44,12 +44,13 @@ def warm() -> float:
 
 
 def main() -> int:
-    was = cached()
+    jit = native_dem("jitcache")
+    was = jit.cached()
     if was:
         print("sandflow: the native DEM's kernels are compiled (numba cache found)",
               file=sys.stderr)
         return 0
-    print(f"sandflow: {NOTICE}", file=sys.stderr, flush=True)
+    print(f"sandflow: {jit.NOTICE}", file=sys.stderr, flush=True)
     seconds = warm()
     print(f"sandflow: compiled in {seconds:.0f} s", file=sys.stderr)
     return 0

@@ -302,8 +302,10 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         if ranks > 1 and not parallel_codes:
             progress.say(f"note: --np {ranks} has no effect: the native backends run serially")
         if grains is not None and grains.name == "native":
-            from .grains.native.jitcache import NOTICE, cached, repair
-            damaged = repair()
+            from .backends import native_dem
+            jit = native_dem("jitcache")
+            NOTICE, cached = jit.NOTICE, jit.cached
+            damaged = jit.repair()
             if damaged:
                 progress.say(f"warning: numba's cache of {', '.join(damaged)} could not be "
                              "read (damaged); removed, to be compiled afresh")
@@ -587,9 +589,9 @@ def copies_for(scene, copies, scheduler: str | None = None) -> int:
 
 def _threads(n: int | None) -> int:
     """Set the native DEM's threads (--threads); a bad count is bad input (exit 2)."""
-    from .grains.native import threads
+    from .backends import native_dem
     try:
-        return threads.use(n)
+        return native_dem("threads").use(n)
     except ValueError as exc:
         raise SceneError(f"--threads {n}: {exc}", "--threads", n) from None
 

@@ -240,8 +240,8 @@ def _worker_init(n: int) -> None:
     SIGINT is ignored: a terminal's Ctrl-C reaches the whole process group, and the
     batch, interrupted, stops its workers with SIGTERM (_pool_closer)."""
     import signal
-    from .grains.native import threads
-    threads.set_default(n)
+    from .backends import native_dem
+    native_dem("threads").set_default(n)
     signal.signal(signal.SIGTERM, _worker_sigterm)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGHUP, signal.SIG_IGN)     # as SIGINT: the batch stops its workers
@@ -273,7 +273,8 @@ def one_point_per_worker(fn, *args):
     second waits; the scheduler's other workers are not held up) and sets the native DEM's
     threads to the worker's thread count, the cores of its job."""
     from distributed import Lock, get_worker
-    from .grains.native import threads
+    from .backends import native_dem
+    threads = native_dem("threads")
     w = get_worker()
     n = getattr(getattr(w, "state", None), "nthreads", None) or getattr(w, "nthreads", 1)
     with Lock(POINT_LOCK.format(address=w.address)):
@@ -299,7 +300,8 @@ def executor(workers: int, scheduler: str | None):
     if workers > 1:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
-        from .grains.native.threads import available
+        from .backends import native_dem
+        available = native_dem("threads").available
         # each worker's native DEM gets its share of the cores (threads spinning on a
         # core another process holds cost far more than they save)
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),

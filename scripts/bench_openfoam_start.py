@@ -1,5 +1,5 @@
 """What a coupled run's first OpenFOAM solve costs, with and without the segment
-extrapolation (harness/wind/openfoam.py, EXTRAPOLATION_*), side by side in one run.
+extrapolation (harness/wind/openfoam/solver.py, EXTRAPOLATION_*), side by side in one run.
 
     .venv/bin/python scripts/bench_openfoam_start.py SOURCES [--scene quick] [--set k=v ...]
                                                      [--only on|off]
@@ -24,7 +24,7 @@ from harness.crosscheck import grain_sources, load_sources
 from harness.scene import load
 from harness.wind.loglaw import log_law_wind
 from harness.wind.native import NativeWind
-from harness.wind.openfoam import OpenFOAMWind
+from harness.wind.openfoam.solver import OpenFOAMWind
 
 
 def main(argv=None) -> int:

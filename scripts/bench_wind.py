@@ -65,7 +65,7 @@ def main(argv=None) -> int:
            "native_momentum_residual": prof.momentum_residual}
     if not a.no_openfoam and shutil.which("simpleFoam"):
         try:
-            from harness.wind.openfoam import OpenFOAMWind
+            from harness.wind.openfoam.solver import OpenFOAMWind
         except ImportError as exc:
             out["openfoam"] = f"not available: {exc}"
         else:

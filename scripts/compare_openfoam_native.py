@@ -19,7 +19,7 @@ from pathlib import Path
 from harness.crosscheck import dense_bed_sources, grain_sources, load_sources, wind_comparison
 from harness.scene import load
 from harness.wind.native import NativeWind
-from harness.wind.openfoam import OpenFOAMWind
+from harness.wind.openfoam.solver import OpenFOAMWind
 
 
 def compare(label, scene, po, pn):

@@ -303,7 +303,7 @@ def wind_map() -> dict:
         "native default (Newton, semi-implicit)": lambda src: NativeWind(scene).solve(src),
     }
     if shutil.which("simpleFoam"):
-        from harness.wind.openfoam import OpenFOAMWind
+        from harness.wind.openfoam.solver import OpenFOAMWind
         solvers["OpenFOAM (implicit porosity)"] = lambda src: OpenFOAMWind(scene).solve(src)
     rec = {"layer_m": LAYER_M, "fluid_step_s": FLUID_STEP_S, "overrides": WIND,
            "explicit_limit_beta_per_s": 2.0 / FLUID_STEP_S, "points": []}

@@ -1,6 +1,7 @@
 """The architecture is checked, not promised: import-linter's contracts (pyproject.toml:
-backends never import each other; physics < scene < wind < grains < coupling < runner <
-cli) and ruff (pyflakes and pycodestyle errors) pass on the whole code base."""
+backends never import each other; one stack of layers over every module of harness/;
+nothing above the backends imports a backend's implementation) and ruff (pyflakes and
+pycodestyle errors) pass on the whole code base."""
 from __future__ import annotations
 
 import shutil
@@ -25,7 +26,21 @@ def test_import_contracts_are_kept():
     proc = subprocess.run([_tool("lint-imports")], cwd=ROOT, capture_output=True, text=True,
                           timeout=300)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
-    assert "2 kept, 0 broken" in proc.stdout
+    assert "3 kept, 0 broken" in proc.stdout
+
+
+def test_the_layers_cover_every_module_of_harness():
+    """Issue 40: 39 % of harness/ sat outside the layers contract. Every top-level module
+    and package of harness/ is now a layer (a new one must be placed in the stack)."""
+    import tomllib
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    layers = next(c for c in cfg["contracts"] if c["type"] == "layers")["layers"]
+    named = {m.strip() for layer in layers for m in layer.replace(":", "|").split("|")}
+    here = {f"harness.{p.stem}" for p in (ROOT / "harness").glob("*.py")
+            if p.name != "__init__.py"}
+    here |= {f"harness.{p.parent.name}" for p in (ROOT / "harness").glob("*/__init__.py")}
+    assert here - named == set(), sorted(here - named)
+    assert named - here == set(), sorted(named - here)
 
 
 def test_ruff_passes():

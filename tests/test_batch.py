@@ -126,7 +126,7 @@ def test_openfoam_two_ranks_recorded_and_rerunnable_by_hand(tmp_path):
     copy = tmp_path / "by_hand"
     shutil.copytree(case, copy)
     subprocess.run(["sh", str(copy / launch.COMMANDS_FILE)], check=True, timeout=600)
-    from harness.wind.openfoam import REPLAY_DIR, _latest_time_dir, _read_field
+    from harness.wind.openfoam.solver import REPLAY_DIR, _latest_time_dir, _read_field
     a = _read_field(_latest_time_dir(case) / "U")[:, 0]
     b = _read_field(_latest_time_dir(copy / REPLAY_DIR) / "U")[:, 0]
     assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(a))

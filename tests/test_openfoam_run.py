@@ -13,9 +13,9 @@ from harness import launch
 from harness.crosscheck import dense_bed_sources
 from harness.errors import SolverError
 from harness.scene import load
-from harness.wind import foam_case
+from harness.wind.openfoam.solver import foam_case
 from harness.wind.grid import column
-from harness.wind.openfoam import MOMENTUM_TOLERANCE, OpenFOAMWind
+from harness.wind.openfoam.solver import MOMENTUM_TOLERANCE, OpenFOAMWind
 
 pytestmark = pytest.mark.openfoam
 
@@ -120,7 +120,7 @@ def _grain_fields_read_back(case, scene, src, prof):
     import pyvista as pv
     latest = max((p for p in case.iterdir() if p.name.isdigit() and p.name != "0"),
                  key=lambda p: int(p.name))
-    from harness.wind.openfoam import _read_field
+    from harness.wind.openfoam.solver import _read_field
     reader = pv.OpenFOAMReader(str(case / "case.foam"))
     reader.set_active_time_value(float(latest.name))
     mesh = reader.read()["internalMesh"]

@@ -16,10 +16,10 @@ import pytest
 from reference import REFERENCE_SCENE
 from harness.errors import SolverError
 from harness.scene import load
-from harness.wind import foam_case
+from harness.wind.openfoam.solver import foam_case
 from harness.wind.base import GrainSources, WindProfile
 from harness.wind.grid import column
-from harness.wind.openfoam import parse_log
+from harness.wind.openfoam.solver import parse_log
 
 REFERENCE = Path(__file__).parent / "data" / "foam_reference" / "small_bed"
 NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
@@ -285,7 +285,7 @@ def test_replace_internal_field_swaps_only_the_cell_values():
 
 
 def test_extrapolation_only_for_a_steady_geometric_decay():
-    from harness.wind.openfoam import _extrapolation_factor
+    from harness.wind.openfoam.solver import _extrapolation_factor
     assert _extrapolation_factor([8e-4, 4e-4, 2e-4]) == pytest.approx(1.0)     # rho 0.5
     assert _extrapolation_factor([1e-3, 9e-4, 8.1e-4]) == pytest.approx(9.0)   # rho 0.9
     assert _extrapolation_factor([4e-4, 2e-4]) is None                      # too few
@@ -297,7 +297,7 @@ def test_extrapolation_only_for_a_steady_geometric_decay():
 def test_a_constant_small_segment_change_is_a_stall():
     """A period-2 cycle below U_CHANGE_TOLERANCE that fails another acceptance test (the
     momentum balance) must halve the relaxation, not run out the budget."""
-    from harness.wind.openfoam import U_CHANGE_TOLERANCE, _stalled
+    from harness.wind.openfoam.solver import U_CHANGE_TOLERANCE, _stalled
     small = 0.88 * U_CHANGE_TOLERANCE
     assert _stalled([small, small])
     assert _stalled([1e-3, 9.9e-4])
@@ -310,7 +310,7 @@ def test_the_continuation_controller_on_synthetic_segment_sequences():
     """harness.wind.openfoam.Continuation, driven as _iterate_case drives it, without
     OpenFOAM: a geometric decay is extrapolated and then accepted, a cycle is a stall, a
     parallel case never jumps, and the jump count is bounded."""
-    from harness.wind.openfoam import (ITERATION_ERROR_TOLERANCE, MAX_EXTRAPOLATIONS,
+    from harness.wind.openfoam.solver import (ITERATION_ERROR_TOLERANCE, MAX_EXTRAPOLATIONS,
                                        U_CHANGE_TOLERANCE, Continuation)
     c = Continuation()
     # rho = 0.5: no verdict from one or two segments, a jump of rho/(1-rho) = 1 at three

@@ -267,7 +267,7 @@ def test_openfoam_strong_drag_converges_or_fails_loudly():
     """OpenFOAM's drag is an implicit porosity source: a weak layer converges; a strong one
     either converges with a closed momentum balance or raises SolverError (exit 3) naming
     what did not converge; it never hands back an unconverged profile."""
-    from harness.wind.openfoam import OpenFOAMWind
+    from harness.wind.openfoam.solver import OpenFOAMWind
     # a 10 cm column: the 1 cm layer is what is judged, and SIMPLE reaches the steady state
     # of the weak and strong layers 8 and 15 times sooner than on quick's 1 m
     scene = load("quick", ["bed.grains=0", "fluid.cells=20", "domain.height=0.1"])

@@ -16,10 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..coupling.start import GRAINS_FILE, STATE_DIR
 from ..errors import SceneError
 from ..grains.native.engine import Engine
-from ..grains.state_io import load_state
+from ..grains.state_io import GRAINS_FILE, STATE_DIR, load_state
 
 
 def last_state(run: Path):

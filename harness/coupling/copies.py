@@ -69,14 +69,14 @@ class CopyWorker:
         self.k = int(k)
         self._cpu0 = time.process_time()
         from ..backends import grain_solver, parallel_options, wind_solver
-        from ..grains.native import threads as native_threads
+        from ..backends import native_dem
         from ..machine import load_machine
         from ..output.progress import Progress
         from ..scene import load
         from ..wind.grid import column
         from . import saturated
         from .start import load_start
-        native_threads.use(max(1, int(threads)))
+        native_dem("threads").use(max(1, int(threads)))
         run = Path(run_dir)
         scene = load(str(run / "scene.toml"))
         col = column(scene)

@@ -47,10 +47,7 @@ from ..scene.model import Scene
 from ..wind.base import GrainSources, WindProfile
 from ..wind.grid import Column
 
-STATE_DIR = "state"
-GRAINS_FILE = "grains.npz"
-WIND_FILE = "wind.npz"
-META_FILE = "meta.json"
+from ..grains.state_io import GRAINS_FILE, META_FILE, STATE_DIR, WIND_FILE  # noqa: F401
 START_COPY_DIR = "stages/start"      # a --from run's copy of the state it started from
 START_RECORD = "stages/start.json"   # how the run started (--from path or the seeding)
 FORMAT = 1

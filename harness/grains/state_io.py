@@ -21,6 +21,13 @@ from .base import GrainState
 _FIELDS = ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s", "diameter_m")
 DIGEST_KEY = "digest__sha256"
 
+#: the layout of a run's saved final state (coupling/start.py writes it, ``--from`` and the
+#: analyses read it): RUN/state/{grains.npz, wind.npz, meta.json}
+STATE_DIR = "state"
+GRAINS_FILE = "grains.npz"
+WIND_FILE = "wind.npz"
+META_FILE = "meta.json"
+
 
 def cache_directory(env_var: str, name: str) -> Path | None:
     """A cache of states: ``$env_var`` (a directory; ``off`` turns the cache off: None),

@@ -1,6 +1,6 @@
 """Diagnostics of a solved wind column shared by every backend (native, OpenFOAM).
 
-The definitions are the native solver's (harness/wind/native.py, fv_column.py), so both
+The definitions are the native solver's (harness/wind/native/solver.py, fv_column.py), so both
 backends report stresses and u* the same way. All stresses are kinematic (m^2/s^2);
 heights in m from the initial bed surface.
 """

@@ -30,12 +30,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..physics.constants import GRAVITY_M_PER_S2
-from ..scene.model import Scene
-from .base import GrainSources
-from .grid import Column
-from .profile_tools import buoyancy_gradient
-from .wallfunctions import epsilon_wall, nut_rough_wall, y_plus_lam
+from ...physics.constants import GRAVITY_M_PER_S2
+from ...scene.model import Scene
+from ..base import GrainSources
+from ..grid import Column
+from ..profile_tools import buoyancy_gradient
+from ..wallfunctions import epsilon_wall, nut_rough_wall, y_plus_lam
 
 TINY = 1e-300
 # Ambient floor (as OpenFOAM's kMin = epsilonMin = SMALL = 1e-15 bound k and epsilon):

@@ -27,12 +27,12 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import solve_banded
 
-from ..errors import SolverError
-from ..scene.model import Scene
-from .base import GrainSources, WindProfile, WindSolver
+from ...errors import SolverError
+from ...scene.model import Scene
+from ..base import GrainSources, WindProfile, WindSolver
 from .fv_column import ColumnModel, segregated_sweep
-from .grid import column
-from .profile_tools import recover_u_star, stresses
+from ..grid import column
+from ..profile_tools import recover_u_star, stresses
 
 BANDS = 5          # interleaved 3 unknowns per cell, neighbours only: |row - col| <= 5
 COLOURS = 2 * BANDS + 1

@@ -19,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import launch
-from ..errors import CommandFailed, Runaway, SceneError, SolverError
-from ..scene.model import Scene
-from . import foam_case, loglaw, profile_tools
-from .base import GrainSources, WindProfile, WindSolver
-from .grid import column as build_column
+from ... import launch
+from ...errors import CommandFailed, Runaway, SceneError, SolverError
+from ...scene.model import Scene
+from . import foam_case
+from .. import loglaw, profile_tools
+from ..base import GrainSources, WindProfile, WindSolver
+from ..grid import column as build_column
 
 #: |drive - wall - drag| / drive above which a run is declared not converged
 MOMENTUM_TOLERANCE = 1.0e-4

@@ -32,13 +32,13 @@ from string import Template
 
 import numpy as np
 
-from ..errors import SolverError
-from ..physics.constants import GRAVITY_M_PER_S2
-from ..scene.model import Scene
-from ..templates import read_template
-from .base import GrainSources, WindProfile
-from .grid import Column
-from .profile_tools import buoyancy_gradient
+from ...errors import SolverError
+from ...physics.constants import GRAVITY_M_PER_S2
+from ...scene.model import Scene
+from ...templates import read_template
+from ..base import GrainSources, WindProfile
+from ..grid import Column
+from ..profile_tools import buoyancy_gradient
 
 CASE_FILES = (
     "system/controlDict", "system/fvSchemes", "system/fvSolution", "system/blockMeshDict",
@@ -398,7 +398,7 @@ def grain_field_files(scene: Scene, sources: GrainSources | None, U_m_per_s, n: 
         zero = "uniform (0 0 0)" if vector else "uniform 0"
         out[name] = (
             "/*--------------------------------*- C++ -*----------------------------------*\\\n"
-            f"  Written by sandflow (harness/wind/foam_case.py): {what}, {unit}.\n"
+            f"  Written by sandflow (harness/wind/openfoam/foam_case.py): {what}, {unit}.\n"
             "  Not read by simpleFoam; for ParaView and pyvista (docs/openfoam.md).\n"
             "\\*---------------------------------------------------------------------------*/\n"
             f"FoamFile\n{{\n    version     2.0;\n    format      ascii;\n"
