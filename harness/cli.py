@@ -21,6 +21,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .backends import DEM, FLUID     # the registry's names, not a list kept here
     p = _Parser(prog="sandflow", description="Wind-blown sand: k-epsilon wind fused with "
                 "granular DEM (Gotoh, Sakai & Harada).")
     p.add_argument("--version", action="version", version=f"sandflow {__version__}")
@@ -52,8 +53,8 @@ def _parser() -> argparse.ArgumentParser:
     scene_args(r)
     r.add_argument("--out", required=True, help="run directory (refused if not empty)")
     r.add_argument("--force", action="store_true", help="overwrite a non-empty run directory")
-    r.add_argument("--fluid", default="native", help="wind backend: native | openfoam")
-    r.add_argument("--dem", default="native", help="grain backend: native | lammps")
+    r.add_argument("--fluid", default="native", help=f"wind backend: {' | '.join(FLUID)}")
+    r.add_argument("--dem", default="native", help=f"grain backend: {' | '.join(DEM)}")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     r.add_argument("--resume", action="store_true",
                    help="continue the interrupted run in --out from its last finished "
@@ -102,8 +103,8 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
     w.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a Dask distributed scheduler, e.g. tcp://HOST:8786")
-    w.add_argument("--fluid", default="native", help="wind backend: native | openfoam")
-    w.add_argument("--dem", default="native", help="grain backend: native | lammps")
+    w.add_argument("--fluid", default="native", help=f"wind backend: {' | '.join(FLUID)}")
+    w.add_argument("--dem", default="native", help=f"grain backend: {' | '.join(DEM)}")
     w.add_argument("--quiet", action="store_true", help="no progress lines")
     mpi_args(w)
 

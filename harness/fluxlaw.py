@@ -807,6 +807,7 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
 
 def add_arguments(p) -> None:
     """The ``sandflow fluxlaw`` options (after the scene and --set)."""
+    from .backends import DEM, FLUID     # the registry's names
     p.add_argument("--out", required=True, help="fluxlaw directory (rerun into it to resume)")
     p.add_argument("--u-star", dest="u_star", required=True, metavar="A:B:STEP",
                    help="u* from A to B in steps of STEP, m/s (descending if A > B)")
@@ -822,8 +823,8 @@ def add_arguments(p) -> None:
     p.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="a Dask distributed scheduler, e.g. tcp://HOST:8786")
-    p.add_argument("--fluid", default="native", help="wind backend: native | openfoam")
-    p.add_argument("--dem", default="native", help="grain backend: native | lammps")
+    p.add_argument("--fluid", default="native", help=f"wind backend: {' | '.join(FLUID)}")
+    p.add_argument("--dem", default="native", help=f"grain backend: {' | '.join(DEM)}")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--report", action="store_true", help="run nothing: write fluxlaw.csv, "
                    ".json and .png from the points that finished")

@@ -1,7 +1,6 @@
 """The native k-epsilon column (harness.wind.native): the issue-3 acceptance checks."""
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -177,19 +176,16 @@ def test_failed_solve_raises_with_iteration_and_residual():
         NativeWind(load(REFERENCE_SCENE)).solve(bad)
 
 
-def test_speed_100_cells_with_sources():
+def test_a_100_cell_solve_converges_and_its_warm_restart_takes_fewer_iterations():
+    """The coupler's next solve starts from the last one (frozen buoyancy from it): it
+    must converge in fewer iterations than the cold solve. Issue 40: this test asserted
+    wall times (< 0.5 s), which a loaded machine breaks; speed is scripts/bench_wind.py's."""
     scene = load(REFERENCE_SCENE, ["bed.depth=0.02", "fluid.cells=80"])
     src, _ = _drag_layer(scene)
-    NativeWind(scene).solve(src)   # warm-up (imports, caches)
     w = NativeWind(scene)
     assert w.column.n == 100
-    t0 = time.perf_counter()
     p = w.solve(src)
-    dt = time.perf_counter() - t0
-    # the coupler's next solve: frozen buoyancy from this one, started from it
-    t1 = time.perf_counter()
     q = w.solve(src, initial=p)
-    dt2 = time.perf_counter() - t1
-    print(f"native 100-cell solve with sources: {dt * 1e3:.1f} ms ({p.iterations} it); "
-          f"frozen re-solve from it: {dt2 * 1e3:.1f} ms ({q.iterations} it)")
-    assert p.converged and q.converged and dt < 0.5 and dt2 < 0.5
+    assert p.converged and q.converged
+    assert q.iterations < p.iterations, (q.iterations, p.iterations)
+    assert np.max(np.abs(q.U_m_per_s - p.U_m_per_s)) < 1e-3 * np.max(p.U_m_per_s)
