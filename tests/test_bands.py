@@ -8,22 +8,18 @@ import json
 import numpy as np
 import pytest
 
-from reference import REFERENCE_SCENE
 from harness.coupling.bands import BATCHES, BatchProfiles, std_errors
-from harness.grains.stats import Accumulator, Geometry
+from harness.grains.stats import Accumulator
 from harness.output.rundir import read_table
 from harness.scene import load
-from harness.wind.grid import column
 
 D = 3.0e-4
 
 
 @pytest.fixture(scope="module")
 def geom():
-    s = load(REFERENCE_SCENE)
-    return Geometry(width_m=s.bed.width, thickness_m=D, bed_depth_m=s.bed.depth,
-                    top_m=s.domain.height, bin_height_m=D, grain_density_kg_m3=2650.0,
-                    air_density_kg_m3=1.2, column=column(s))
+    from test_dem_stats import reference_geometry
+    return reference_geometry()
 
 
 def _block(geom, rng, n=40):
@@ -102,7 +98,7 @@ def test_the_paper_scene_holds_its_transport_and_a_narrow_override_warns(capsys)
     paper's scene now expects at least 15, and an override that leaves fewer than 10
     is warned of (and still runs: the reduced run below)."""
     from harness.cli import main
-    from harness.scene import load, report
+    from harness.scene import report
     rep = report(load("paper"))
     assert rep["expected_grains_in_flight"] >= 15, rep["expected_grains_in_flight"]
     assert main(["check", "paper"]) == 0

@@ -15,6 +15,12 @@ D = 3.0e-4
 
 @pytest.fixture(scope="module")
 def geom():
+    return reference_geometry()
+
+
+def reference_geometry() -> Geometry:
+    """The statistics' geometry of the pinned reference scene, bins of one diameter
+    (tests/test_bands.py uses it too)."""
     s = load(REFERENCE_SCENE)
     return Geometry(width_m=s.bed.width, thickness_m=D, bed_depth_m=s.bed.depth,
                     top_m=s.domain.height, bin_height_m=D, grain_density_kg_m3=2650.0,
