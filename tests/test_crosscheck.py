@@ -59,7 +59,8 @@ def test_reduced_crosscheck_writes_consistent_metrics(tmp_path, capsys):
         assert (out / png).stat().st_size > 1000 and f"]({png})" in md
     assert md.count("not run") == len(cc.NOT_RUN)
     assert all(n.replace("|", r"\|") in md for n in names)   # | escaped in the table
-    assert (out / "cases" / "clear_air" / "log.simpleFoam").is_file()
+    assert any((out / "cases" / "clear_air" / n).is_file()       # whole or gzipped
+               for n in ("log.simpleFoam", "log.simpleFoam.gz"))
 
 
 @pytest.mark.parametrize("bad", ["non-finite", "missing", "wrong length"])

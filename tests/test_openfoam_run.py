@@ -111,6 +111,12 @@ def test_dense_bed_drag_converges_balances_and_agrees_with_native(tmp_path):
         < 0.05 * scene.wind.u_star ** 2
 
 
+def _kept_log(case) -> bool:
+    """The case's first simpleFoam log is kept: whole, or gzipped once a later segment's
+    log took over (docs/openfoam.md, "Logs trimmed")."""
+    return (case / "log.simpleFoam").is_file() or (case / "log.simpleFoam.gz").is_file()
+
+
 def _grain_fields_read_back(case, scene, src, prof):
     """Issue 38, item 2: the drag was only per-row constants in constant/fvOptions. The
     case's last time directory (and 0/) has the grains' fields, read back by pyvista (as
@@ -176,7 +182,7 @@ def test_stratified_sources_without_previous_profile_use_a_predictor(tmp_path):
     solver = OpenFOAMWind(scene)
     src = dense_bed_sources(solver.column)
     prof = solver.solve(src, workdir=tmp_path / "w")
-    assert (tmp_path / "w" / "predictor" / "log.simpleFoam").is_file()
+    assert _kept_log(tmp_path / "w" / "predictor")
     assert prof.momentum_residual < MOMENTUM_TOLERANCE
     assert prof.extra["segments"] >= 1 and np.all(prof.k_m2_per_s2 > 0)
 
@@ -229,7 +235,7 @@ def test_sources_of_a_coupled_run_agree_with_native(tmp_path):
     src = grain_sources(arrays, start.nu_t_m2_per_s)
     prof = solver.solve(src, initial=start, workdir=tmp_path / "w")
     ref = native.solve(src, initial=start)
-    assert (tmp_path / "w" / "clear_air" / "log.simpleFoam").exists()
+    assert _kept_log(tmp_path / "w" / "clear_air")
     c = wind_comparison(scene, prof, ref)
     assert c["max_dU_over_U_top"] < 0.01
     assert c["max_dReynolds_over_u_star2"] < 0.05

@@ -17,9 +17,9 @@ def test_paper_defaults_are_the_papers_run():
     assert s.domain.height == 0.80
     assert s.sand.diameter == 3.0e-4
     assert s.bed.depth == 0.04
-    # the one departure in the bed: 4000 grains (29 d wide) instead of the paper's ~1000,
-    # whose 7.4 d slab loses its transport (paper.toml)
-    assert s.bed.grains == 4000 and 27 < s.bed.width / s.sand.diameter < 31
+    # the one departure in the bed: 20000 grains (145 d wide) instead of the paper's
+    # ~1000, whose 7.4 d slab loses its transport; 16 grains in flight expected (paper.toml)
+    assert s.bed.grains == 20000 and 140 < s.bed.width / s.sand.diameter < 150
     assert s.wind.u_star == 0.60
     assert math.isclose(s.wind.roughness_length, s.sand.diameter / 30)
     f = s.fluid
@@ -137,7 +137,8 @@ def test_derived_contact_parameters_reproduce_restitution_and_step():
     mono = contact_parameters(load("paper", ["contact.restitution=0.7",
                                              "sand.polydispersity=0"]))
     assert abs(mono.gamma_n_per_s - 2.0e4) / 2.0e4 < 0.01
-    assert math.isclose(mono.steps_per_contact, 10.0, rel_tol=1e-12)
+    # monodisperse, every pair is the smallest: the mean pair's steps are the scene's 7
+    assert math.isclose(mono.steps_per_contact, s.dem.steps_per_contact, rel_tol=1e-12)
     # the paper's own step is refused
     with pytest.raises(SceneError):
         load("paper", ["dem.time_step=2e-4"])

@@ -164,6 +164,10 @@ class LibrarySession(_Base):
             self.lmp.set_fix_external_callback("wind", self._wind_callback, self.lmp)
         self._time_s = float(state.time_s)
         self._started = False
+        # (step, file) of a restart of the current state, if one exists: the restart this
+        # session started from, or the last it wrote; None once the state moved on
+        self.restart_file = ((int(state.step), self.workdir / "state.restart")
+                             if self.restart_given else None)
 
     def _align_pair_instance(self, k: int) -> None:
         """Make read_restart's pair the process's k-th (see history_fix_instance): probe
@@ -224,6 +228,7 @@ class LibrarySession(_Base):
 
     def quench(self) -> None:
         """All velocities and spins to zero (bed preparation only, as the native bed.py)."""
+        self.restart_file = None
         self.command("velocity all set 0.0 0.0 0.0")
         self.command("set group all omega 0.0 0.0 0.0")
         self._started = False       # forces depend on the velocities: set up again
@@ -250,6 +255,7 @@ class LibrarySession(_Base):
         first run sets up (forces from the current state, as LAMMPS always does); later
         runs continue without a new set-up, so chunks equal one long run."""
         samples: list[Sample] = []
+        self.restart_file = None
         chunk = sample_every if sample_every > 0 else steps
         done = 0
         while done < steps:
@@ -269,6 +275,7 @@ class LibrarySession(_Base):
         # only the checked statedir reaches the LAMMPS command; Python moves the file
         self.command("write_restart ${statedir}/written.restart")
         shutil.move(str(self.workdir / "written.restart"), str(Path(path)))
+        self.restart_file = (int(self._state.step), Path(path))
         # write_restart re-initialises LAMMPS and migrates atoms: the next run must set
         # up again (forces, neighbour lists) instead of continuing with 'pre no'
         self._started = False

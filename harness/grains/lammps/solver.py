@@ -220,7 +220,15 @@ class LammpsDEM(GrainSolver):
             # (LAMMPS then sets up exactly as a fresh process reading it does)
             from .replay import START_RESTART, Recorder
             Path(workdir).mkdir(parents=True, exist_ok=True)
-            s.write_restart(Path(workdir) / START_RESTART)
+            last = getattr(s, "restart_file", None)
+            if last is not None and last[0] == s.state.step and Path(last[1]).is_file():
+                # the state has a restart already (the one the session started from, or the
+                # last stage's end): a second write_restart would re-initialise LAMMPS
+                # once more and reorder its atoms, so a resumed run would part from the
+                # uninterrupted one by round-off
+                shutil.copyfile(last[1], Path(workdir) / START_RESTART)
+            else:
+                s.write_restart(Path(workdir) / START_RESTART)
             rec = Recorder(workdir, s.wind_U, s.state)
         dem, dt = self.scene.dem, self.cp.time_step_s
         depth = self.scene.bed.depth

@@ -409,8 +409,7 @@ def grain_field_files(scene: Scene, sources: GrainSources | None, U_m_per_s, n: 
             "boundaryField\n{\n"
             f"    floor\n    {{\n        type            calculated;\n"
             f"        value           {zero};\n    }}\n"
-            f"    top\n    {{\n        type            calculated;\n"
-            f"        value           {zero};\n    }}\n"
+            "    top\n    {\n        type            symmetryPlane;\n    }\n"
             "    left\n    {\n        type            cyclic;\n    }\n"
             "    right\n    {\n        type            cyclic;\n    }\n"
             "    frontAndBack\n    {\n        type            empty;\n    }\n}\n")
