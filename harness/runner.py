@@ -211,7 +211,7 @@ def _write_rerun_script(folder: Path, it: int) -> None:
         "else\n"
         f'  exec {shlex.quote(sys.executable)} -m harness rerun "$RUN_DIR" {it} "$@"\n'
         "fi\n")
-    from .output.rundir import _UMASK
+    from .atomic import _UMASK
     path.chmod(0o777 & ~_UMASK)   # executable, as far as the user's umask lets files be read
 
 

@@ -16,8 +16,9 @@ own wall and CPU time are in its summary.json.
 relative error, u*, wall and CPU time, grain-steps and the asleep share, and over the seeds
 how many converged, the median wall time, the seeds' mean flux with the standard error of
 that mean, and its difference from ``quick`` at the same u* (QUICK_REFERENCE) in combined
-standard errors. ``--archive DIR`` copies each seed's summary.json, history.csv and
-figures/*.csv (not the PNGs, not the states) into DIR/seed_K and writes DIR/report.json.
+standard errors. ``--archive DIR`` copies each seed's summary.json, history.csv, scene.toml and the
+profiles' figures/*.csv (not the snapshot's, not the PNGs, not the states) into DIR/seed_K
+and writes DIR/report.json.
 """
 from __future__ import annotations
 
@@ -120,7 +121,8 @@ def report(args) -> int:
                 if (d / name).is_file():
                     shutil.copy2(d / name, dest / name)
             for f in (d / "figures").glob("*.csv"):
-                shutil.copy2(f, dest / "figures" / f.name)
+                if f.name != "fig2_snapshot.csv":   # 20000 grains' positions: 1.4 MB each
+                    shutil.copy2(f, dest / "figures" / f.name)
         (arch / "report.json").write_text(text + "\n")
     return 0
 

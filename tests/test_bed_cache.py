@@ -8,16 +8,14 @@ import json
 import numpy as np
 import pytest
 
-from reference import exit_code_of
+from reference import TINY_ALTERNATING, exit_code_of
 from harness.cli import main
 from harness.grains.native import NativeDEM, bed_cache
 from harness.grains.state_io import load_state
 from harness.scene import load
 from harness.wind.grid import column
 
-TINY = ["coupling.mode=alternating", "bed.grains=60", "fluid.cells=20",
-        "coupling.max_iterations=2", "dem.max_time=0.02", "dem.check_interval=0.01",
-        "dem.settle_time=0.05", "output.figures=false", "bed.launch_grains=0"]
+TINY = TINY_ALTERNATING + ["coupling.max_iterations=2", "bed.launch_grains=0"]
 SETS = [a for t in TINY for a in ("--set", t)]
 
 

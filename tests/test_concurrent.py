@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from reference import exit_code_of
+from reference import TINY_CONCURRENT, exit_code_of
 from harness.cli import main
 from harness.coupling.concurrent import (CHECKPOINT_DIR, CHECKPOINT_JSON, CHECKPOINT_NPZ,
                                         META_KEY, ConcurrentCoupler, died_out)
@@ -30,9 +30,7 @@ from harness.wind.native import NativeWind
 from killing import run_until
 
 DATA = Path(__file__).parent / "data"
-TINY = ["bed.grains=60", "fluid.cells=20", "dem.settle_time=0.05", "dem.check_interval=0.01",
-        "coupling.mode=concurrent", "coupling.exchange_interval=0.0025",
-        "coupling.spin_up=0.02", "coupling.max_time=0.08", "output.figures=false"]
+TINY = TINY_CONCURRENT + ["coupling.max_time=0.08", "output.figures=false"]
 
 
 def _sets(items):

@@ -12,17 +12,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from reference import exit_code_of
+from reference import TINY_CONCURRENT, exit_code_of
 from harness.analysis import timeseries as ts
 from harness.cli import main
 from harness.coupling import saturated
 from harness.scene import load
 from killing import run_until
 
-TINY = ["bed.grains=60", "fluid.cells=20", "dem.settle_time=0.05", "dem.check_interval=0.01",
-        "coupling.mode=concurrent", "coupling.exchange_interval=0.0025",
-        "coupling.spin_up=0.02", "coupling.max_time=0.3", "coupling.saturated_spin_up=0.03",
-        "output.figures=false"]
+TINY = TINY_CONCURRENT + ["coupling.max_time=0.3", "coupling.saturated_spin_up=0.03",
+                          "output.figures=false"]
 
 
 def _sets(items):

@@ -9,16 +9,14 @@ from pathlib import Path
 
 import pytest
 
+from reference import TINY_ALTERNATING
 from harness import fluxlaw as fl
 from harness.cli import main
 from harness.errors import SceneError
 from harness.grains.state_io import load_state
 from harness.output.rundir import read_table
 
-TINY = ["coupling.mode=alternating", "bed.grains=60", "fluid.cells=20", "coupling.max_iterations=2",
-        "dem.max_time=0.02",
-        "dem.check_interval=0.01", "dem.settle_time=0.05", "output.figures=false",
-        "bed.launch_grains=8"]
+TINY = TINY_ALTERNATING + ["coupling.max_iterations=2", "bed.launch_grains=8"]
 SETS = [a for t in TINY for a in ("--set", t)]
 
 

@@ -15,7 +15,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from reference import exit_code_of
+from reference import TINY_CONCURRENT, exit_code_of
 from harness.errors import NO_RESULT_EXIT
 from harness.cli import main
 from harness.coupling.concurrent import CHECKPOINT_DIR, CHECKPOINT_NPZ, META_KEY
@@ -24,9 +24,7 @@ from harness.output.rundir import LOCK_FILE, MARK_FILE
 
 REPO = Path(__file__).resolve().parents[1]
 W = ["--set", "bed.grains=0"]          # the reproducer: a wind-only run
-TINY = ["bed.grains=60", "fluid.cells=20", "dem.settle_time=0.05", "dem.check_interval=0.01",
-        "coupling.mode=concurrent", "coupling.exchange_interval=0.0025",
-        "coupling.spin_up=0.02", "coupling.max_time=0.1", "output.figures=false"]
+TINY = TINY_CONCURRENT + ["coupling.max_time=0.1", "output.figures=false"]
 
 
 def _sets(items):

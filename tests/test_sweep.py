@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from reference import TINY_ALTERNATING
 from harness.cli import main
 from harness.output.rundir import read_table
 from harness.sweep import grid
@@ -175,9 +176,7 @@ def test_single_point_without_axes(tmp_path):
     assert not (out / "flux_vs_u_star.png").exists()  # no u* axis, no figure
 
 
-TINY_DEM = ["coupling.mode=alternating", "bed.grains=60", "fluid.cells=20",
-            "coupling.max_iterations=3", "dem.max_time=0.02", "dem.check_interval=0.01",
-            "dem.settle_time=0.05", "output.figures=false", "bed.launch_grains=0"]
+TINY_DEM = TINY_ALTERNATING + ["coupling.max_iterations=3", "bed.launch_grains=0"]
 
 
 def test_an_interrupted_point_continues_from_its_checkpoint(tmp_path):

@@ -14,12 +14,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_file
 from ..errors import SceneError
 from ..grains.base import GrainState, GrainStageResult, GrainStatistics
 from ..grains.state_io import digest
@@ -77,14 +77,6 @@ def unpack(tree, arrays: dict):
     return tree
 
 
-def atomic_file(path: Path, writer) -> None:
-    """``writer(fh)`` into a temporary file beside ``path``, fsync, then rename over it."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as fh:
-        writer(fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def write(folder: Path, stem: str, record) -> tuple[Path, Path]:

@@ -67,7 +67,7 @@ from ..physics import flux as pf
 from ..scene.model import Scene
 from ..wind.base import GrainSources, WindProfile, WindSolver
 from .bands import _ACC_ARRAYS, _ACC_SCALARS, BatchProfiles, std_errors
-from .checkpoint_io import atomic_file
+from ..atomic import atomic_file
 from .coupler import CouplingResult, _stage_warning
 
 MIN_WINDOW_BATCHES = 8      # batches of the flux series before the error is trusted

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -40,6 +39,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..atomic import atomic_file, atomic_write_bytes as _atomic_bytes
 from ..errors import SceneError, SolverError
 from ..grains.base import GrainSolver, GrainStageResult
 from .averaging import average_sources, average_statistics
@@ -58,9 +58,7 @@ def _save_sources(folder, applied: GrainSources, raw: GrainSources) -> None:
         return
     arrays = {f"applied_{k}": v for k, v in vars(applied).items() if v is not None}
     arrays.update({f"dem_{k}": v for k, v in vars(raw).items() if v is not None})
-    tmp = Path(folder) / ".sources.tmp.npz"
-    np.savez(tmp, **arrays)
-    tmp.replace(Path(folder) / "sources.npz")
+    atomic_file(Path(folder) / "sources.npz", lambda fh: np.savez(fh, **arrays))
 
 
 def coupling_step(scene: Scene, grains: GrainSolver, wind_solver: WindSolver,
@@ -86,13 +84,6 @@ CHECKPOINT_STEM = "checkpoint"      # checkpoint.npz (arrays) + checkpoint.json 
 DONE_FILE = "done.json"
 
 
-def _atomic_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def save_checkpoint(folder: Path, it: int, record: dict) -> None:

@@ -33,13 +33,13 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import zipfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_file
 from ..errors import SceneError
 from ..grains.base import GrainState
 from ..output.rundir import atomic_write_json
@@ -100,12 +100,7 @@ def _geometry(scene: Scene) -> dict:
 def _atomic_npz(path: Path, arrays: dict) -> None:
     from ..grains.state_io import DIGEST_KEY, digest
     arrays = {**arrays, DIGEST_KEY: np.array(digest(arrays))}
-    tmp = path.with_name(f".{path.name}.tmp.npz")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    atomic_file(path, lambda fh: np.savez(fh, **arrays))
 
 
 def _write(folder: Path, grain_state: GrainState, wind: dict, meta: dict) -> Path:

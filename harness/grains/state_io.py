@@ -84,9 +84,8 @@ def save_state(path: Path, state: GrainState, meta: dict | None = None) -> Path:
     for k, v in (meta or {}).items():
         arrays["meta__" + k] = np.asarray(v)
     arrays[DIGEST_KEY] = np.array(digest(arrays))
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, **arrays)
-    tmp.replace(path)
+    from ..atomic import atomic_file
+    atomic_file(path, lambda fh: np.savez(fh, **arrays))
     return path
 
 

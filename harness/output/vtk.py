@@ -67,9 +67,16 @@ def _unit_labels(text: str) -> str:
 def _write(path: Path, mesh, fields: dict | None = None) -> None:
     """The mesh as VTU; ``fields``: {name: number} written as the grid's FieldData (one
     tuple each, ascii), which meshio's writer leaves out; every array with its unit."""
-    tmp = path.with_name(f".{path.name}.tmp.vtu")
-    _meshio().write(tmp, mesh, file_format="vtu", binary=True, compression="zlib")
-    text = tmp.read_text()
+    import os
+    import tempfile
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(name)
+    try:         # meshio writes a file by name; the edited text is then written atomically
+        _meshio().write(tmp, mesh, file_format="vtu", binary=True, compression="zlib")
+        text = tmp.read_text()
+    finally:
+        tmp.unlink(missing_ok=True)
     if fields:
         arrays = "".join(
             f'<DataArray type="{"Int64" if isinstance(v, int) else "Float64"}" Name="{k}" '
@@ -78,8 +85,7 @@ def _write(path: Path, mesh, fields: dict | None = None) -> None:
         tag = "<UnstructuredGrid>\n"
         assert tag in text, "meshio's VTU layout changed"
         text = text.replace(tag, f"{tag}<FieldData>\n{arrays}</FieldData>\n", 1)
-    tmp.write_text(_unit_labels(text))
-    tmp.replace(path)
+    atomic_write_text(path, _unit_labels(text))
 
 
 UNITS = {

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import platform
 from functools import lru_cache
 from pathlib import Path
@@ -69,8 +68,6 @@ def save(path: Path, state, meta: dict) -> None:
     process's own; skipped if the cache cannot be written)."""
     from ..state_io import save_state
     try:
-        tmp = path.with_name(f".{path.stem}.{os.getpid()}.npz")
-        save_state(tmp, state, meta)
-        os.replace(tmp, path)
+        save_state(path, state, meta)    # atomic (harness/atomic.py)
     except OSError:
         pass

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ... import launch
+from ...atomic import atomic_file
 from ...errors import CommandFailed, Runaway, SceneError, SolverError
 from ...scene.model import Scene
 from . import foam_case
@@ -131,11 +132,11 @@ def _trim_logs(case: Path, last_log: Path) -> None:
         if (log == last_log or log.suffix == ".gz" or not log.is_file()
                 or log.stat().st_size < TRIM_LOGS_ABOVE_BYTES):
             continue
-        gz = log.with_name(log.name + ".gz")
-        tmp = gz.with_name(f".{gz.name}.tmp")
-        with open(log, "rb") as src, gzip.open(tmp, "wb", compresslevel=6) as dst:
-            shutil.copyfileobj(src, dst)
-        tmp.replace(gz)
+        def compress(fh, log=log):
+            with open(log, "rb") as src, gzip.GzipFile(fileobj=fh, mode="wb",
+                                                       compresslevel=6) as dst:
+                shutil.copyfileobj(src, dst)
+        atomic_file(log.with_name(log.name + ".gz"), compress)
         log.unlink()
 
 
