@@ -41,6 +41,12 @@ def summarise(scene, result, wall_s: float, fluid: str, dem: str, vers: dict) ->
     sand, air = scene.sand, scene.air
     ut = pf.bagnold_threshold_u_star(sand.diameter, sand.density, air.density)
     u_star = result.wind.u_star_recovered_m_per_s
+    u_mean = (result.uncertainty or {}).get("u_star_mean_m_per_s")
+    # the final wind's linear fit can fail (NaN: seed 2 of the wide paper run, whose
+    # blocks' u* averaged 0.594 +- 0.005 m/s); the window's mean u* then stands for it
+    u_star_source = "final wind's linear Reynolds stress"
+    if not math.isfinite(u_star) and u_mean is not None and math.isfinite(u_mean):
+        u_star, u_star_source = float(u_mean), "the window's mean (the final wind's fit failed)"
     st = result.stage.stats if result.stage is not None else None
     q = st.flux_kg_per_m_s if st else 0.0
     qk = pf.kawamura_flux(u_star, ut, air.density)
@@ -57,6 +63,7 @@ def summarise(scene, result, wall_s: float, fluid: str, dem: str, vers: dict) ->
             "u_star_std_error_m_per_s", math.nan),
         "uncertainty": dict(result.uncertainty or {}),
         "u_star_m_per_s": u_star,
+        "u_star_source": u_star_source,
         "u_star_driving_m_per_s": scene.wind.u_star,
         "kawamura_flux_kg_per_m_s": qk,
         "flux_over_kawamura": q / qk if qk > 0 else math.nan,

@@ -79,7 +79,9 @@ def _row(d: Path) -> dict:
             "reason": s.get("reason"), "flux_kg_per_m_s": q,
             "flux_std_error_kg_per_m_s": se,
             "relative_error": se / q if q and se is not None else None,
-            "u_star_m_per_s": s.get("u_star_m_per_s"),
+            # runs made before summarise's fallback: a failed final fit left None here
+            "u_star_m_per_s": s.get("u_star_m_per_s") if s.get("u_star_m_per_s") is not None
+            else (s.get("uncertainty") or {}).get("u_star_mean_m_per_s"),
             "wall_time_s": s.get("wall_time_s"), "cpu_time_s": s.get("cpu_time_s"),
             "cost_per_answer_cpu_s": s.get("cost_per_answer_cpu_s"),
             "grain_steps": work.get("grain_steps"), "asleep_share": work.get("asleep_share"),

@@ -133,3 +133,25 @@ def test_a_reduced_paper_run_draws_the_five_figures_with_bands(tmp_path, capsys)
     # the band is the scatter of the run's own batches: 25 blocks -> 8-16 batches
     s = json.loads((out / "summary.json").read_text())
     assert BATCHES <= s["profile_batches"] <= 2 * BATCHES, s.get("profile_batches")
+
+
+def test_a_failed_final_fit_of_u_star_falls_back_on_the_windows_mean():
+    """Seed 2 of the wide paper run converged with u* = NaN in its summary (the final
+    wind's linear fit failed) while its blocks' u* averaged 0.594 +- 0.005 m/s, so its
+    Kawamura flux and budget were NaN. The window's mean now stands in, and says so."""
+    import math
+    from types import SimpleNamespace
+    from harness.runner import summarise
+    scene = load("quick")
+    wind = SimpleNamespace(u_star_recovered_m_per_s=math.nan, converged=True, iterations=3,
+                           momentum_residual=0.0, wall_shear_m2_per_s2=0.0,
+                           U_m_per_s=np.ones(3))
+    res = SimpleNamespace(wind=wind, stage=None, converged=True, reason="r", iterations=1,
+                          uncertainty={"u_star_mean_m_per_s": 0.594,
+                                       "u_star_std_error_m_per_s": 0.005}, sources=None)
+    s = summarise(scene, res, 1.0, "native", "native", {})
+    assert s["u_star_m_per_s"] == 0.594 and "window's mean" in s["u_star_source"]
+    assert math.isfinite(s["kawamura_flux_kg_per_m_s"]) and s["classic_fluxes_kg_per_m_s"]
+    wind.u_star_recovered_m_per_s = 0.6                       # a fit that worked is kept
+    s = summarise(scene, res, 1.0, "native", "native", {})
+    assert s["u_star_m_per_s"] == 0.6 and s["u_star_source"].startswith("final wind")

@@ -21,7 +21,8 @@ FILES: tuple[tuple[str, str], ...] = (
     ('`summary.json`',
      '`converged` and `reason`, `coupling_iterations`, `flux_kg_per_m_s` (counted '
      'from the grains, per unit width), `u_star_m_per_s` (recovered from the '
-     'linear part of the Reynolds stress), `kawamura_flux_kg_per_m_s` at that u*, '
+     "linear part of the Reynolds stress; the window's mean u* where that fit fails, "
+     '`u_star_source` says which), `kawamura_flux_kg_per_m_s` at that u*, '
      '`threshold_u_star_m_per_s`, `classic_fluxes_kg_per_m_s` (Kawamura, Owen, '
      'Bagnold, Lettau at that u*), `kawamura_budget` (the Kawamura ratio as stress '
      'share x transport efficiency, [figures.md](figures.md)), `wall_time_s`, '
