@@ -81,7 +81,7 @@ def native_dem(part: str):
     return importlib.import_module(f"harness.grains.native.{part}")
 
 
-REGISTRY: tuple[Backend, ...] = (
+BUILT_IN: tuple[Backend, ...] = (
     Backend("fluid", "native", "harness.wind.native", "NativeWind", "built in",
             supports=("concurrent",)),
     Backend("fluid", "openfoam", "harness.wind.openfoam", "OpenFOAMWind",
@@ -105,6 +105,43 @@ REGISTRY: tuple[Backend, ...] = (
             path_forbidden='#$"\'&{}\\',    # session.LAMMPS_SPECIAL
             path_reader="the LAMMPS input parser"),
 )
+
+#: the entry-point group another package declares its backends in: in its pyproject.toml,
+#: ``[project.entry-points."sandflow.backends"] NAME = "its_module:BACKEND"``, BACKEND a
+#: Backend of this module naming its class (docs/architecture.md, "A new backend")
+ENTRY_POINTS = "sandflow.backends"
+
+
+def _plugins() -> tuple[Backend, ...]:
+    """The backends installed packages declare (ENTRY_POINTS). One that cannot be loaded,
+    is no Backend or takes a name already registered is left out with a warning: a
+    broken plugin must not break sandflow."""
+    import sys
+    from importlib.metadata import entry_points
+    out: list[Backend] = []
+    taken = {(b.role, b.name) for b in BUILT_IN}
+    for ep in entry_points(group=ENTRY_POINTS):
+        try:
+            b = ep.load()
+        except Exception as exc:  # noqa: BLE001 - any failure of a third party's import
+            print(f"sandflow: warning: backend entry point {ep.name} ({ep.value}) could "
+                  f"not be loaded: {type(exc).__name__}: {exc}", file=sys.stderr)
+            continue
+        why = ("is not a harness.backends.Backend" if not isinstance(b, Backend)
+               else f"has the role {b.role!r}, not one of {ROLES}" if b.role not in ROLES
+               else f"takes the name --{b.role} {b.name}, already registered"
+               if (b.role, b.name) in taken else None)
+        if why:
+            print(f"sandflow: warning: backend entry point {ep.name} ({ep.value}) {why}; "
+                  "left out", file=sys.stderr)
+            continue
+        taken.add((b.role, b.name))
+        out.append(b)
+    return tuple(out)
+
+
+#: every backend: the built-in ones, then those of installed packages
+REGISTRY: tuple[Backend, ...] = BUILT_IN + _plugins()
 
 
 def names(role: str) -> tuple[str, ...]:

@@ -150,3 +150,75 @@ def test_a_grain_solver_pours_advances_runs_a_stage_and_hands_on_its_state(b, tm
     finally:
         dem.close()
         dem.close()                            # the runner may close twice on a failure
+
+
+DUMMY_MODULE = '''"""A wind backend from outside sandflow: the native column under another name."""
+from harness.backends import Backend
+from harness.wind.native import NativeWind
+
+
+class DummyWind(NativeWind):
+    name = "dummy"
+
+
+BACKEND = Backend("fluid", "dummy", "dummy_wind", "DummyWind", "pip install dummy-wind",
+                  supports=("concurrent",))
+'''
+
+
+def test_a_new_wind_backend_needs_its_package_and_a_registry_entry_only(tmp_path):
+    """Issue 40: a wind backend in a package of its own (here a temporary one on
+    PYTHONPATH, with its distribution metadata) declares itself by one entry point
+    (group sandflow.backends); nothing in harness/ changes. `--fluid dummy` then runs, the
+    CLI lists it, and this contract suite runs on it as on the built-in ones."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    site = tmp_path / "site"
+    (site / "dummy_wind").mkdir(parents=True)
+    (site / "dummy_wind" / "__init__.py").write_text(DUMMY_MODULE)
+    meta = site / "dummy_wind-0.1.dist-info"
+    meta.mkdir()
+    (meta / "METADATA").write_text("Metadata-Version: 2.1\nName: dummy-wind\nVersion: 0.1\n")
+    (meta / "entry_points.txt").write_text(
+        f"[{backends.ENTRY_POINTS}]\ndummy = dummy_wind:BACKEND\n")
+    repo = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(site), str(repo), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "harness", "run", "quick", "--fluid", "dummy",
+                        "--set", "bed.grains=0", "--set", "fluid.cells=20", "--out", str(out),
+                        "--quiet"], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    import json
+    assert json.loads((out / "summary.json").read_text())["backends"]["fluid"] == "dummy"
+    p = subprocess.run([sys.executable, "-m", "harness", "run", "--help"], cwd=tmp_path,
+                       env=env, capture_output=True, text=True, timeout=60)
+    assert "native | openfoam | dummy" in p.stdout, p.stdout
+    p = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                        str(repo / "tests" / "test_backend_contract.py"), "-k",
+                        "fluid-dummy"], cwd=repo, env=env, capture_output=True, text=True,
+                       timeout=600)
+    assert p.returncode == 0 and " passed" in p.stdout, p.stdout[-3000:] + p.stderr[-2000:]
+    assert "2 passed" in p.stdout, p.stdout[-500:]      # what it declares; clear air and drag
+
+
+def test_a_broken_plugin_is_left_out_with_a_warning(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    site = tmp_path / "site"
+    meta = site / "broken-0.1.dist-info"
+    meta.mkdir(parents=True)
+    (meta / "METADATA").write_text("Metadata-Version: 2.1\nName: broken\nVersion: 0.1\n")
+    (meta / "entry_points.txt").write_text(
+        f"[{backends.ENTRY_POINTS}]\nbroken = no_such_module:BACKEND\n")
+    repo = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(repo)])}
+    p = subprocess.run([sys.executable, "-m", "harness", "check", "quick"], cwd=tmp_path,
+                       env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "backend entry point broken (no_such_module:BACKEND) could not be loaded" in p.stderr
