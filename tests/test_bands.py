@@ -155,3 +155,19 @@ def test_a_failed_final_fit_of_u_star_falls_back_on_the_windows_mean():
     wind.u_star_recovered_m_per_s = 0.6                       # a fit that worked is kept
     s = summarise(scene, res, 1.0, "native", "native", {})
     assert s["u_star_m_per_s"] == 0.6 and s["u_star_source"].startswith("final wind")
+
+
+def test_the_progress_line_says_what_a_run_waits_for_once_its_error_is_met():
+    """Seeds of the wide paper run showed 9 % against a 15 % target for minutes, with no
+    word that the halves of the window still disagreed (the flux drifting up after the
+    burst). The line now says what keeps such a run going."""
+    from harness.coupling.concurrent import still_waiting
+    cp = load("paper").coupling
+    met = {"relative_error": 0.09, "window_s": 13.1}
+    assert still_waiting({**met, "halves_z": 2.38}, cp).startswith(
+        "; waiting for the window's halves to agree (z = 2.38 > 2")
+    assert "top wind" in still_waiting({**met, "halves_z": 1.0,
+                                        "wind_halves_change": 0.2}, cp)
+    assert "swing" in still_waiting({**met, "halves": {"z": 0.5}, "swing": True}, cp)
+    assert still_waiting({**met, "halves_z": 1.0}, cp) == ""            # nothing left
+    assert still_waiting({"relative_error": 0.3, "window_s": 13.1, "halves_z": 3.0}, cp) == ""

@@ -128,6 +128,26 @@ def error_progress(rel: float, target: float, window_s: float, min_window_s: flo
     return text
 
 
+def still_waiting(v: dict, cp) -> str:
+    """'; waiting for: the halves to agree (z = 2.4 > 2)': what keeps a run whose error
+    and window already meet their targets from stopping ('' if nothing, or not yet both).
+    ``v``: a verdict of the single-copy or the pooled judge; ``cp``: the scene's coupling."""
+    rel, window = v.get("relative_error", math.inf), v.get("window_s", 0.0)
+    if not (rel <= cp.target_error and window >= cp.min_window * (1 - 1e-9)):
+        return ""
+    why = []
+    z = v.get("halves_z", (v.get("halves") or {}).get("z"))
+    if z is not None and math.isfinite(z) and z > ts.HALVES_SIGMAS:
+        why.append(f"the window's halves to agree (z = {z:.2f} > {ts.HALVES_SIGMAS:g}; the "
+                   "flux still drifts)")
+    du = v.get("wind_halves_change")
+    if du is not None and math.isfinite(du) and du >= cp.wind_tolerance:
+        why.append(f"the top wind's halves to agree ({du:.2g} >= {cp.wind_tolerance:g})")
+    if v.get("swing"):
+        why.append("a window twice the flux's slowest swing")
+    return f"; waiting for {' and '.join(why)}" if why else ""
+
+
 def law_flux(scene: Scene) -> float:
     """Owen's (1964) flux at the scene's u* (kg/(m s)): the death rule's yardstick."""
     sand, air = scene.sand, scene.air
@@ -357,7 +377,7 @@ class ConcurrentCoupler(Voice):
                     eta = error_progress(rel, cp.target_error, verdict["window_s"],
                                          cp.min_window, time.monotonic() - self._t_window0)
                     extra = (f"; window {verdict['window_s']:.3g} s, flux {m:.4g} "
-                             f"+- {se:.2g} kg/(m s) ({eta})")
+                             f"+- {se:.2g} kg/(m s) ({eta}){still_waiting(verdict, cp)}")
                 self._line(f"    t = {st.t:.4g} s: block flux {q:.4g} kg/(m s), U_top "
                            f"{wind.U_m_per_s[-1]:.4g} m/s{extra}{asleep_text(*work)}")
         return self.status
@@ -387,7 +407,8 @@ class ConcurrentCoupler(Voice):
         du = abs(uh["second"] - uh["first"]) / max(abs(uh["second"]), 1e-12)
         rel = est["std_error"] / abs(est["mean"]) if est["mean"] else math.inf
         out.update(period_s=None if period is None else period * block_s,
-                   halves=half, wind_halves_change=du, relative_error=rel)
+                   halves=half, wind_halves_change=du, relative_error=rel,
+                   swing=period is not None and 2 * period > len(q))
         ok = (est["batches"] >= MIN_WINDOW_BATCHES and rel <= cp.target_error
               and out["window_s"] >= cp.min_window * (1 - 1e-9)
               and half["agree"] and du < cp.wind_tolerance

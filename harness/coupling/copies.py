@@ -42,7 +42,7 @@ from ..grains.stats import Accumulator, Geometry
 from .bands import std_errors
 from ..output.rundir import atomic_write_json
 from .concurrent import (MIN_WINDOW_BATCHES, ConcurrentCoupler, Voice, died_out,
-                         error_progress, law_flux)
+                         error_progress, law_flux, still_waiting)
 from .coupler import CouplingResult
 from .start import STATE_DIR, save_final_state
 
@@ -403,7 +403,7 @@ class CopiesCoupler(Voice):
         chi = v.get("chi2_per_dof", math.nan)
         self._line(f"    t = {t:.4g} s per copy ({self.where}): pooled flux {v['mean']:.4g} "
                    f"+- {v['std_error']:.2g} kg/(m s) ({eta}), window {v['window_s']:.3g} s "
-                   f"in all, copies' chi^2/dof {chi:.2f}")
+                   f"in all, copies' chi^2/dof {chi:.2f}{still_waiting(v, cp)}")
 
     # ------------------------------------------------------------------ verdict
     def _judge(self, reps: list[dict], block_s: float) -> dict:
@@ -446,7 +446,7 @@ class CopiesCoupler(Voice):
             p = ts.dominant_period(x)
             if p is not None and 2 * p > len(x):
                 swing = True
-        out.update(halves_z=z, wind_halves_change=du_max)
+        out.update(halves_z=z, wind_halves_change=du_max, swing=swing)
         # the u* recovered from the Reynolds stress, pooled as the flux is
         us = [w[:, 3][np.isfinite(w[:, 3])] for w in win]
         if all(len(u) >= 4 for u in us):
