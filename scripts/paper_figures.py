@@ -27,10 +27,12 @@ The measures (y/d from the initial bed surface, d = 0.3 mm):
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import shutil
 import statistics
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -48,10 +50,24 @@ def _interp(y, v, at):
     return float(np.interp(at, y[ok], v[ok]))
 
 
-def features(figs: Path) -> dict:
-    out = {}
+def _u_star(run: Path) -> float:
+    """The run's u* (m/s): its summary's, or the window's mean where a run made before
+    the summary's fallback left the final fit's NaN."""
+    s = json.loads((run / "summary.json").read_text())
+    u = s.get("u_star_m_per_s")
+    if u is None or not math.isfinite(u):
+        u = (s.get("uncertainty") or {}).get("u_star_mean_m_per_s", math.nan)
+    return float(u)
+
+
+def features(run: Path) -> dict:
+    """The measures of the module docstring on the run directory (or its archive) ``run``."""
+    figs, out = run / "figures", {}
+    scene = tomllib.loads((run / "scene.toml").read_text())
+    h, d = scene["domain"]["height"], scene["sand"]["diameter"]
     w = read_table(figs / "fig1_wind.csv")
-    y, tau, lin, U = w["y_over_d"], w["reynolds_stress"], w["linear_fit"], w["U"]
+    y, tau, U = w["y_over_d"], w["reynolds_stress"], w["U"]
+    lin = _u_star(run) ** 2 * (1.0 - y * d / h)
     off = np.abs(tau - lin) > 0.05 * np.abs(lin)
     bad = np.nonzero(off & (y > 0))[0]
     out["fig1: stress linear (5 %) above y/d"] = float(y[bad[-1] + 1]) if bad.size else 0.0
@@ -104,7 +120,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     seeds = sorted(p for p in Path(args.seeds_dir).glob("seed_*")
                    if (p / "figures" / "fig1_wind.csv").is_file())
-    rows = [features(p / "figures") for p in seeds]
+    rows = [features(p) for p in seeds]
     print(f"| feature | sandflow, mean +- s.e. over {len(rows)} seeds | each seed | paper |")
     print("| --- | --- | --- | --- |")
     for key in rows[0] if rows else []:
