@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import state_io
 from ..base import GrainState
 
 REPLAY_JSON = "replay.json"
@@ -51,19 +52,12 @@ sys.exit(main(Path(__file__).resolve().parent))
 
 
 def save_state(path: Path, st: GrainState) -> None:
-    """The grains as arrays (.npz, no pickle), with their clock."""
-    from ...output.rundir import atomic_write_bytes
-    import io
-    buf = io.BytesIO()
-    np.savez(buf, **{f: np.asarray(getattr(st, f)) for f in FIELDS},
-             clock=np.array([float(st.time_s), float(st.step)]))
-    atomic_write_bytes(path, buf.getvalue())
+    """The grains as the saved-state file of grains.state_io (arrays, digest, atomic)."""
+    state_io.save_state(path, st)
 
 
 def load_state(path: Path) -> GrainState:
-    with np.load(path, allow_pickle=False) as z:
-        return GrainState(**{f: np.array(z[f]) for f in FIELDS}, time_s=float(z["clock"][0]),
-                          step=int(z["clock"][1]))
+    return state_io.load_state(path)[0]
 
 
 class Recorder:
