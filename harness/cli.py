@@ -67,6 +67,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="with --from: a scene exactly K times as wide, with K times the "
                    "grains, starts from K copies of the state side by side (a wider slab "
                    "for a lower wind; docs/fluxlaw_runs.md)")
+    r.add_argument("--kick", action="store_true",
+                   help="with --from: give the state the saturated start's velocity kick "
+                   "(1e-6 m/s, drawn from bed.seed), so runs of two seeds from one state "
+                   "part (as sandflow threshold's first trials do)")
     r.add_argument("--max-cost", type=float, default=None, metavar="SECONDS", dest="max_cost",
                    help="refuse a scene whose worst-case CPU estimate (sandflow check) "
                         "exceeds this; default 1e5 s, 'inf' lifts it")
@@ -114,6 +118,13 @@ def _parser() -> argparse.ArgumentParser:
     from .fluxlaw import add_arguments as fluxlaw_arguments
     fluxlaw_arguments(fl)
     mpi_args(fl)
+
+    th = sub.add_parser("threshold", help="the cessation threshold: bisection in u* from "
+                        "transporting states, a survival rule, seeds (docs/threshold.md)")
+    scene_args(th)
+    from .studies.threshold import add_arguments as threshold_arguments
+    threshold_arguments(th)
+    mpi_args(th)
 
     x = sub.add_parser("crosscheck", help="native solvers against OpenFOAM and LAMMPS on "
                        "identical inputs; writes DIR/crosscheck.{json,md}")
@@ -248,7 +259,7 @@ def _run(args) -> int:
     summary = run_scene(args.scene, args.out, overrides=args.overrides, force=args.force,
               fluid=args.fluid, dem=args.dem, quiet=args.quiet, resume=args.resume,
               ranks=args.np, machine=args.machine, from_run=args.from_run,
-              tile=args.tile, threads=args.threads, max_cost_s=args.max_cost,
+              tile=args.tile, kick=args.kick, threads=args.threads, max_cost_s=args.max_cost,
               copies=args.copies, scheduler=args.scheduler)
     return 0 if summary.get("converged") else NO_RESULT_EXIT
 
@@ -304,6 +315,11 @@ def _fluxlaw(args) -> int:
     return main(args)
 
 
+def _threshold(args) -> int:
+    from .studies.threshold import main
+    return main(args)
+
+
 def _tradeoff(args) -> int:
     from .tradeoff import main
     return main(args)
@@ -334,7 +350,7 @@ def main(argv=None) -> int:
         return {"check": _check, "run": _run, "view": _view,
                 "sweep": _sweep, "crosscheck": _crosscheck,
                 "tradeoff": _tradeoff, "rerun": _rerun,
-                "fluxlaw": _fluxlaw}[args.command](args)
+                "fluxlaw": _fluxlaw, "threshold": _threshold}[args.command](args)
     except SandflowError as exc:
         print(f"sandflow: error: {exc}", file=sys.stderr)
         return exc.exit_code

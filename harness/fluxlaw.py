@@ -34,15 +34,16 @@ from pathlib import Path
 
 import numpy as np
 
+from .analysis.flight import (FLIGHT_FLOOR_GRAINS, FLIGHT_OFFSET_D, _num,  # noqa: F401
+                              died as _died, point_quantities)
 from .coupling.start import started_from
 from .errors import SceneError
-from .output.rundir import atomic_write_json, atomic_write_text, read_table, table_text
+from .output.rundir import atomic_write_json, atomic_write_text, table_text
 from .physics import flux as pf
 from .scene import dumps, load
-from .sweep import batch_arguments, executor, finished, run_point
+from .sweep import (MAX_SEEDS, batch_arguments, executor, finished,  # noqa: F401
+                    parse_seeds, run_chains, run_point)
 
-FLIGHT_FLOOR_GRAINS = 1.0   # grains in flight on average for "sustained" transport
-FLIGHT_OFFSET_D = 1.0       # "in flight": the grain's centre above bed surface + this many d
 SUSTAIN_RULE = (f"converged, and at least {FLIGHT_FLOOR_GRAINS:g} grain in flight on average "
                 f"(grain mass above bed surface + {FLIGHT_OFFSET_D:g} d, integral of C sigma dy "
                 "over the grain profile, times bed.width x d, over one grain's mass "
@@ -109,35 +110,6 @@ def parse_u_star(text: str) -> list[float]:
 
 
 MAX_POINTS = 1000     # u* values of one walk
-MAX_SEEDS = 1000      # chains of one walk
-
-
-def parse_seeds(text) -> list[int]:
-    """'3' -> [1, 2, 3]; '1,4,7' -> [1, 4, 7]; '4,' -> [4] (one given seed)."""
-    t = str(text).strip()
-    try:
-        if "," in t:
-            parts = t.split(",")
-            if parts[-1].strip() == "" and len(parts) > 1:
-                parts = parts[:-1]
-            if len(parts) > MAX_SEEDS:
-                raise SceneError(f"--seeds: {len(parts)} seeds, more than {MAX_SEEDS}",
-                                 "--seeds", t[:80])
-            seeds = [int(v) for v in parts]
-        else:
-            count = int(t)
-            if count > MAX_SEEDS:      # counted before the list is built (a MemoryError)
-                raise SceneError(f"--seeds {count}: more than {MAX_SEEDS} chains",
-                                 "--seeds", t[:80])
-            seeds = list(range(1, count + 1))
-    except ValueError:
-        seeds = []
-    if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
-        raise SceneError(f"--seeds {text!r}: a count N >= 1 (seeds 1..N) or a list of distinct "
-                         "seeds >= 0 such as 1,4,7 (one given seed: 4,)", "--seeds", text)
-    return seeds
-
-
 def legs(u_stars: list[float], up: bool) -> list[tuple[str, float]]:
     """(branch, u*) in chain order: A -> B, and with ``up`` back from B to A."""
     first = "down" if len(u_stars) < 2 or u_stars[-1] < u_stars[0] else "up"
@@ -257,48 +229,6 @@ def plan(scene_ref: str, out: Path, sets, u_stars: list[float], seeds: list[int]
 
 
 # ---------------------------------------------------------------------- one point's numbers
-def _num(v) -> float:
-    """A summary value as a float (JSON null, i.e. undefined, and non-numbers -> NaN)."""
-    try:
-        return float(v) if v is not None else math.nan
-    except (TypeError, ValueError):
-        return math.nan
-
-
-def point_quantities(run_dir: Path, summary: dict, scene, width_multiple: int = 1) -> dict:
-    """What explains a point's flux, from its grain profile and summary (SI): mass in
-    flight per unit bed area (kg/m^2) and grains in flight, the mass-weighted mean grain
-    speed (m/s) and height above the surface (m) of the grains in flight, the surface
-    fluid u* (m/s) and the recovered u*. ``width_multiple``: the point's slab is that many
-    times the scene's (--flight)."""
-    d, sigma = scene.sand.diameter, scene.sand.density
-    out = {"mass_in_flight_kg_per_m2": math.nan, "grains_in_flight": math.nan,
-           "saltation_speed_m_per_s": math.nan, "saltation_height_m": math.nan,
-           "surface_fluid_u_star_m_per_s": _num((summary.get("kawamura_budget") or {}).get(
-               "surface_fluid_u_star_m_per_s")),
-           "u_star_recovered_m_per_s": _num(summary.get("u_star_m_per_s")),
-           "flux_kg_per_m_s": _num(summary.get("flux_kg_per_m_s")),
-           "flux_std_error_kg_per_m_s": _num(summary.get("flux_std_error_kg_per_m_s"))}
-    surface = (summary.get("grains") or {}).get("bed_surface_m")
-    path = Path(run_dir) / "grain_profile.csv"
-    if surface is None or not path.is_file():
-        return out
-    g = read_table(path)
-    y, C = g["y_m"], np.nan_to_num(g["C"])
-    u_p = np.nan_to_num(g["u_p"])
-    dy = float(np.median(np.diff(y))) if len(y) > 1 else scene.dem.bin_height * d
-    above = y > float(surface) + FLIGHT_OFFSET_D * d
-    mass = float(np.sum(C[above]) * sigma * dy)
-    out["mass_in_flight_kg_per_m2"] = mass
-    grain_kg = sigma * math.pi * d ** 3 / 6.0
-    out["grains_in_flight"] = mass * width_multiple * float(scene.bed.width) * d / grain_kg
-    w = C[above]
-    if w.sum() > 0:
-        out["saltation_speed_m_per_s"] = float(np.sum(w * u_p[above]) / w.sum())
-        out["saltation_height_m"] = float(np.sum(w * (y[above] - float(surface))) / w.sum())
-    return out
-
-
 def sustained(summary: dict, derived: dict) -> bool:
     n = derived.get("grains_in_flight", math.nan)
     return bool(summary.get("converged")) and math.isfinite(n) and n >= FLIGHT_FLOOR_GRAINS
@@ -579,11 +509,6 @@ def _check_out(out: Path) -> None:
 
 
 # ---------------------------------------------------------------------- the command
-def _died(summary: dict) -> bool:
-    """The run's transport died out (both couplers' reason starts so)."""
-    return str(summary.get("reason", "")).startswith("transport died out")
-
-
 def _end_if_died(ch: "Chain", p: FluxPoint) -> bool:
     """End the chain after a descending point whose transport died out: a lower wind
     cannot restart a dead bed (it is below the fluid threshold that lifted it from rest),
@@ -730,46 +655,16 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
         return (ref, str(p.dir), p.overrides, fluid, dem, ranks, machine, p.from_run,
                 p.from_run is not None, not ch.reran)
 
-    if engine is None:
-        for ch in chains:
-            p = heads[ch.seed]
-            while p is not None:
-                finish(ch, p, run_point(*starting(ch, p)))
-                p = next_point(ch)
-    else:
-        submit, as_completed, close = engine
-        # a local pool gets a point only when a worker is free (so "running" is true), the
-        # chain least far along first: every seed reaches a u* before any goes below it,
-        # and the threshold needs them all; a Dask cluster queues every chain's head
-        slots = len(chains) if scheduler else max(1, int(workers))
-        ready = [(ch, heads[ch.seed]) for ch in chains if heads[ch.seed] is not None]
-        pending = {}
+    def done(ch, p, rec):
+        finish(ch, p, rec)
+        return next_point(ch)
 
-        def launch() -> None:
-            while ready and len(pending) < slots:
-                ch, p = ready.pop(min(range(len(ready)), key=lambda j: (
-                    ready[j][0].i, chains.index(ready[j][0]))))
-                pending[submit(run_point, *starting(ch, p))] = (ch, p)
-
-        try:
-            launch()
-            while pending:
-                fut = next(iter(as_completed(list(pending))))
-                ch, p = pending.pop(fut)
-                try:
-                    rec = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a lost worker fails its point only
-                    rec = {"status": "failed", "summary": {},
-                           "error": f"{type(exc).__name__}: {exc}"}
-                finish(ch, p, rec)
-                nxt = next_point(ch)
-                if nxt is not None:
-                    ready.append((ch, nxt))
-                launch()
-        except BaseException:
-            close(abort=True)
-            raise
-        close()
+    # a local pool gets a point only when a worker is free (so "running" is true), the
+    # chain least far along first: every seed reaches a u* before any goes below it, and
+    # the threshold needs them all; a Dask cluster queues every chain's head
+    run_chains(engine, [(ch, heads[ch.seed]) for ch in chains], run_point, starting, done,
+               slots=len(chains) if scheduler else max(1, int(workers)),
+               order=lambda ch: ch.i)
 
     meta["wall_time_s"] = time.monotonic() - t0
     rec = _write_outputs(out, meta, chains, scene, u_list)

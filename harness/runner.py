@@ -7,6 +7,7 @@ import os
 import platform
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -148,10 +149,12 @@ def run_identity(scene_toml: str, fluid: str, dem: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _start(out, scene, col, grains, from_run, resume: bool, tile: bool = False) -> tuple:
+def _start(out, scene, col, grains, from_run, resume: bool, tile: bool = False,
+           kick: bool = False) -> tuple:
     """(StartState or None, the record of stages/start.json) for a run into ``out``. A
     resumed run starts as it was started (its stages/start.json and stages/start/ copy),
-    whatever --from says now. Refused (exit 2): a state that does not fit the scene, a
+    whatever --from says now. ``kick``: the --from state gets the saturated start's
+    velocity kick of bed.seed (two seeds from one state part instead of repeating it). Refused (exit 2): a state that does not fit the scene, a
     grain backend that cannot load one, --from the run directory itself."""
     rd_path = Path(out).expanduser().resolve()
     seeded = {"from": None, "launch_grains": int(scene.bed.launch_grains),
@@ -162,9 +165,10 @@ def _start(out, scene, col, grains, from_run, resume: bool, tile: bool = False) 
         if rec.get("from") is None and rec.get("saturated") is None:
             return None, rec
         return load_start(rd_path, scene, col, subdir=START_COPY_DIR), rec
-    if tile and from_run is None:
-        raise SceneError("--tile: tiles the state of --from RUN_DIR; give --from", "--tile",
-                         True)
+    for flag, on in (("--tile", tile), ("--kick", kick)):
+        if on and from_run is None:
+            raise SceneError(f"{flag}: acts on the state of --from RUN_DIR; give --from",
+                             flag, True)
     if from_run is None or grains is None:
         if from_run is not None:
             raise SceneError(f"--from {from_run}: the scene has no grains (bed.grains = 0)",
@@ -184,7 +188,10 @@ def _start(out, scene, col, grains, from_run, resume: bool, tile: bool = False) 
                          "from a saved state (it has no load)", "--from", str(from_run))
     start = load_start(from_run, scene, col, tile=tile)
     m = start.meta
+    if kick:
+        start = replace(start, grains=saturated.kicked(start, scene).grains)
     return start, {"from": start.source_dir, "copy": START_COPY_DIR,
+                   "kick_m_per_s": saturated.KICK_M_PER_S if kick else None,
                    "source_time_s": m.get("time_s"), "source_step": m.get("step"),
                    "source_u_star_driving_m_per_s": m.get("u_star_driving_m_per_s"),
                    "source_scene": m.get("scene"), "source_backends": m.get("backends"),
@@ -226,11 +233,13 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
               quiet=False, resume=False, ranks: int | None = None,
               machine: Machine | str | None = None, from_run=None, tile: bool = False,
               threads: int | None = None, max_cost_s: float | None = None,
-              copies: int | str = 1, scheduler: str | None = None) -> dict:
+              copies: int | str = 1, scheduler: str | None = None,
+              kick: bool = False) -> dict:
     """Run a scene into the run directory ``out``. ``from_run``: a finished run directory
     whose final state (RUN_DIR/state/) the run starts from instead of pouring (same grains
     and geometry; u* and other keys may differ); refused (exit 2) if it does not match.
-    ``tile``: a scene K times as wide with K times the grains starts from K copies of it.
+    ``tile``: a scene K times as wide with K times the grains starts from K copies of it;
+    ``kick``: the state gets the saturated start's velocity kick of bed.seed.
     ``resume``: continue the interrupted
     run in ``out`` from its last finished coupling iteration (same scene, overrides and
     backends); a finished run is left as it is. ``ranks``: MPI ranks for OpenFOAM and
@@ -278,7 +287,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
         why = refusal(wind, grains)
         if why:
             raise SceneError(why, "coupling.mode", "concurrent")
-    start, start_record = _start(out, scene, col, grains, from_run, resume, tile)
+    start, start_record = _start(out, scene, col, grains, from_run, resume, tile, kick)
     # one writer per run directory: a second --force or --resume while this one writes
     # is refused (exit 2); the lock goes when this run does, however it ends
     lock = RunLock(out).acquire()

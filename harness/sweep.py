@@ -108,17 +108,18 @@ def grid(sets) -> tuple[list[tuple[str, list[str]]], list[Point]]:
 
 def run_point(scene_ref: str, out: str, overrides, fluid: str, dem: str,
               ranks: int | None = None, machine: str | None = None,
-              from_run: str | None = None, tile: bool = False, resume: bool = True) -> dict:
+              from_run: str | None = None, tile: bool = False, resume: bool = True,
+              kick: bool = False) -> dict:
     """Run one point into ``out`` (a worker's entry: never raises, returns its record).
     ranks, machine: MPI ranks and machine profile of the point's external codes;
     from_run: start from that run directory's final state (``run --from``; ``tile``:
-    as ``--tile``). ``resume``: a run stopped midway in ``out`` continues from its last
+    as ``--tile``; ``kick``: as ``--kick``). ``resume``: a run stopped midway in ``out`` continues from its last
     checkpoint (False: every point from zero, as a cost measurement needs)."""
     from .runner import run_scene
     if _WORKER["stopping"]:   # a pool worker told to stop: the points queued to it unrun
         return {"status": "failed", "summary": {}, "error": "interrupted (SIGTERM) before it ran"}
     kw = dict(overrides=list(overrides), fluid=fluid, dem=dem, quiet=True, ranks=ranks,
-              machine=machine, from_run=from_run, tile=tile)
+              machine=machine, from_run=from_run, tile=tile, kick=kick)
     _WORKER["busy"] = True
     try:
         s = None
@@ -186,6 +187,35 @@ def _check_out(out: Path) -> None:
                              "another", "--out", str(out))
 
 
+MAX_SEEDS = 1000      # chains of one walk, bisections of one threshold
+
+
+def parse_seeds(text) -> list[int]:
+    """'3' -> [1, 2, 3]; '1,4,7' -> [1, 4, 7]; '4,' -> [4] (one given seed)."""
+    t = str(text).strip()
+    try:
+        if "," in t:
+            parts = t.split(",")
+            if parts[-1].strip() == "" and len(parts) > 1:
+                parts = parts[:-1]
+            if len(parts) > MAX_SEEDS:
+                raise SceneError(f"--seeds: {len(parts)} seeds, more than {MAX_SEEDS}",
+                                 "--seeds", t[:80])
+            seeds = [int(v) for v in parts]
+        else:
+            count = int(t)
+            if count > MAX_SEEDS:      # counted before the list is built (a MemoryError)
+                raise SceneError(f"--seeds {count}: more than {MAX_SEEDS} chains",
+                                 "--seeds", t[:80])
+            seeds = list(range(1, count + 1))
+    except ValueError:
+        seeds = []
+    if not seeds or any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise SceneError(f"--seeds {text!r}: a count N >= 1 (seeds 1..N) or a list of distinct "
+                         "seeds >= 0 such as 1,4,7 (one given seed: 4,)", "--seeds", text)
+    return seeds
+
+
 def batch_arguments(scene_ref, out, workers, fluid: str, dem: str, machine):
     """(scene reference, out, machine profile path) of a batch of runs (sweep, fluxlaw),
     checked: workers >= 1, known backends; paths made absolute, since workers may start
@@ -223,6 +253,52 @@ def run_all(engine, todo: list, func, args_of, finish) -> None:
                 rec = {"status": "failed", "summary": {},
                        "error": f"{type(exc).__name__}: {exc}"}
             finish(futures[fut], rec, i)
+    except BaseException:
+        close(abort=True)
+        raise
+    close()
+
+
+def run_chains(engine, heads: list, func, args_of, finish, slots: int,
+               order=None) -> None:
+    """Chains of points, each point after the one before it in its chain, the chains side
+    by side (fluxlaw's u* walks, threshold's bisections). ``heads``: (chain, first point)
+    pairs; func(*args_of(chain, point)) runs a point (in-process with engine None, else on
+    the engine of executor, at most ``slots`` at once); finish(chain, point, record)
+    returns the chain's next point or None. ``order(chain)``: which ready chain goes
+    first (lowest first; default: as given). A lost worker fails its point only."""
+    ready = [(ch, p) for ch, p in heads if p is not None]
+    if engine is None:
+        for ch, p in ready:
+            while p is not None:
+                p = finish(ch, p, func(*args_of(ch, p)))
+        return
+    submit, as_completed, close = engine
+    rank = {id(ch): i for i, (ch, _) in enumerate(heads)}
+    key = order or (lambda ch: 0)
+    pending = {}
+
+    def launch() -> None:
+        while ready and len(pending) < slots:
+            j = min(range(len(ready)), key=lambda j: (key(ready[j][0]),
+                                                      rank[id(ready[j][0])]))
+            ch, p = ready.pop(j)
+            pending[submit(func, *args_of(ch, p))] = (ch, p)
+
+    try:
+        launch()
+        while pending:
+            fut = next(iter(as_completed(list(pending))))
+            ch, p = pending.pop(fut)
+            try:
+                rec = fut.result()
+            except Exception as exc:  # noqa: BLE001 - a lost worker fails its point only
+                rec = {"status": "failed", "summary": {},
+                       "error": f"{type(exc).__name__}: {exc}"}
+            nxt = finish(ch, p, rec)
+            if nxt is not None:
+                ready.append((ch, nxt))
+            launch()
     except BaseException:
         close(abort=True)
         raise
