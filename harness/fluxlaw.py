@@ -42,7 +42,7 @@ from .output.rundir import atomic_write_json, atomic_write_text, table_text
 from .physics import flux as pf
 from .scene import dumps, load
 from .sweep import (MAX_SEEDS, batch_arguments, executor, finished,  # noqa: F401
-                    parse_seeds, run_chains, run_point)
+                    parse_seeds, run_chains, run_point, widened)
 
 SUSTAIN_RULE = (f"converged, and at least {FLIGHT_FLOOR_GRAINS:g} grain in flight on average "
                 f"(grain mass above bed surface + {FLIGHT_OFFSET_D:g} d, integral of C sigma dy "
@@ -169,21 +169,7 @@ def adapted_width(k_prev: int, n_prev: float, est_prev: float, est_next: float,
 
 
 def _widened(scene_ref: str, overrides: list[str], k: int) -> tuple[str, ...]:
-    """The overrides of a point whose slab is k times the scene's (bed.grains and
-    bed.width both, so it does not matter which one the scene gives)."""
-    if k == 1:
-        return tuple(overrides)
-    from .grains import pour
-    base = load(scene_ref, list(overrides))
-    wide = tuple(overrides) + (f"bed.grains={k * int(base.bed.grains)}",
-                               f"bed.width={k * float(base.bed.width)!r}")
-    if not pour.floor_tiles(base, load(scene_ref, list(wide)), k):
-        raise SceneError(f"--flight: a slab {k} times as wide does not hold {k} times the "
-                         f"floor grains of bed.floor = 'grains' (floor(width / d)), so the "
-                         "states of a narrower point cannot be tiled into it; use "
-                         "bed.floor = 'flat' or a width that is a whole number of diameters",
-                         "bed.floor", base.bed.floor)
-    return wide
+    return widened(scene_ref, overrides, k, "--flight")
 
 
 def plan(scene_ref: str, out: Path, sets, u_stars: list[float], seeds: list[int],

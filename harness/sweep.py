@@ -216,6 +216,25 @@ def parse_seeds(text) -> list[int]:
     return seeds
 
 
+def widened(scene_ref: str, overrides: list[str], k: int, flag: str) -> tuple[str, ...]:
+    """The overrides of a slab k times the scene's (bed.grains and bed.width both, so it
+    does not matter which one the scene gives), whose start can be tiled from the
+    scene's states (run --tile); SceneError (exit 2, naming ``flag``) if it cannot."""
+    if k == 1:
+        return tuple(overrides)
+    from .grains import pour
+    base = load(scene_ref, list(overrides))
+    wide = tuple(overrides) + (f"bed.grains={k * int(base.bed.grains)}",
+                               f"bed.width={k * float(base.bed.width)!r}")
+    if not pour.floor_tiles(base, load(scene_ref, list(wide)), k):
+        raise SceneError(f"{flag}: a slab {k} times as wide does not hold {k} times the "
+                         f"floor grains of bed.floor = 'grains' (floor(width / d)), so the "
+                         "states of a narrower slab cannot be tiled into it; use "
+                         "bed.floor = 'flat' or a width that is a whole number of diameters",
+                         "bed.floor", base.bed.floor)
+    return wide
+
+
 def batch_arguments(scene_ref, out, workers, fluid: str, dem: str, machine):
     """(scene reference, out, machine profile path) of a batch of runs (sweep, fluxlaw),
     checked: workers >= 1, known backends; paths made absolute, since workers may start
@@ -260,17 +279,19 @@ def run_all(engine, todo: list, func, args_of, finish) -> None:
 
 
 def run_chains(engine, heads: list, func, args_of, finish, slots: int,
-               order=None) -> None:
+               order=None, stop=None) -> None:
     """Chains of points, each point after the one before it in its chain, the chains side
     by side (fluxlaw's u* walks, threshold's bisections). ``heads``: (chain, first point)
     pairs; func(*args_of(chain, point)) runs a point (in-process with engine None, else on
     the engine of executor, at most ``slots`` at once); finish(chain, point, record)
     returns the chain's next point or None. ``order(chain)``: which ready chain goes
-    first (lowest first; default: as given). A lost worker fails its point only."""
+    first (lowest first; default: as given); ``stop()`` true: no further point starts
+    (those running finish). A lost worker fails its point only."""
+    halt = stop or (lambda: False)
     ready = [(ch, p) for ch, p in heads if p is not None]
     if engine is None:
         for ch, p in ready:
-            while p is not None:
+            while p is not None and not halt():
                 p = finish(ch, p, func(*args_of(ch, p)))
         return
     submit, as_completed, close = engine
@@ -279,7 +300,7 @@ def run_chains(engine, heads: list, func, args_of, finish, slots: int,
     pending = {}
 
     def launch() -> None:
-        while ready and len(pending) < slots:
+        while ready and len(pending) < slots and not halt():
             j = min(range(len(ready)), key=lambda j: (key(ready[j][0]),
                                                       rank[id(ready[j][0])]))
             ch, p = ready.pop(j)

@@ -30,8 +30,8 @@ The protocol, for each seed s (bed.seed):
   interval as a uniform distribution, width / sqrt(12), averaged in quadrature over n).
 
 The answer is the cessation threshold *of this protocol*: a drop to u* from a state
-transporting just above it, survival for T seconds on the scene's slab width (bed.width,
-stated in threshold.json). A wider slab or a longer T can only lower it (a finite slab's
+transporting just above it, survival for T seconds on the trials' slab (the scene's,
+or ``--width K`` times it; stated in threshold.json). A wider slab or a longer T can only lower it (a finite slab's
 transport near the threshold dies by fluctuation); docs/threshold.md measures both.
 
 Layout of DIR: trials/seed_<s>/<NN>_u<u*>/ (run directories), threshold.csv (one row per
@@ -59,7 +59,7 @@ from ..output.rundir import atomic_write_json, atomic_write_text, table_text
 from ..physics import flux as pf
 from ..scene import dumps, load
 from ..sweep import (batch_arguments, executor, finished, parse_seeds, run_chains,
-                     run_point)
+                     run_point, widened)
 from ..wind.grid import column
 
 JUDGE_WINDOW_S = 1.0      # the last second of a trial is its averaging window
@@ -67,6 +67,7 @@ TAIL_S = 0.5              # the flux of a trial's last half second decides its s
 DEFAULT_SURVIVE_S = 4.0   # simulated seconds a trial must keep its transport
 DEFAULT_TOLERANCE = 0.02  # m/s: the bisection stops when HI - LO is at most this
 U_DECIMALS = 4            # trial u* are rounded to 1e-4 m/s
+MAX_WIDTH_MULTIPLE = 64   # --width never widens a slab beyond this
 #: keys the command sets per trial (a --set of them is refused)
 OWN_KEYS = ("wind.u_star", "bed.seed", "coupling.mode", "coupling.max_time",
             "coupling.spin_up", "coupling.min_window", "coupling.saturated_start")
@@ -302,10 +303,13 @@ def _write(out: Path, meta: dict, seeds: list[Bisection]) -> dict:
 
 def threshold(scene_ref, out, bracket: str, seeds="3", sets=(), *,
               survive_s: float = DEFAULT_SURVIVE_S, tolerance: float = DEFAULT_TOLERANCE,
-              from_run: str | None = None, workers: int = 1, scheduler: str | None = None,
+              from_run: str | None = None, width: int = 1, workers: int = 1,
+              scheduler: str | None = None,
               fluid: str = "native", dem: str = "native", quiet: bool = False,
               ranks: int | None = None, machine: str | None = None) -> dict:
     """Run the bisections into ``out``; return the record (as in threshold.json).
+    ``width``: the trials' slab is this many times the scene's (bed.grains and bed.width),
+    the start state tiled into it (run --tile) on the first trial of each seed.
     SceneError (exit 2) for a threshold that cannot start, and, after the trials that
     were running finish, for a bracket that does not bracket (record["refused"])."""
     t0 = time.monotonic()
@@ -315,9 +319,12 @@ def threshold(scene_ref, out, bracket: str, seeds="3", sets=(), *,
     seed_list = parse_seeds(seeds)
     sets = [str(s) for s in sets]
     _check(sets, float(survive_s), float(tolerance), lo, hi)
+    if not (isinstance(width, int) and 1 <= width <= MAX_WIDTH_MULTIPLE):
+        raise SceneError(f"--width {width}: a whole number of the scene's slabs, 1 to "
+                         f"{MAX_WIDTH_MULTIPLE}", "--width", width)
     _check_out(out)
     start, start_info = start_state(ref, sets, from_run)
-    trial_sets = [*sets, "coupling.mode=concurrent", f"coupling.max_time={survive_s:g}",
+    trial_sets = [*widened(ref, sets, width, "--width"), "coupling.mode=concurrent", f"coupling.max_time={survive_s:g}",
                   f"coupling.spin_up={survive_s - JUDGE_WINDOW_S:g}",
                   f"coupling.min_window={JUDGE_WINDOW_S:g}", "coupling.saturated_start=false"]
     scene = load(ref, [*trial_sets, f"wind.u_star={hi:g}"])   # refused here if a key is bad
@@ -326,7 +333,8 @@ def threshold(scene_ref, out, bracket: str, seeds="3", sets=(), *,
     meta = {"scene": str(scene_ref), "bracket_m_per_s": [lo, hi], "seeds": seed_list,
             "overrides": sets, "survive_s": float(survive_s),
             "judge_window_s": JUDGE_WINDOW_S, "tolerance_m_per_s": float(tolerance),
-            "start": start_info, "bed_width_m": float(scene.bed.width),
+            "start": start_info, "width_multiple": width,
+            "bed_width_m": float(scene.bed.width),
             "bed_width_d": float(scene.bed.width / scene.sand.diameter),
             "grains": int(scene.bed.grains or 0), "backends": {"fluid": fluid, "dem": dem},
             "engine": (f"dask {scheduler}" if scheduler else
@@ -384,7 +392,7 @@ def threshold(scene_ref, out, bracket: str, seeds="3", sets=(), *,
         say(f"  running: seed {t.seed}, u* {t.u_star:g} m/s ({t.role}); its progress: "
             f"{t.dir / 'logs' / 'run.log'}")
         return (ref, str(t.dir), t.overrides, fluid, dem, ranks, machine, t.from_run,
-                False, not b.reran, t.kick)
+                t.kick and width > 1, not b.reran, t.kick)
 
     def finish(b: Bisection, t: Trial, rec: dict) -> Trial | None:
         t.status, t.error, t.summary = rec["status"], rec["error"], rec["summary"] or {}
@@ -401,13 +409,12 @@ def threshold(scene_ref, out, bracket: str, seeds="3", sets=(), *,
         _write(out, meta, bis)
         if b.refused:
             say(f"      {b.refused}")
-        if any(x.refused for x in bis):
-            return None          # the bracket is wrong: no more trials anywhere
-        return trial_of(b)
+        return None if b.refused else trial_of(b)
 
+    # a wrong bracket stops every seed: no trial starts after one refused it
     run_chains(engine, heads, run_point, starting, finish,
                slots=len(bis) if scheduler else max(1, int(workers)),
-               order=lambda b: len(b.trials))
+               order=lambda b: len(b.trials), stop=lambda: any(x.refused for x in bis))
     meta["wall_time_s"] = time.monotonic() - t0
     rec = _write(out, meta, bis)
     from ..output.threshold_figure import threshold_figure
@@ -447,6 +454,10 @@ def add_arguments(p) -> None:
     p.add_argument("--from", dest="from_run", default=None, metavar="RUN_DIR",
                    help="the transporting state the seeds start from (default: the scene's "
                    "saturated state)")
+    p.add_argument("--width", type=int, default=1, metavar="K",
+                   help="the trials' slab is K times the scene's (bed.grains and bed.width; "
+                   "the start state tiled into it): a finite slab's transport dies by "
+                   "fluctuation above the threshold (default 1)")
     p.add_argument("--workers", type=int, default=1,
                    help="local worker processes (default 1; one per seed uses the cores)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -460,6 +471,7 @@ def main(args) -> int:
     """0 a threshold; 2 (raised) a bracket that does not bracket; 3 a trial failed."""
     rec = threshold(args.scene, args.out, args.bracket, args.seeds, args.overrides,
                     survive_s=args.survive, tolerance=args.tolerance, from_run=args.from_run,
+                    width=args.width,
                     workers=args.workers, scheduler=args.scheduler, fluid=args.fluid,
                     dem=args.dem, quiet=args.quiet, ranks=args.np, machine=args.machine)
     bad = [t for t in rec["trials"] if t["status"] == "failed"]
