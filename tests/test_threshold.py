@@ -124,6 +124,9 @@ def test_a_refused_bracket_starts_no_further_trial_in_any_seed(tmp_path, monkeyp
     with pytest.raises(th.SceneError, match="does not bracket"):
         th.threshold("quick", tmp_path / "t", "0.15:0.45", "2", quiet=True, workers=2)
     assert [c[:2] for c in calls] == [(1, 0.45), (2, 0.45), (1, 0.3)]
+    rec = json.loads((tmp_path / "t" / "threshold.json").read_text())
+    seed1 = next(r for r in rec["seeds_result"] if r["seed"] == 1)
+    assert seed1["threshold_m_per_s"] is None        # stopped before the tolerance
 
 
 def test_width_tiles_the_start_into_a_wider_slab_on_the_first_trial(tmp_path, monkeypatch):
@@ -155,7 +158,7 @@ def test_a_failed_trial_ends_its_seed_and_exits_3(tmp_path, monkeypatch, capsys)
 @pytest.mark.parametrize("args, field", [
     (["--bracket", "0.45:0.15"], "--bracket"), (["--bracket", "x"], "--bracket"),
     (["--bracket", "0:0.3"], "--bracket"), (["--survive", "1"], "--survive"),
-    (["--tolerance", "0.5"], "--tolerance"), (["--tolerance", "0"], "--tolerance"),
+    (["--tolerance", "0.5"], "--tolerance"), (["--tolerance", "0"], "--tolerance"), (["--tolerance", "1e-5"], "--tolerance"),
     (["--set", "wind.u_star=0.3"], "wind.u_star"), (["--set", "bed.seed=4"], "bed.seed"),
     (["--set", "bed.depth=0.002"], "no saturated state"),
     (["--from", "/nonexistent/run"], "no such directory")])

@@ -109,14 +109,16 @@ class Bisection:
     lo: float
     hi: float
     start: str               # the state the seed starts from (kicked)
+    tol: float = DEFAULT_TOLERANCE   # m/s: done when hi - lo is at most this
     hi_state: str | None = None   # the final state of the lowest u* that survived
     trials: list = field(default_factory=list)
     ended: str = ""          # why it stopped early ("" if it ran to the tolerance)
     refused: str = ""        # the bracket does not bracket in this seed: why
     reran: bool = False      # a trial ran now: later ones cannot be taken from disk
 
-    def next_u(self, lo0: float, tol: float) -> tuple[float, str] | None:
+    def next_u(self, lo0: float) -> tuple[float, str] | None:
         """(u*, role) of the next trial, or None when the seed is done."""
+        tol = self.tol
         if self.ended or self.refused:
             return None
         if not self.trials:
@@ -147,8 +149,9 @@ class Bisection:
 
     @property
     def result(self) -> dict:
-        done = not self.ended and not self.refused and any(
-            t.survived is False for t in self.trials)
+        done = (not self.ended and not self.refused
+                and self.hi - self.lo <= self.tol * (1 + 1e-9)
+                and any(t.survived is False for t in self.trials))
         return {"seed": self.seed, "lo_m_per_s": self.lo, "hi_m_per_s": self.hi,
                 "threshold_m_per_s": 0.5 * (self.lo + self.hi) if done else None,
                 "half_width_m_per_s": 0.5 * (self.hi - self.lo) if done else None,
@@ -221,8 +224,9 @@ def _check(sets, survive_s: float, tolerance: float, lo: float, hi: float) -> No
         raise SceneError(f"--survive {survive_s}: simulated seconds a trial must keep its "
                          f"transport; more than its {JUDGE_WINDOW_S:g} s window", "--survive",
                          survive_s)
-    if not (math.isfinite(tolerance) and 0 < tolerance < hi - lo):
-        raise SceneError(f"--tolerance {tolerance}: m/s, > 0 and below the bracket's width "
+    if not (math.isfinite(tolerance) and 10.0 ** -U_DECIMALS <= tolerance < hi - lo):
+        raise SceneError(f"--tolerance {tolerance}: m/s, at least {10.0 ** -U_DECIMALS:g} "
+                         "(the trials' u* are rounded to it) and below the bracket's width "
                          f"{hi - lo:g} m/s", "--tolerance", tolerance)
 
 
@@ -342,12 +346,13 @@ def threshold(scene_ref, out, bracket: str, seeds="3", sets=(), *,
             "fluid_threshold_bagnold_m_per_s": fluid_thr,
             "impact_threshold_m_per_s": IMPACT_OVER_FLUID * fluid_thr}
     texts: dict = {}
-    bis = [Bisection(seed=s, lo=lo, hi=hi, start=start) for s in seed_list]
+    bis = [Bisection(seed=s, lo=lo, hi=hi, start=start, tol=float(tolerance))
+           for s in seed_list]
 
     def trial_of(b: Bisection) -> Trial | None:
         """The seed's next trial (those finished on disk taken as they are)."""
         while True:
-            nxt = b.next_u(lo, float(tolerance))
+            nxt = b.next_u(lo)
             if nxt is None:
                 return None
             u, role = nxt
