@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .backends import DEM, FLUID
-from .errors import SandflowError, SceneError
+from .errors import Interrupted, SandflowError, SceneError
 from .runner import failed
 from .output.rundir import atomic_write_json, atomic_write_text, table_text
 from .scene import dumps, load
@@ -131,20 +131,31 @@ def run_point(scene_ref: str, out: str, overrides, fluid: str, dem: str,
         if s is None:
             s = run_scene(scene_ref, out, force=True, **kw)
         return {"status": "ok", "summary": s, "error": ""}
+    except Interrupted:
+        # the batch itself was signalled: in its own process (no pool) the batch stops
+        # here, the point's failed summary and checkpoint kept for the rerun; a pool
+        # worker's point is stopped by the batch (_pool_closer), which stops with it
+        if not _WORKER["pool"]:
+            raise
+        return {"status": "failed", "summary": _summary_of(out),
+                "error": "interrupted (SIGTERM)"}
     except Exception as exc:  # noqa: BLE001 - a failed point is data, not a crash
-        summary = {}
-        p = Path(out) / "summary.json"
-        if p.exists():
-            try:
-                summary = json.loads(p.read_text())
-            except (OSError, ValueError):
-                pass
+        summary = _summary_of(out)
         msg = f"{type(exc).__name__}: {exc}"
         if not isinstance(exc, SandflowError):  # an unexpected error: keep where it came from
             msg += "\n" + "".join(traceback.format_exception(exc)[-3:])
         return {"status": "failed", "summary": summary, "error": msg.strip()}
     finally:
         _WORKER["busy"] = False
+
+
+def _summary_of(out) -> dict:
+    """A point's summary.json as written (failed or not), or {}."""
+    p = Path(out) / "summary.json"
+    try:
+        return json.loads(p.read_text()) if p.exists() else {}
+    except (OSError, ValueError):
+        return {}
 
 
 def interrupted(run_dir: Path, from_run: str | None) -> bool:
@@ -327,7 +338,7 @@ def run_chains(engine, heads: list, func, args_of, finish, slots: int,
 
 
 #: a local pool worker's state for SIGTERM (_worker_init): running a point, told to stop
-_WORKER = {"busy": False, "stopping": False}
+_WORKER = {"busy": False, "stopping": False, "pool": False}
 WORKER_STOP_S = 60.0   # a stopped batch's worker gets this long to write its failed summary
 
 
@@ -339,6 +350,7 @@ def _worker_init(n: int) -> None:
     import signal
     from .backends import native_dem
     native_dem("threads").set_default(n)
+    _WORKER["pool"] = True
     signal.signal(signal.SIGTERM, _worker_sigterm)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGHUP, signal.SIG_IGN)     # as SIGINT: the batch stops its workers

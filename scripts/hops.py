@@ -22,17 +22,14 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
-from harness.analysis.hops import follow, last_state, summarise
+from harness.analysis.hops import from_run
 from harness.errors import SceneError
-from harness.grains.native.engine import Engine
 from harness.output.rundir import read_table
 from harness.output.tables import wind_faces_m
 from harness.physics import flux as pf
-from harness.scene import contact_parameters, load
 
 
 def main() -> None:
@@ -46,23 +43,16 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=5, help="DEM steps between checks")
     a = ap.parse_args()
     run = a.run
-    scene = load(str(run / "scene.toml"))
-    summary = json.loads((run / "summary.json").read_text())
     try:
-        state, path = last_state(run)
+        r = from_run(run, a.time, a.clearance, a.every, a.rebound_window)
     except SceneError as exc:          # the script's message and exit, not a traceback
         raise SystemExit(str(exc)) from None
-    w = read_table(run / "wind_profile.csv")
-    wind = SimpleNamespace(column=SimpleNamespace(centers_m=w["y_m"]), U_m_per_s=w["U"])
-    e = Engine(scene, contact_parameters(scene), state)
-    e.set_wind(wind)
-    d, rho = scene.sand.diameter, scene.air.density
-    y_s = summary["grains"]["bed_surface_m"]
-    level = y_s + a.clearance * d
-    print(f"# {run}: from {path.relative_to(run)}, final wind frozen, {a.time} s, level "
-          f"{level / d:.2f} d above the initial surface ({a.clearance} d above the settled one)")
-    h = follow(e, scene.bed.depth + level, a.time, a.every, a.rebound_window)
-    s = summarise(h, e.grain_mass, e.width_m, d, rho)
+    scene, summary, level, h, s, w = (r["scene"], r["summary"], r["level_m"], r["hops"],
+                                      r["stats"], r["wind"])
+    d = scene.sand.diameter
+    print(f"# {run}: from {r['state_path'].relative_to(run)}, final wind frozen, {a.time} s, "
+          f"level {level / d:.2f} d above the initial surface ({a.clearance} d above the "
+          "settled one)")
     # the run's own profiles above the same level, for comparison
     tau_run = pf.grain_borne_stress(wind_faces_m(w), w["drag_source"], level)
     g = read_table(run / "grain_profile.csv")

@@ -27,9 +27,22 @@ def row(d: Path) -> dict:
                 for r in rec["seeds_result"]),
             "u": thr["u_star_m_per_s"], "se": thr["std_error_m_per_s"],
             "seeds": thr["seeds"], "cpu_s": rec["cost"]["cpu_time_s"],
+            "hi": rec["bracket_m_per_s"][1], "hi_flux": hi_flux(rec),
             "trials": rec["cost"]["trials"], "refused": rec["refused"],
             "fluid": rec["fluid_threshold_bagnold_m_per_s"],
             "impact": rec["impact_threshold_m_per_s"]}
+
+
+def hi_flux(rec: dict) -> tuple:
+    """(mean, its standard error) of the upper trials' fluxes, kg/(m s)."""
+    q = [t["flux_kg_per_m_s"] for t in rec["trials"]
+         if t["role"] == "upper" and t["status"] == "ok" and t["flux_kg_per_m_s"] is not None
+         and math.isfinite(t["flux_kg_per_m_s"])]
+    if not q:
+        return None, None
+    m = sum(q) / len(q)
+    sd = math.sqrt(sum((x - m) ** 2 for x in q) / (len(q) - 1)) if len(q) > 1 else math.nan
+    return m, sd / math.sqrt(len(q))
 
 
 def fmt(x, spec=".3f") -> str:
@@ -44,7 +57,7 @@ def main(argv=None) -> int:
     rows = [row(d) for d in a.dirs]
     base = rows[0]
     head = ["setting", "slab (d)", "T (s)", "seeds' brackets (m/s)", "threshold (m/s)",
-            "shift (m/s)", "z", "trials", "CPU-s"]
+            "shift (m/s)", "z", "flux at HI (kg/(m s))", "trials", "CPU-s"]
     lines = []
     for r in rows:
         shift = err = z = None
@@ -58,7 +71,10 @@ def main(argv=None) -> int:
                       (f"{fmt(r['u'])} +- {fmt(r['se'])}" if r["u"] is not None else
                        "refused" if r["refused"] else "-"),
                       "-" if shift is None else f"{shift:+.3f} +- {fmt(err)}",
-                      fmt(z, "+.1f"), str(r["trials"]), f"{r['cpu_s']:.0f}"])
+                      fmt(z, "+.1f"),
+                      f"{fmt(r['hi_flux'][0], '.4f')} +- {fmt(r['hi_flux'][1], '.4f')} "
+                      f"({r['hi']:g} m/s)",
+                      str(r["trials"]), f"{r['cpu_s']:.0f}"])
     if a.markdown:
         print("| " + " | ".join(head) + " |")
         print("|" + " --- |" * len(head))

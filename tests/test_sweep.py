@@ -373,3 +373,30 @@ def test_a_run_without_a_result_exits_4_and_a_sweep_records_it_and_goes_on(tmp_p
     assert "1 of them without a result" in cap.out
     assert "point bed.grains=60 ended without a result" in cap.err
     assert "without a result" in next(x for x in cap.out.splitlines() if "[1/2]" in x)
+
+
+def test_an_interrupt_stops_an_in_process_batch_and_is_data_in_a_pool_worker(tmp_path,
+                                                                             monkeypatch):
+    """SIGTERM to a batch running its points in its own process (--workers 1) reaches the
+    point's runner, which writes its failed summary and raises Interrupted: run_point
+    passes it on, so the batch stops (exit 143) instead of going on to its next point, as
+    `sandflow threshold` did on 2026-12-22 (a killed command ran on into the next seed's
+    trial). In a pool worker the batch stops the workers itself: the point is a record."""
+    import harness.runner
+    import harness.sweep as sw
+    from harness.errors import Interrupted
+
+    def stopped(scene, out, **kw):
+        Path(out).mkdir(parents=True, exist_ok=True)
+        (Path(out) / "summary.json").write_text(json.dumps(
+            {"reason": "failed: interrupted (SIGTERM); resumable with --resume"}))
+        raise Interrupted("SIGTERM", 15)
+
+    monkeypatch.setattr(harness.runner, "run_scene", stopped)
+    with pytest.raises(Interrupted) as exc:
+        sw.run_point("quick", str(tmp_path / "a"), [], "native", "native")
+    assert exc.value.exit_code == 143
+    monkeypatch.setitem(sw._WORKER, "pool", True)
+    rec = sw.run_point("quick", str(tmp_path / "b"), [], "native", "native")
+    assert rec["status"] == "failed" and rec["error"] == "interrupted (SIGTERM)"
+    assert rec["summary"]["reason"].startswith("failed: interrupted (SIGTERM)")

@@ -10,15 +10,19 @@ kg/(m s) = sum m L / (W d T); the stress they take from the air, m^2/s^2 = sum m
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from ..errors import SceneError
 from ..grains.native.engine import Engine
 from ..grains.state_io import GRAINS_FILE, STATE_DIR, load_state
+from ..output.rundir import read_table
+from ..scene import contact_parameters, load
 
 
 def last_state(run: Path):
@@ -116,3 +120,25 @@ def summarise(h: dict, mass: np.ndarray, W: float, d: float, rho: float) -> dict
             # gives an e_x of any size, which would dominate a mean
             "rebound_e_x_quartiles": [float(v) for v in np.percentile(ex, [25, 50, 75])]
             if ex.size else [math.nan] * 3}
+
+
+def from_run(run: Path, seconds: float, clearance_d: float = 1.0, every: int = 5,
+             window_s: float = 0.003, say=print) -> dict:
+    """Continue a finished run's last state under its final wind (wind_profile.csv,
+    frozen) for ``seconds`` and follow every grain through the level ``clearance_d``
+    diameters above the run's settled surface. Returns the scene, the summary, the level
+    (m above the initial surface), the hops (``follow``), their ``summarise`` and the
+    state's path (scripts/hops.py, harness/studies/rigid.py)."""
+    run = Path(run)
+    scene = load(str(run / "scene.toml"))
+    summary = json.loads((run / "summary.json").read_text())
+    state, path = last_state(run)
+    w = read_table(run / "wind_profile.csv")
+    e = Engine(scene, contact_parameters(scene), state)
+    e.set_wind(SimpleNamespace(column=SimpleNamespace(centers_m=w["y_m"]), U_m_per_s=w["U"]))
+    d = scene.sand.diameter
+    level = summary["grains"]["bed_surface_m"] + clearance_d * d
+    h = follow(e, scene.bed.depth + level, seconds, every, window_s, say=say)
+    return {"scene": scene, "summary": summary, "level_m": level, "hops": h,
+            "stats": summarise(h, e.grain_mass, e.width_m, d, scene.air.density),
+            "state_path": path, "wind": w, "mass_kg": np.asarray(e.grain_mass)}

@@ -15,7 +15,7 @@ from pathlib import Path
 from ..errors import SceneError
 from .model import BOUNDS, SECTIONS, Scene
 
-BUILTIN = ("paper", "quick", "fluxlaw")
+BUILTIN = ("paper", "quick", "fluxlaw", "rigid")
 
 
 def builtin_path(name: str) -> Path:
