@@ -126,7 +126,7 @@ def point_row(run: Path, hops_s: float = 0.0) -> dict:
            **point_quantities(run, summary, scene),
            "slip_speed_m_per_s": slip_speed(run, summary, scene),
            "cpu_time_s": float(summary.get("cpu_time_s") or math.nan)}
-    if hops_s > 0 and row["converged"]:
+    if hops_s > 0:     # a run that ended unconverged still leaves a valid state
         row.update(hop_length(run, hops_s))
     return row
 
