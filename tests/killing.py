@@ -9,6 +9,8 @@ import sys
 import time
 from pathlib import Path
 
+from harness.errors import NO_RESULT_EXIT
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -16,15 +18,16 @@ def run_until(args: list[str], ready, sig: int, timeout_s: float = 120.0,
               settle_s: float = 0.0, may_finish: bool = False) -> tuple[int, str]:
     """``python -m harness ARGS`` until ``ready()`` is true (polled), then ``sig`` after
     ``settle_s`` more seconds; the child must still be running then. With may_finish, a
-    child that ends with exit 0 before it is ready is no failure: (0, stderr) comes back
+    child that ends before it is ready with exit 0, or NO_RESULT_EXIT (it finished, without
+    a result: a tiny run's transport may die out), is no failure: (code, stderr) comes back
     (a run timed against an earlier one may be faster when the machine is less loaded)."""
     proc = subprocess.Popen([sys.executable, "-m", "harness", *args], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + timeout_s
         while not ready():
-            if may_finish and proc.poll() == 0:
-                return 0, proc.stderr.read().decode()
+            if may_finish and proc.poll() in (0, NO_RESULT_EXIT):
+                return proc.returncode, proc.stderr.read().decode()
             assert proc.poll() is None, proc.stderr.read().decode()
             assert time.monotonic() < deadline, f"not ready in {timeout_s} s"
             time.sleep(0.01)

@@ -210,9 +210,11 @@ def test_a_real_bisection_of_a_tiny_scene(tmp_path, capsys):
                         "coupling.exchange_interval=0.0025", "output.figures=false"]
             for a in ("--set", s)]
     out = tmp_path / "t"
+    # two workers: both seeds' first trials start together, so a refusal in one (the
+    # tiny slab's transport may die at HI) cannot keep the other's from running
     code = cli(["threshold", "quick", *sets, "--out", str(out), "--from", str(src),
                 "--bracket", "0.05:0.8", "--seeds", "2", "--survive", "1.05",
-                "--tolerance", "0.4"])
+                "--tolerance", "0.4", "--workers", "2"])
     printed = capsys.readouterr()
     rec = json.loads((out / "threshold.json").read_text())
     assert rec["trials"], printed.err
