@@ -68,7 +68,9 @@ def main(argv=None) -> int:
                 z = shift / err if err > 0 else None
         lines.append([r["sets"], fmt(r["width_d"], ".0f"), fmt(r["survive_s"], "g"),
                       r["brackets"],
-                      (f"{fmt(r['u'])} +- {fmt(r['se'])}" if r["u"] is not None else
+                      (f"{fmt(r['u'])} +- {fmt(r['se'])}"
+                       + (f" ({r['seeds']} seeds; the bracket was refused)" if r["refused"]
+                          else "") if r["u"] is not None else
                        "refused" if r["refused"] else "-"),
                       "-" if shift is None else f"{shift:+.3f} +- {fmt(err)}",
                       fmt(z, "+.1f"),
