@@ -14,6 +14,15 @@ from harness.errors import NO_RESULT_EXIT
 REPO = Path(__file__).resolve().parents[1]
 
 
+def default_sigint() -> None:
+    """A child's preexec_fn: SIGINT back to its default, so Python in the child installs
+    its KeyboardInterrupt handler even when the tests run with SIGINT ignored (a suite
+    started in the background, or under nohup, hands SIG_IGN down; a Ctrl-C test then saw
+    its child run to the end, exit 4, as on 2026-12-22)."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def run_until(args: list[str], ready, sig: int, timeout_s: float = 120.0,
               settle_s: float = 0.0, may_finish: bool = False) -> tuple[int, str]:
     """``python -m harness ARGS`` until ``ready()`` is true (polled), then ``sig`` after
@@ -22,7 +31,8 @@ def run_until(args: list[str], ready, sig: int, timeout_s: float = 120.0,
     a result: a tiny run's transport may die out), is no failure: (code, stderr) comes back
     (a run timed against an earlier one may be faster when the machine is less loaded)."""
     proc = subprocess.Popen([sys.executable, "-m", "harness", *args], cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            preexec_fn=default_sigint)
     try:
         deadline = time.monotonic() + timeout_s
         while not ready():

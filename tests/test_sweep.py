@@ -261,9 +261,10 @@ def test_a_signalled_pool_sweep_stops_its_workers_at_once(tmp_path, how):
             "--quiet", *[a for t in long_dem + ["coupling.max_iterations=40",
                                                  "dem.max_time=0.05"]
                          for a in ("--set", t)]]
+    from killing import default_sigint
     proc = subprocess.Popen([sys.executable, "-m", "harness", *args], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=default_sigint)
     points = [out / "points" / f"bed.seed={s}" for s in (1, 2)]
     try:
         deadline = time.monotonic() + 300

@@ -31,8 +31,9 @@ The protocol, for each seed s (bed.seed):
 
 The answer is the cessation threshold *of this protocol*: a drop to u* from a state
 transporting just above it, survival for T seconds on the trials' slab (the scene's,
-or ``--width K`` times it; stated in threshold.json). A wider slab or a longer T can only lower it (a finite slab's
-transport near the threshold dies by fluctuation); docs/threshold.md measures both.
+or ``--width K`` times it; stated in threshold.json). A wider slab can only lower it (a
+finite slab's transport near the threshold dies by fluctuation), a longer T only raise it
+(a dying transport has longer to die); docs/threshold.md measures the width's effect.
 
 Layout of DIR: trials/seed_<s>/<NN>_u<u*>/ (run directories), threshold.csv (one row per
 trial), threshold.json (the definition, every trial, each seed's bracket, the
