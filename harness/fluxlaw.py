@@ -41,8 +41,8 @@ from .errors import SceneError
 from .output.rundir import atomic_write_json, atomic_write_text, table_text
 from .physics import flux as pf
 from .scene import dumps, load
-from .sweep import (MAX_SEEDS, batch_arguments, executor, finished,  # noqa: F401
-                    parse_seeds, run_chains, run_point, widened)
+from .sweep import (MAX_SEEDS, batch_arguments, check_batch_out, executor,  # noqa: F401
+                    finished, parse_seeds, run_chains, run_point, widened)
 
 SUSTAIN_RULE = (f"converged, and at least {FLIGHT_FLOOR_GRAINS:g} grain in flight on average "
                 f"(grain mass above bed surface + {FLIGHT_OFFSET_D:g} d, integral of C sigma dy "
@@ -484,15 +484,6 @@ def _write_outputs(out: Path, meta: dict, chains: list[Chain], scene, u_stars) -
     return rec
 
 
-def _check_out(out: Path) -> None:
-    if out.exists():
-        if not out.is_dir():
-            raise SceneError(f"--out {out}: exists and is not a directory", "--out", str(out))
-        if any(out.iterdir()) and not ((out / "fluxlaw.json").exists()
-                                       or (out / "points").is_dir()):
-            raise SceneError(f"--out {out}: not empty and not a fluxlaw directory; choose "
-                             "another", "--out", str(out))
-
 
 # ---------------------------------------------------------------------- the command
 def _end_if_died(ch: "Chain", p: FluxPoint) -> bool:
@@ -522,7 +513,7 @@ def fluxlaw(scene_ref, out, u_star: str, seeds="3", sets=(), *, up: bool = False
     ref, out, machine = batch_arguments(scene_ref, out, workers, fluid, dem, machine)
     u_list = parse_u_star(u_star)
     seed_list = parse_seeds(seeds)
-    _check_out(out)
+    check_batch_out(out, "fluxlaw")
     if not (math.isfinite(flight) and flight >= 0):
         raise SceneError(f"--flight {flight}: grains in flight, >= 0 (0: the scene's width)",
                          "--flight", flight)

@@ -189,12 +189,16 @@ def finished(run_dir: Path, scene_text: str, fluid: str, dem: str) -> dict | Non
     return s
 
 
-def _check_out(out: Path) -> None:
+def check_batch_out(out: Path, kind: str, runs_dir: str = "points") -> None:
+    """A batch command's --out: absent, empty, or a directory of that command (its
+    KIND.json or its RUNS_DIR of runs, so a rerun resumes it); else SceneError (exit 2).
+    sweep, fluxlaw, tradeoff and threshold share it."""
     if out.exists():
         if not out.is_dir():
             raise SceneError(f"--out {out}: exists and is not a directory", "--out", str(out))
-        if any(out.iterdir()) and not ((out / "sweep.json").exists() or (out / "points").is_dir()):
-            raise SceneError(f"--out {out}: not empty and not a sweep directory; choose "
+        if any(out.iterdir()) and not ((out / f"{kind}.json").exists()
+                                       or (out / runs_dir).is_dir()):
+            raise SceneError(f"--out {out}: not empty and not a {kind} directory; choose "
                              "another", "--out", str(out))
 
 
@@ -483,7 +487,7 @@ def sweep(scene_ref, out, sets=(), *, workers: int = 1, scheduler: str | None = 
     say = (lambda *_: None) if quiet else (lambda msg: print(msg, flush=True))
     ref, out, machine = batch_arguments(scene_ref, out, workers, fluid, dem, machine)
     axes, points = grid(sets)
-    _check_out(out)
+    check_batch_out(out, "sweep")
 
     # validate every point before running any; skip the ones that already finished
     todo = []

@@ -49,7 +49,7 @@ from .output.rundir import atomic_write_json, atomic_write_text, read_table
 from .output.tradeoff_report import CSV_COLUMNS, UNITS, cost_by_scatter, csv_text, markdown
 from .scene import dumps, load
 from .scene.loader import BUILTIN
-from .sweep import executor, finished, run_all, run_point
+from .sweep import check_batch_out, executor, finished, run_all, run_point
 
 METRICS = ("flux", "u_star", "wind", "grain")
 MODES = ("alternating", "concurrent")   # the coupling modes the knob ``mode`` compares
@@ -600,15 +600,6 @@ def _estimated_cost(scene) -> float:
     return scene.bed.grains * scene.dem.max_time / contact_parameters(scene).time_step_s
 
 
-def _check_out(out: Path) -> None:
-    if out.exists():
-        if not out.is_dir():
-            raise SceneError(f"--out {out}: exists and is not a directory", "--out", str(out))
-        if any(out.iterdir()) and not ((out / "tradeoff.json").exists()
-                                       or (out / "points").is_dir()):
-            raise SceneError(f"--out {out}: not empty and not a tradeoff directory; choose "
-                             "another", "--out", str(out))
-
 
 def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
              knobs=None, ladders=(), tolerance: float = 0.1, metrics=METRICS,
@@ -660,7 +651,7 @@ def tradeoff(scene_ref, out, sets=(), *, pairs: str = "native/native",
     if not scene.has_grains:
         raise SceneError("tradeoff: the scene has no grains (bed.grains = 0); the ladders "
                          "measure a coupled run", "bed.grains", 0)
-    _check_out(out)
+    check_batch_out(out, "tradeoff")
     points = plan(scene, pair_list, lad, base_sets, noise_seeds, modes=MODE_KNOB in knobs,
                   seeds=seeds, from_runs=from_runs)
     todo, estimate = [], {}

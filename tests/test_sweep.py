@@ -401,3 +401,23 @@ def test_an_interrupt_stops_an_in_process_batch_and_is_data_in_a_pool_worker(tmp
     rec = sw.run_point("quick", str(tmp_path / "b"), [], "native", "native")
     assert rec["status"] == "failed" and rec["error"] == "interrupted (SIGTERM)"
     assert rec["summary"]["reason"].startswith("failed: interrupted (SIGTERM)")
+
+
+@pytest.mark.parametrize("kind,runs", [("sweep", "points"), ("fluxlaw", "points"),
+                                       ("tradeoff", "points"), ("threshold", "trials")])
+def test_every_batch_command_refuses_a_foreign_out_and_takes_its_own(tmp_path, kind, runs):
+    """One check (sweep.check_batch_out) serves sweep, fluxlaw, tradeoff and threshold:
+    absent or empty is fine, a directory of the same command is resumed, any other
+    non-empty directory or a file is refused naming --out."""
+    from harness.errors import SceneError
+    from harness.sweep import check_batch_out
+    check_batch_out(tmp_path / "absent", kind, runs)
+    check_batch_out(tmp_path, kind, runs)                  # empty
+    (tmp_path / "precious.txt").write_text("keep")
+    with pytest.raises(SceneError, match=f"not a {kind} directory") as exc:
+        check_batch_out(tmp_path, kind, runs)
+    assert exc.value.field == "--out"
+    (tmp_path / runs).mkdir()
+    check_batch_out(tmp_path, kind, runs)                  # its own: a rerun resumes
+    with pytest.raises(SceneError, match="not a directory"):
+        check_batch_out(tmp_path / "precious.txt", kind, runs)

@@ -59,8 +59,8 @@ from ..errors import SceneError
 from ..output.rundir import atomic_write_json, atomic_write_text, table_text
 from ..physics import flux as pf
 from ..scene import dumps, load
-from ..sweep import (batch_arguments, executor, finished, parse_seeds, run_chains,
-                     run_point, widened)
+from ..sweep import (batch_arguments, check_batch_out, executor, finished, parse_seeds,
+                     run_chains, run_point, widened)
 from ..wind.grid import column
 
 JUDGE_WINDOW_S = 1.0      # the last second of a trial is its averaging window
@@ -252,15 +252,6 @@ def start_state(ref: str, sets: list, from_run: str | None) -> tuple[str, dict]:
                         "flux_kg_per_m_s": info["saturated_flux_kg_per_m_s"]}
 
 
-def _check_out(out: Path) -> None:
-    if out.exists():
-        if not out.is_dir():
-            raise SceneError(f"--out {out}: exists and is not a directory", "--out", str(out))
-        if any(out.iterdir()) and not ((out / "threshold.json").exists()
-                                       or (out / "trials").is_dir()):
-            raise SceneError(f"--out {out}: not empty and not a threshold directory; choose "
-                             "another", "--out", str(out))
-
 
 def expected_trials(lo: float, hi: float, tol: float) -> int:
     """Trials per seed: HI, the bisections to the tolerance (LO only if none died)."""
@@ -327,7 +318,7 @@ def threshold(scene_ref, out, bracket: str, seeds="3", sets=(), *,
     if not (isinstance(width, int) and 1 <= width <= MAX_WIDTH_MULTIPLE):
         raise SceneError(f"--width {width}: a whole number of the scene's slabs, 1 to "
                          f"{MAX_WIDTH_MULTIPLE}", "--width", width)
-    _check_out(out)
+    check_batch_out(out, "threshold", "trials")
     start, start_info = start_state(ref, sets, from_run)
     trial_sets = [*widened(ref, sets, width, "--width"), "coupling.mode=concurrent", f"coupling.max_time={survive_s:g}",
                   f"coupling.spin_up={survive_s - JUDGE_WINDOW_S:g}",
