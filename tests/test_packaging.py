@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import tomllib
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -47,6 +48,13 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
              cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
     wheel = next(wheels.glob("sandflow-*.whl"))
+    # the licence travels with the wheel: its SPDX name in the metadata, its text in dist-info
+    with zipfile.ZipFile(wheel) as z:
+        names = z.namelist()
+        meta = z.read(next(n for n in names if n.endswith(".dist-info/METADATA"))).decode()
+        licence = [n for n in names if n.endswith("/LICENSE")]
+        assert "License-Expression: MIT" in meta.splitlines(), meta[:2000]
+        assert licence and z.read(licence[0]) == (ROOT / "LICENSE").read_bytes(), names
     venv = tmp_path / "venv"
     base = getattr(sys, "_base_executable", sys.executable)
     assert _run([base, "-m", "venv", str(venv)], cwd=tmp_path).returncode == 0
