@@ -4,7 +4,7 @@ pass over the grains.
 
 A concurrent run samples its grains every dem.sample_every steps (20: every 50 us of
 simulated time); NumPy's dozen calls per sample cost about a quarter of `quick`'s DEM
-time (docs/dem.md, "Sampling"). The sums are the same up to round-off (the flux is
+time (docs/history/dem_measurements_2026-12.md, "Sampling"). The sums are the same up to round-off (the flux is
 summed in grain order here, pairwise in NumPy; the counts are exact).
 """
 from __future__ import annotations
