@@ -15,7 +15,7 @@ import numpy as np
 from . import __version__
 from .analysis.cost import ANSWER_ERROR, cost_at_target
 from .backends import backend, check_names, grain_solver, parallel_options, wind_solver
-from .coupling import Coupler
+from .coupling.modes import RunContext, coupler_for
 from .coupling.protocol import CouplerProtocol
 from .coupling import saturated
 from .coupling.start import (LAUNCH_ANGLE_DEG, START_COPY_DIR, START_RECORD, load_start,
@@ -27,6 +27,7 @@ from .output.progress import Progress
 from .output.rundir import RunDir, RunLock
 from .physics import flux as pf
 from .scene import dumps, load, report
+from .scene.modes import mode_of
 from .wind.grid import column
 
 
@@ -281,13 +282,12 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     wind = wind_solver(fluid, scene, **wind_kw)
     grains = grain_solver(dem, scene, col, **dem_kw) if scene.has_grains else None
     identity = run_identity(dumps(scene), fluid, dem)
-    # a wind-only run couples nothing: one steady solve, whatever the mode
-    concurrent = scene.coupling.mode == "concurrent" and scene.has_grains
-    if concurrent:
-        from .coupling.concurrent import refusal
-        why = refusal(wind, grains)
-        if why:
-            raise SceneError(why, "coupling.mode", "concurrent")
+    # the mode's coupler (a wind-only run couples nothing: one steady solve, whatever the
+    # mode); a pair of backends it cannot couple is refused before anything is written
+    coupling = coupler_for(scene)
+    why = coupling.refusal(wind, grains)
+    if why:
+        raise SceneError(why, "coupling.mode", scene.coupling.mode)
     start, start_record = _start(out, scene, col, grains, from_run, resume, tile, kick)
     # one writer per run directory: a second --force or --resume while this one writes
     # is refused (exit 2); the lock goes when this run does, however it ends
@@ -355,41 +355,15 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
 
         from .output.vtk import VtkWriter
         vtk = VtkWriter(rd, scene)
-        if concurrent:
-            from .coupling.concurrent import CHECKPOINT_DIR, ConcurrentCoupler
-
-            def concurrent_dir(it: int, kind: str) -> Path:
-                p = rd.file(f"{CHECKPOINT_DIR}/{kind}")
-                p.mkdir(parents=True, exist_ok=True)
-                return p
-
-            spin = start_record.get("spin_up_s")
-            phase = None
-            if n_copies == 1 or spin is None:   # (copies after a saturated start need none)
-                phase = ConcurrentCoupler(scene, wind, grains, stage_dir=concurrent_dir,
-                                          progress=progress,
-                                          on_iteration=on_iteration,
-                                          on_wind=vtk.wind, checkpoint_dir=rd.file(CHECKPOINT_DIR),
-                                          resume=resume, start=start, identity=identity,
-                                          spin_up_s=spin)
-            coupler = phase
-            if n_copies > 1:
-                from .coupling.copies import CopiesCoupler
-                coupler = CopiesCoupler(scene, wind, grains, copies=n_copies, run_dir=rd.path,
-                                        fluid=fluid, dem=dem, progress=progress,
-                                        on_iteration=on_iteration, on_wind=vtk.wind,
-                                        phase=phase, start_dir=rd.file(START_COPY_DIR),
-                                        resume=resume, identity=identity, scheduler=scheduler,
-                                        threads=max(1, n_threads // n_copies))
-                segments.extra_cpu = lambda: coupler.extra_cpu_s
-                parallel["copies"] = {"n": n_copies, "where": coupler.where}
-                rd.write_json(MACHINE_FILE, parallel)
-        else:
-            coupler = Coupler(scene, wind, grains, stage_dir=stage_dir, progress=progress,
-                              on_iteration=on_iteration,
-                              on_wind=vtk.wind,
-                              checkpoint_dir=lambda it: rd.file(f"stages/iter_{it:02d}"),
-                              resume=resume, start=start, identity=identity)
+        coupler = coupling.build(RunContext(
+            scene, wind, grains, run_dir=rd.path, progress=progress,
+            on_iteration=on_iteration, on_wind=vtk.wind, stage_dir=stage_dir, resume=resume,
+            start=start, identity=identity, start_record=start_record, copies=n_copies,
+            fluid=fluid, dem=dem, scheduler=scheduler, threads=n_threads))
+        if n_copies > 1:
+            segments.extra_cpu = lambda: coupler.extra_cpu_s
+            parallel["copies"] = {"n": n_copies, "where": coupler.where}
+            rd.write_json(MACHINE_FILE, parallel)
         try:
             return _finish(rd, scene, coupler, progress, start_record, segments, fluid,
                            dem, vers, parallel, grains, vtk)
@@ -460,12 +434,9 @@ def _cost_driver(scene, scene_ref, overrides) -> tuple[str, str]:
     from .scene.derived import contact_parameters
     if not scene.has_grains:
         return "fluid.cells", f"the fluid's solves on {scene.fluid.cells} cells (fluid.cells)"
-    cp, c = contact_parameters(scene), scene.coupling
-    if c.mode == "concurrent":
-        key, sim = "coupling.max_time", f"coupling.max_time = {c.max_time:g} s"
-    else:
-        key, sim = "coupling.max_iterations", (f"coupling.max_iterations = {c.max_iterations}"
-                                                f" x dem.max_time = {scene.dem.max_time:g} s")
+    cp = contact_parameters(scene)
+    mode = mode_of(scene)
+    key, sim = mode.cap_key, mode.cap_text(scene)
     return (key, f"the DEM's estimate: bed.grains = {scene.bed.grains} x "
                  f"{1 / cp.time_step_s:.3g} steps per simulated second (dem.time_step "
                  f"{cp.time_step_s:.3g} s, from contact.stiffness and dem.steps_per_contact) "
@@ -590,7 +561,7 @@ def copies_for(scene, copies, scheduler: str | None = None) -> int:
         if n < 1 or str(n) != str(copies).strip():
             raise SceneError(f"--copies {copies}: a whole number >= 1, or auto (one per "
                              "core)", "--copies", copies)
-    poolable = scene.coupling.mode == "concurrent" and scene.has_grains
+    poolable = mode_of(scene).poolable and scene.has_grains
     if n > 1 and not poolable:
         if auto:
             return 1

@@ -19,7 +19,7 @@ from pathlib import Path
 
 #: summary keys, at any depth, that are not results
 NOT_RESULTS = {"wall_time_s", "cpu_time_s", "segments", "versions", "native_dem_threads",
-               "profile", "progress_log"}
+               "profile", "progress_log", "cost_per_answer_cpu_s"}   # (CPU x error^2)
 HISTORY_NOT_RESULTS = {"wall_time_s", "cpu_time_s"}
 
 

@@ -12,6 +12,7 @@ from ..physics import contact as pc
 from ..physics import flux as pf
 from ..physics.constants import GRAVITY_M_PER_S2
 from .model import Scene
+from .modes import mode_of
 
 
 @dataclass(frozen=True)
@@ -89,17 +90,12 @@ def resources(scene: Scene) -> dict:
     each exchange of the concurrent mode counted as one) and the memory estimate."""
     cells = fluid_cells(scene)
     per_solve = max(FLUID_SOLVE_MIN_CPU_S, FLUID_SOLVE_CPU_S_AT_2000_CELLS * (cells / 2000) ** 3)
-    cpl = scene.coupling
-    if cpl.mode == "concurrent":
-        solves = 2 + cpl.max_time / cpl.exchange_interval
-    else:
-        solves = 2 + cpl.max_iterations
-    fluid_cpu = solves * per_solve
+    mode = mode_of(scene)
+    fluid_cpu = mode.fluid_solves(scene) * per_solve
     dem_cpu = 0.0
     if scene.has_grains:
         cp = contact_parameters(scene)
-        sim = scene.dem.settle_time + (cpl.max_time if cpl.mode == "concurrent"
-                                       else cpl.max_iterations * scene.dem.max_time)
+        sim = scene.dem.settle_time + mode.simulated_time_s(scene)
         dem_cpu = sim / cp.time_step_s * scene.bed.grains / DEM_COST_RATE
     bins = statistics_bins(scene)
     grid = 0.0
@@ -145,10 +141,7 @@ def report(scene: Scene) -> dict:
     # a grain in a triangular packing rests on two below at 30 degrees from vertical
     weight_overlap = grains_per_column * w / (math.sqrt(3.0) * cp.kn_n_per_m)
     steps_per_s = 1.0 / cp.time_step_s
-    if scene.coupling.mode == "concurrent":
-        sim_time = scene.dem.settle_time + scene.coupling.max_time
-    else:
-        sim_time = scene.dem.settle_time + scene.coupling.max_iterations * scene.dem.max_time
+    sim_time = scene.dem.settle_time + mode_of(scene).simulated_time_s(scene)
     rate = DEM_COST_RATE
     out.update({
         "inertial_mass_kg": cp.mass_kg,
@@ -179,17 +172,8 @@ def report(scene: Scene) -> dict:
         f"touch faster than {dem.wake_speed:g} m/s or a drag change of {dem.wake_drag:g} "
         "weights (dem.sleep = false integrates every grain)" if dem.sleep else
         "off: every grain integrated (dem.sleep = false)")
-    cpl = scene.coupling
-    if cpl.mode == "alternating" and dem.max_time < dem.check_interval * (1 - 1e-9):
-        out.setdefault("warnings", []).append(
-            f"dem.max_time = {dem.max_time:g} s is shorter than one dem.check_interval "
-            f"({dem.check_interval:g} s): a DEM stage runs whole intervals, so each runs "
-            f"{dem.check_interval:g} s")
-    if cpl.mode == "alternating" and 2 * cpl.window > cpl.max_iterations:
-        out.setdefault("warnings", []).append(
-            f"coupling.window = {cpl.window}: convergence compares two windows, and 2 x "
-            f"window exceeds coupling.max_iterations = {cpl.max_iterations}: this run can "
-            "stop only unconverged")
+    for text in mode_of(scene).warnings(scene):
+        out.setdefault("warnings", []).append(text)
     return out
 
 

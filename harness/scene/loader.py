@@ -14,6 +14,7 @@ from pathlib import Path
 
 from ..errors import SceneError
 from .model import BOUNDS, SECTIONS, Scene
+from .modes import mode_of
 
 BUILTIN = ("paper", "quick", "fluxlaw", "rigid")
 
@@ -196,7 +197,7 @@ def resolve(scene: Scene, given: dict[str, set]) -> Scene:
     s, b, c, f, w, dom = scene.sand, scene.bed, scene.contact, scene.fluid, scene.wind, scene.domain
     d = s.diameter
     if b.launch_grains is None:   # the seeded start: on in the concurrent mode only
-        b = replace(b, launch_grains=8 if scene.coupling.mode == "concurrent" else 0)
+        b = replace(b, launch_grains=mode_of(scene).launch_grains)
     if w.roughness_length is None:
         w = replace(w, roughness_length=d / 30.0)
     if f.roughness_height is None:
@@ -264,20 +265,10 @@ def resolve(scene: Scene, given: dict[str, set]) -> Scene:
     if scene.coupling.relaxation > 2.0:
         raise SceneError(f"coupling.relaxation = {scene.coupling.relaxation}: must be <= 2",
                          "coupling.relaxation", scene.coupling.relaxation)
-    cpl = scene.coupling
     if b.grains and b.launch_grains is not None and b.launch_grains > b.grains:
         raise SceneError(f"bed.launch_grains = {b.launch_grains}: more than the bed's "
                          f"{b.grains} grains", "bed.launch_grains", b.launch_grains)
-    if cpl.mode == "concurrent":
-        if cpl.max_time <= cpl.spin_up:
-            raise SceneError(f"coupling.max_time = {cpl.max_time} s: must exceed coupling."
-                             f"spin_up = {cpl.spin_up} s, or nothing is left to average",
-                             "coupling.max_time", cpl.max_time)
-        if cpl.exchange_interval > scene.dem.check_interval * (1 + 1e-9):
-            raise SceneError(f"coupling.exchange_interval = {cpl.exchange_interval} s: must "
-                             f"not exceed dem.check_interval = {scene.dem.check_interval} s "
-                             "(a block of the statistics holds whole exchanges)",
-                             "coupling.exchange_interval", cpl.exchange_interval)
+    mode_of(scene).check(scene)
     if s.density <= scene.air.density:
         raise SceneError(f"sand.density = {s.density}: must exceed air.density "
                          f"({scene.air.density}) or grains float", "sand.density", s.density)

@@ -14,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from .modes import MODES
+
 
 def spec(default: Any, unit: str, doc: str, rule: str = "positive", *,
          choices: tuple = (), source: str = "paper") -> Any:
@@ -250,7 +252,7 @@ class Coupling:
                      "stages and steady wind solves in turn; 'concurrent': the wind column "
                      "integrated in time beside the DEM, exchanging wind and drag every "
                      "exchange_interval (docs/coupling.md)", rule="choice",
-                     choices=("alternating", "concurrent"), source="paper (section 2.3)")
+                     choices=tuple(MODES), source="paper (section 2.3)")
     exchange_interval: float = spec(0.005, "s", "concurrent: simulated time between two "
                                     "exchanges of wind and interval-averaged drag (also the "
                                     "wind's time step)", source="chosen (docs/coupling.md)")

@@ -24,6 +24,7 @@ from ..errors import SceneError
 from ..machine import load_machine
 from ..output.rundir import RunDir
 from ..scene import load
+from ..scene.modes import mode_of
 from ..wind.base import GrainSources
 from ..wind.grid import column
 from ..wind.loglaw import log_law_wind
@@ -66,7 +67,7 @@ def rerun_iteration(run_dir, iteration: int, out=None, *, force: bool = False,
         raise SceneError(f"{run_dir}: a wind-only run has no coupling iterations to rerun "
                          "(rerun its wind case by hand: stages/iter_00/wind)", "RUN_DIR",
                          str(run_dir))
-    if scene.coupling.mode != "alternating":
+    if mode_of(scene).in_time:
         raise SceneError(f"{run_dir}: rerun repeats a coupling iteration of the alternating "
                          f"mode; this run used coupling.mode = '{scene.coupling.mode}', which "
                          "has blocks and one rolling checkpoint, no iterations "
