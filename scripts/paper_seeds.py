@@ -15,8 +15,9 @@ own wall and CPU time are in its summary.json.
 ``report`` prints one JSON document: per seed the verdict, flux +- standard error, its
 relative error, u*, wall and CPU time, grain-steps and the asleep share, and over the seeds
 how many converged, the median wall time, the seeds' mean flux with the standard error of
-that mean, and its difference from ``quick`` at the same u* (QUICK_REFERENCE) in combined
-standard errors. ``--archive DIR`` copies each seed's summary.json, history.csv, scene.toml and the
+that mean, and its difference from ``quick`` at the same u* (``quick_reference()``: every
+archived seed of quick's defaults) in combined standard errors; and whether the runs' own
+errors hold the seeds' scatter (chi^2 per degree of freedom about their weighted mean). ``--archive DIR`` copies each seed's summary.json, history.csv, scene.toml and the
 profiles' figures/*.csv (not the snapshot's, not the PNGs, not the states) into DIR/seed_K
 and writes DIR/report.json.
 """
@@ -33,11 +34,27 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-#: quick at u* = 0.6 m/s, today's defaults, 4 seeds from the walk's saturated states
-#: (docs/tradeoff.md, "Cost per answer"; docs/data/bench_cost): mean and its error, kg/(m s)
-QUICK_REFERENCE = {"flux_kg_per_m_s": 0.0430, "flux_std_error_kg_per_m_s": 0.0015,
-                   "source": "docs/data/bench_cost (scripts/bench/bench_cost.py --seeds 4), quick, "
-                             "u* = 0.6 m/s, 2026-12-22"}
+#: quick at u* = 0.6 m/s with its defaults, every archived seed run from the shipped saturated
+#: state: scripts/bench/bench_cost.py --seeds 4 (docs/data/bench_cost/new) and
+#: scripts/studies/seed_fluxes.py (docs/data/threshold_quick/flux_u06.json, "defaults"), the
+#: same scene (their scene.toml differ only in keys added since, off by default)
+QUICK_SOURCES = (ROOT / "docs/data/bench_cost/new", ROOT / "docs/data/threshold_quick/flux_u06.json")
+
+
+def quick_reference() -> dict:
+    """quick's flux at u* = 0.6 m/s: the mean of every archived seed (QUICK_SOURCES) and its
+    standard error from their scatter (sd / sqrt n), kg/(m s)."""
+    q = [json.loads(f.read_text())["flux_kg_per_m_s"]
+         for f in sorted(QUICK_SOURCES[0].glob("seed_*/summary.json"))]
+    rec = json.loads(QUICK_SOURCES[1].read_text())
+    q += [r["flux_kg_per_m_s"] for s in rec["settings"] if s["setting"] == "defaults"
+          for r in s["runs"]]
+    return {"flux_kg_per_m_s": statistics.fmean(q),
+            "flux_std_error_kg_per_m_s": statistics.stdev(q) / math.sqrt(len(q)),
+            "seeds": len(q),
+            "source": "quick at u* = 0.6 m/s, its defaults, from the shipped saturated state: "
+                      "docs/data/bench_cost/new (4 seeds) and docs/data/threshold_quick/"
+                      "flux_u06.json (defaults, 4 seeds), 2026-12-22"}
 
 
 def _finished(d: Path) -> bool:
@@ -97,7 +114,7 @@ def report(args) -> int:
     rows = [_row(d) for d in dirs]
     ok = [r for r in rows if r["converged"]]
     res = {"scene": "paper", "seeds": len(rows), "converged": len(ok), "rows": rows,
-           "quick_reference": QUICK_REFERENCE}
+           "quick_reference": quick_reference()}
     if rows:
         res["median_wall_time_s"] = statistics.median(r["wall_time_s"] for r in rows)
         res["median_cpu_time_s"] = statistics.median(r["cpu_time_s"] for r in rows)
@@ -108,10 +125,16 @@ def report(args) -> int:
         # run's own error
         se = (statistics.stdev(q) / math.sqrt(len(q)) if len(q) > 1
               else ok[0]["flux_std_error_kg_per_m_s"])
-        ref = QUICK_REFERENCE
+        ref = res["quick_reference"]
         res.update(mean_flux_kg_per_m_s=mean, mean_flux_std_error_kg_per_m_s=se,
                    z_vs_quick=(mean - ref["flux_kg_per_m_s"]) / math.hypot(
                        se, ref["flux_std_error_kg_per_m_s"]))
+        # do the runs' own errors hold the scatter between seeds? chi^2 per degree of
+        # freedom about the inverse-variance mean, and its p (harness.studies.fluxlaw)
+        from harness.studies.fluxlaw import seed_statistics
+        st = seed_statistics(q, [r["flux_std_error_kg_per_m_s"] for r in ok])
+        res.update(seeds_chi2_per_dof=st["seeds_chi2_per_dof"],
+                   seeds_consistency_p=st["seeds_consistency_p"])
     text = json.dumps(res, indent=1)
     print(text)
     if args.archive:

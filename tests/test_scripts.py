@@ -60,6 +60,21 @@ def test_paper_seeds_report_pools_the_archived_seeds(tmp_path):
     assert rep["median_wall_time_s"] == pytest.approx(
         statistics.median(s["wall_time_s"] for s in summaries), rel=1e-12)
     ref = rep["quick_reference"]
+    # quick's reference: every archived seed of its defaults at 0.6 m/s, pooled
+    quick = [json.loads(f.read_text())["flux_kg_per_m_s"]
+             for f in (DATA / "bench_cost" / "new").glob("seed_*/summary.json")]
+    quick += [r["flux_kg_per_m_s"] for s in json.loads(
+        (DATA / "threshold_quick" / "flux_u06.json").read_text())["settings"]
+        if s["setting"] == "defaults" for r in s["runs"]]
+    assert ref["seeds"] == len(quick) == 8
+    assert ref["flux_kg_per_m_s"] == pytest.approx(statistics.fmean(quick), rel=1e-12)
+    assert ref["flux_std_error_kg_per_m_s"] == pytest.approx(
+        statistics.stdev(quick) / math.sqrt(8), rel=1e-12)
+    # the seeds against their own errors
+    mu = sum(qi / s["flux_std_error_kg_per_m_s"] ** 2 for qi, s in zip(q, summaries)) \
+        / sum(1 / s["flux_std_error_kg_per_m_s"] ** 2 for s in summaries)
+    chi2 = sum((qi - mu) ** 2 / s["flux_std_error_kg_per_m_s"] ** 2 for qi, s in zip(q, summaries))
+    assert rep["seeds_chi2_per_dof"] == pytest.approx(chi2 / 4, rel=1e-9)
     assert rep["z_vs_quick"] == pytest.approx(
         (rep["mean_flux_kg_per_m_s"] - ref["flux_kg_per_m_s"])
         / math.hypot(rep["mean_flux_std_error_kg_per_m_s"], ref["flux_std_error_kg_per_m_s"]))

@@ -13,6 +13,10 @@ counts. Neither process competes with the other for the cache or the memory bus,
 made the paired processes of the default mode unreliable above 4e4 grains (both
 memory-bound on the shared L3), and the machine's drift between rounds hits both alike.
 
+--in-process --sleep: the same with the paper bed's sleeping on (its default), each
+engine timed after 3 x dem.sleep_time of wind from the saved state, so that the deep bed
+sleeps as in a `paper` run; grain-steps count every grain, asleep or not.
+
 --interval times what the concurrent coupling asks of the DEM instead of the bare steps:
 ``NativeDEM.run_interval`` over exchanges of 0.005 s with its three accumulators (the
 block's, the exchange's, the window's), sampling every dem.sample_every steps, on
@@ -117,8 +121,12 @@ state_file = workdir / "inproc_state.npz"
 def pkg(name, mod):
     return import_module(name + "." + mod)
 
+SLEEP = sys.argv[7] == "sleep"
+
 def scene_of(name, extra=()):
     sc = pkg(name, "scene")
+    if SLEEP and extra:     # the paper bed as it runs: sleeping on (its default)
+        return sc.load("paper", list(extra))
     try:
         return sc.load("paper", ["dem.sleep=false", *extra])
     except Exception:
@@ -156,6 +164,9 @@ for copies in [int(c) for c in sys.argv[4].split(",")]:
             big, pkg(name, "scene").contact_parameters(big), tile(st, copies, scene.bed.width))
         e.set_wind(wind)
         e.step(10)
+        if SLEEP:           # the bed falls asleep under the wind (3 x dem.sleep_time)
+            e.step(int(round(3 * big.dem.sleep_time
+                             / e.par[pkg(name, "grains.native.kernel").P_DT])))
         engines[tag] = e
     n = max(10, int(float(sys.argv[5]) / engines["new"].n))
     best = {"old": 1e9, "new": 1e9}
@@ -167,7 +178,8 @@ for copies in [int(c) for c in sys.argv[4].split(",")]:
     out[str(engines["new"].n)] = {
         "old_grain_steps_per_cpu_s": engines["old"].n * n / best["old"],
         "new_grain_steps_per_cpu_s": engines["new"].n * n / best["new"],
-        "new_over_old": best["old"] / best["new"]}
+        "new_over_old": best["old"] / best["new"],
+        "asleep_share": {t: engines[t].sleeping_grains / engines[t].n for t in engines}}
 print(json.dumps(out))
 """
 
@@ -180,7 +192,8 @@ def in_process(args) -> int:
         Path(args.workdir).mkdir(parents=True, exist_ok=True)
         out = subprocess.run([sys.executable, "-c", CHILD_INPROC, td, str(args.new.resolve()),
                               args.workdir, args.copies, str(args.grain_steps),
-                              str(args.rounds)], capture_output=True, text=True,
+                              str(args.rounds), "sleep" if args.sleep else "awake"],
+                             capture_output=True, text=True,
                              cwd=args.new)
         if out.returncode != 0:
             print(out.stderr[-3000:], file=sys.stderr)
@@ -192,7 +205,8 @@ def in_process(args) -> int:
         for n in ns:
             res[n][f"{tag}_relative_time_per_grain_step"] = \
                 r0 / res[n][f"{tag}_grain_steps_per_cpu_s"]
-    print(json.dumps({"what": "Engine.step on the saltating paper bed, tiled", "rates": res,
+    print(json.dumps({"what": "Engine.step on the saltating paper bed, tiled"
+                              + (", sleeping on" if args.sleep else ""), "rates": res,
                       "timing": "CPU seconds, best of --rounds, old and new interleaved in "
                                 "one process", "rounds": args.rounds}))
     return 0
@@ -215,6 +229,9 @@ def main() -> int:
     ap.add_argument("--grain-steps", type=float, default=1e7,
                     help="--in-process: grain-steps per timed run")
     ap.add_argument("--rounds", type=int, default=6, help="--in-process: timed runs each")
+    ap.add_argument("--sleep", action="store_true",
+                    help="--in-process: the paper bed with its sleeping on, timed after "
+                         "3 x dem.sleep_time of wind (grain-steps count every grain)")
     args = ap.parse_args()
     if args.in_process:
         return in_process(args)
