@@ -92,37 +92,6 @@ def test_resume_with_sleepers_is_bit_identical(bed):
     assert np.array_equal(sa.history["awake"], sb.history["awake"])
 
 
-def test_the_lists_of_nearby_sleepers_miss_no_contact(bed):
-    """Each awake grain keeps a list of the sleepers within reach and reuses it until it
-    has moved by the skin (kernel._sleeper_candidates). Saltation over a partly sleeping
-    bed with the default skin, with none (a list made afresh at every step, holding only
-    the sleepers within touch) and with the largest (d_max): the same to the last bit, so
-    no list ever missed a sleeper it came to touch, and the lists were reused."""
-    from harness.grains.native import kernel as K
-    scene, cp, st = bed
-    wind = log_law_wind(scene, column(scene), -2 * scene.sand.diameter)
-    out, reused = [], []
-    for skin in (None, 0.0, 1.0):
-        e = Engine(scene, cp, st)
-        if skin is not None:
-            e.par[K.P_SKIN] = skin * float(st.diameter_m.max())
-        e.set_wind(wind)
-        e.step(steps(cp, 0.04), count=True)
-        assert e.sleeping_grains > 0 and e.sleep_events[1] > 0   # some slept, some woke
-        # a grain near the sleepers used its list at the last evaluation (positions have
-        # not moved since): made then if it sits where the grain is, reused if not
-        near = np.floor(e.y / e.par[K.P_CELLY]) - 1 < e.cnt[K.C_SROWS]
-        valid = (e.vcnt >= 0) & (e.vep == e.cnt[K.C_SEPOCH]) & (e.awake != 0) & near
-        moved = (e.x != e.vpos[:, 0]) | (e.y != e.vpos[:, 1])
-        reused.append(int(np.sum(valid & moved)))
-        out.append(e.get_state())
-    for f in ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "omega_rad_per_s"):
-        for o in out[1:]:
-            assert np.array_equal(getattr(out[0], f), getattr(o, f)), f
-    assert np.array_equal(out[0].history["awake"], out[1].history["awake"])
-    assert reused[0] > 0 and reused[2] > 0 and reused[1] == 0, reused
-
-
 def test_a_changed_drag_wakes_the_grains_it_pushes(bed):
     scene, cp, st = bed
     e = Engine(scene, cp, st)

@@ -39,9 +39,6 @@ RESORT_EVERY = 1000          # steps
 #: fewer awake grains than this and every loop stays on one thread (starting the pool
 #: each step costs about what it saves: docs/dem.md, "Threads")
 PARALLEL_MIN_GRAINS = 2000
-#: an awake grain's list of nearby sleepers holds those within rad_i + rad_j + this x d_max
-#: and serves until the grain has moved that far (kernel._sleeper_candidates; at most 1)
-SLEEPER_SKIN = 0.25
 #: the kernel mass of a fixed floor grain, in its own masses: a pair with it then has the
 #: effective mass of the moving grain (to within a unit in the last place), as LAMMPS's
 #: fix freeze gives; a fixed grain is never integrated, so nothing else sees this mass
@@ -129,14 +126,6 @@ class Engine:
         self.s_order = np.zeros(n, dtype=np.int64)
         self.wlist = np.zeros(n, dtype=np.int64)
         self.wflag = np.zeros(n, dtype=np.uint8)
-        # each awake grain's list of the sleepers within reach (kernel._sleeper_candidates):
-        # ids, count (-1: none), where the grain was when it was made, the sleeper grid's
-        # epoch then; derived data, made afresh after a load (not saved)
-        self.vlist = np.zeros((n, K.VMAX), dtype=np.int64)
-        self.vcnt = np.full(n, -1, dtype=np.int64)
-        self.vpos = np.zeros((n, 2))
-        self.vep = np.full(n, -1, dtype=np.int64)
-        self.par[K.P_SKIN] = SLEEPER_SKIN * dmax
         self._configure_sleep(scene, cp)
         self.err = np.zeros(2, dtype=np.int64)
         self.coll = np.zeros(1)
@@ -329,15 +318,13 @@ class Engine:
 
     def _sl(self) -> tuple:
         return (self.awake, self.alist, self.rest, self.xref, self.yref, self.fdrag0,
-                self.s_cell_start, self.s_order, self.wlist, self.wflag, self.vlist,
-                self.vcnt, self.vpos, self.vep)
+                self.s_cell_start, self.s_order, self.wlist, self.wflag)
 
     def _bin_sleepers(self) -> None:
         self.cnt[K.C_SROWS] = K.bin_sleepers(self.x, self.y, self.awake, self.par[K.P_CELLX],
                                              self.par[K.P_CELLY], int(self.cnt[K.C_NX]),
                                              int(self.cnt[K.C_ROWCAP]), self.s_cell_start,
                                              self.s_order)
-        self.cnt[K.C_SEPOCH] += 1   # (and grain ids may have moved: resort)
 
     def _sleepers_drag(self) -> None:
         """A new wind: the drag coefficient of every sleeper (at rest) for the drag sources,

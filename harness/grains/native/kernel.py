@@ -33,20 +33,17 @@ from numba import literally, njit, prange
 # float parameters
 P_KN, P_KT, P_GN, P_GT, P_MU, P_DT, P_WIDTH, P_YTOP, P_CELLX, P_CELLY, P_DAMP, \
     P_DEPTH, P_BINH, P_VCAP2, P_LUTH, P_SLEEP_V2, P_WAKE_V2, P_SLEEP_D2, P_MUR, P_ETAR, \
-    P_IFAC, P_TURB, P_SKIN = range(23)
-NPAR = 23
+    P_IFAC, P_TURB = range(22)
+NPAR = 22
 # integer counters / settings
 C_EV, C_FLOOR_ONSETS, C_TOP_HITS, C_NX, C_ROWCAP, C_NSLOT, C_STEP, C_PAIR_ONSETS, \
     C_CONTACTS, C_SLEEP, C_NAWAKE, C_SROWS, C_SLEEP_EVERY, C_SLEEP_NEED, C_ABS_STEP, \
     C_AWAKE_STEPS, C_WAKES, C_SLEEPS, C_NPEND, C_ROWS, C_PARALLEL_MIN, C_THREADS, \
-    C_TSEED, C_SEPOCH = range(24)
-NCNT = 24
+    C_TSEED = range(23)
+NCNT = 23
 # the sleeping arrays, in the tuple sl
 S_AWAKE, S_ALIST, S_REST, S_XREF, S_YREF, S_FDRAG0, S_CSTART, S_ORDER, S_WLIST, \
-    S_WFLAG, S_VLIST, S_VCNT, S_VPOS, S_VEP = range(14)
-#: capacity of an awake grain's list of nearby sleepers (S_VLIST); a grain with more
-#: sleepers within reach scans the sleeper grid that step instead
-VMAX = 16
+    S_WFLAG = range(10)
 
 FROZEN = 1 << 62     # slot stamp of a contact between two sleepers (kept, not evaluated)
 
@@ -602,82 +599,6 @@ CHUNK_COLUMNS = 8  # the narrowest column chunk
 COLUMN_CHUNKS = 4  # column chunks across a bed wide enough (an even number)
 
 
-@njit(inline="always")
-def _sorted_tail(ct, n0, n1):
-    """ct[n0:n1] in ascending order (insertion sort: a handful of grain ids)."""
-    for a in range(n0 + 1, n1):
-        v = ct[a]
-        b = a - 1
-        while b >= n0 and ct[b] > v:
-            ct[b + 1] = ct[b]
-            b -= 1
-        ct[b + 1] = v
-
-
-@njit(inline="always")
-def _sleeper_candidates(i, row, col, nx, srows, x, y, rad, w, hw, skin, epoch, ct, nc, awake,
-                        s_cell_start, s_order, vlist, vcnt, vpos, vep):
-    """Append to ct[nc:] the sleepers that awake grain i may touch, ascending; returns the
-    new count. Sleepers do not move, so i keeps a list of those within rad_i + rad_j +
-    skin (a Verlet list on one side): valid while i has moved less than the skin since it
-    was made and no grain has fallen asleep since (epoch, C_SEPOCH). A sleeper that woke
-    meanwhile is skipped here (the awake grid has it). Otherwise the list is made afresh
-    from the sleeper grid's 5 x 5 cells around i's (cells are at least d_max wide and the
-    skin at most d_max, so none within reach is missed). The candidates go in ascending
-    order whichever way they were found, so a run does not depend on when lists were made
-    (a resumed run rebuilds them): the same contacts, summed in the same order."""
-    m = vcnt[i]
-    if m >= 0 and vep[i] == epoch:
-        dx = x[i] - vpos[i, 0]
-        if dx > hw:
-            dx -= w
-        elif dx < -hw:
-            dx += w
-        dy = y[i] - vpos[i, 1]
-        if dx * dx + dy * dy < skin * skin:
-            for q in range(m):
-                j = vlist[i, q]
-                if awake[j] == 0:
-                    ct[nc] = j
-                    nc += 1
-            return nc
-    n0 = nc
-    ra0 = row - 2 if row >= 2 else 0
-    ra1 = row + 3 if row + 3 < srows else srows
-    c_first = col - 2 if nx >= 5 else 0
-    c_n = 5 if nx >= 5 else nx
-    m = 0
-    for rr in range(ra0, ra1):
-        for dc in range(c_n):
-            cs = rr * nx + (c_first + dc + nx) % nx
-            for q in range(s_cell_start[cs], s_cell_start[cs + 1]):
-                j = s_order[q]
-                if awake[j] != 0:
-                    continue
-                dx = x[j] - x[i]
-                if dx > hw:
-                    dx -= w
-                elif dx < -hw:
-                    dx += w
-                dy = y[j] - y[i]
-                reach = rad[i] + rad[j] + skin
-                if dx * dx + dy * dy < reach * reach:
-                    ct[nc] = j
-                    nc += 1
-                    m += 1
-    _sorted_tail(ct, n0, nc)
-    if m <= vlist.shape[1]:
-        for q in range(m):
-            vlist[i, q] = ct[n0 + q]
-        vcnt[i] = m
-        vep[i] = epoch
-        vpos[i, 0] = x[i]
-        vpos[i, 1] = y[i]
-    else:               # more than VMAX within reach: no list, the grid again next step
-        vcnt[i] = -1
-    return nc
-
-
 @njit(cache=True)
 def column_chunks(nx):
     """(number, width) of the column chunks: COLUMN_CHUNKS (fewer on a bed narrower than
@@ -700,8 +621,8 @@ def column_chunks(nx):
 @njit(cache=True)
 def _chunks_body(sleepers, rolling, t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy, om,
                  fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy, slot_sr, row_map,
-                 cell_start, order, cand, par, cnt, errk, sl, srows, wbuf, wcnt, obins, ocnt,
-                 ncoll, kstat, kres):
+                 cell_start, order, cand, par, cnt, errk, awake, wflag, s_cell_start, s_order,
+                 srows, wbuf, wcnt, obins, ocnt, ncoll, kstat, kres):
     """Thread t's run of chunks, split[t] .. split[t + 1] - 1 of todo: for each, the pairs of
     the cells in rows r0 .. r0 + CHUNK_ROWS - 1, columns c0 .. c1 - 1 (thread t's scratch),
     its status in kstat and its contacts in kres. A chunk writes grains and contacts of the
@@ -720,11 +641,6 @@ def _chunks_body(sleepers, rolling, t, split, todo, ncc, cw, nx, rows, update, c
     tests)."""
     literally(sleepers)     # compiled once per value: the False branches fold away
     literally(rolling)
-    awake, wflag = sl[S_AWAKE], sl[S_WFLAG]
-    s_cell_start, s_order = sl[S_CSTART], sl[S_ORDER]
-    vlist, vcnt, vpos, vep = sl[S_VLIST], sl[S_VCNT], sl[S_VPOS], sl[S_VEP]
-    skin = par[P_SKIN]
-    epoch = cnt[C_SEPOCH]
     tid = t
     ct = cand[tid]          # this thread's candidate list (a 1-D view: cheaper indexing)
     nx = cnt[C_NX]
@@ -782,9 +698,16 @@ def _chunks_body(sleepers, rolling, t, split, todo, ncc, cw, nx, rows, update, c
                             nc += 1
                     nawake_cand = nc
                     if sleepers and row - 1 < srows:
-                        nc = _sleeper_candidates(i, row, col, nx, srows, x, y, rad, w, hw,
-                                                 skin, epoch, ct, nc, awake, s_cell_start,
-                                                 s_order, vlist, vcnt, vpos, vep)
+                        ra0 = row - 1 if row > 0 else 0
+                        ra1 = row + 2 if row + 2 < srows else srows
+                        for rr in range(ra0, ra1):
+                            for dc in range(-1, 2):
+                                cs = rr * nx + (col + dc + nx) % nx
+                                for q in range(s_cell_start[cs], s_cell_start[cs + 1]):
+                                    j = s_order[q]
+                                    if awake[j] == 0:
+                                        ct[nc] = j
+                                        nc += 1
                     fast = sleepers and (vx[i] * vx[i] + vy[i] * vy[i] > wake_v2
                                          or om[i] * om[i] * rad[i] * rad[i] > wake_v2)
                     for q in range(nc):
@@ -882,26 +805,29 @@ CHUNKS_SLEEPERS, CHUNKS_AWAKE, CHUNKS_ROLLING = range(3)
 @njit(cache=True)
 def _thread_chunks(variant, t, split, todo, ncc, cw, nx, rows, update, count, x, y, vx, vy,
                    om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy, slot_sr,
-                   row_map, cell_start, order, cand, par, cnt, errk, sl, srows, wbuf, wcnt,
-                   obins, ocnt, ncoll, kstat, kres):
+                   row_map, cell_start, order, cand, par, cnt, errk, awake, wflag,
+                   s_cell_start, s_order, srows, wbuf, wcnt, obins, ocnt, ncoll, kstat, kres):
     """_chunks_body compiled for the bed: CHUNKS_SLEEPERS (sleepers or fixed floor
     grains), CHUNKS_AWAKE (every grain awake), CHUNKS_ROLLING (rolling resistance on; the
     sleepers' tests kept, as they are exact on an all-awake bed too)."""
     if variant == CHUNKS_AWAKE:
         _chunks_body(False, False, t, split, todo, ncc, cw, nx, rows, update, count, x, y,
                      vx, vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy,
-                     slot_sr, row_map, cell_start, order, cand, par, cnt, errk, sl, srows,
-                     wbuf, wcnt, obins, ocnt, ncoll, kstat, kres)
+                     slot_sr, row_map, cell_start, order, cand, par, cnt, errk, awake, wflag,
+                     s_cell_start, s_order, srows, wbuf, wcnt, obins, ocnt, ncoll, kstat,
+                     kres)
     elif variant == CHUNKS_SLEEPERS:
         _chunks_body(True, False, t, split, todo, ncc, cw, nx, rows, update, count, x, y,
                      vx, vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy,
-                     slot_sr, row_map, cell_start, order, cand, par, cnt, errk, sl, srows,
-                     wbuf, wcnt, obins, ocnt, ncoll, kstat, kres)
+                     slot_sr, row_map, cell_start, order, cand, par, cnt, errk, awake, wflag,
+                     s_cell_start, s_order, srows, wbuf, wcnt, obins, ocnt, ncoll, kstat,
+                     kres)
     else:
         _chunks_body(True, True, t, split, todo, ncc, cw, nx, rows, update, count, x, y,
                      vx, vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp, slot_sx, slot_sy,
-                     slot_sr, row_map, cell_start, order, cand, par, cnt, errk, sl, srows,
-                     wbuf, wcnt, obins, ocnt, ncoll, kstat, kres)
+                     slot_sr, row_map, cell_start, order, cand, par, cnt, errk, awake, wflag,
+                     s_cell_start, s_order, srows, wbuf, wcnt, obins, ocnt, ncoll, kstat,
+                     kres)
 
 
 @njit(cache=True, parallel=True)
@@ -915,6 +841,7 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
     update: advance the tangential histories (False for a LAMMPS-style setup call);
     count: record contact onsets. Returns a status code."""
     awake, alist, wlist, wflag = sl[S_AWAKE], sl[S_ALIST], sl[S_WLIST], sl[S_WFLAG]
+    s_cell_start, s_order = sl[S_CSTART], sl[S_ORDER]
     cand, todo, kstat, kcon, kres, errk, split, wbuf, wcnt, obins, ocnt = th
     cnt[C_EV] += 1
     ev = cnt[C_EV]
@@ -1012,14 +939,14 @@ def compute_forces(update, count, x, y, vx, vy, om, fx, fy, tq, rad, mass, dtfm,
                     _thread_chunks(variant, t, split, todo, ncc, cw, nx, rows, update, count,
                                    x, y, vx, vy, om, fx, fy, tq, rad, mass, slot_j,
                                    slot_stamp, slot_sx, slot_sy, slot_sr, row_map, cell_start,
-                                   order, cand, par, cnt, errk, sl, srows, wbuf, wcnt, obins,
-                                   ocnt, ncoll, kstat, kres)
+                                   order, cand, par, cnt, errk, awake, wflag, s_cell_start,
+                                   s_order, srows, wbuf, wcnt, obins, ocnt, ncoll, kstat, kres)
             else:                # one thread: no pool at all
                 _thread_chunks(variant, 0, split, todo, ncc, cw, nx, rows, update, count, x,
                                y, vx, vy, om, fx, fy, tq, rad, mass, slot_j, slot_stamp,
                                slot_sx, slot_sy, slot_sr, row_map, cell_start, order, cand,
-                               par, cnt, errk, sl, srows, wbuf, wcnt, obins, ocnt, ncoll,
-                               kstat, kres)
+                               par, cnt, errk, awake, wflag, s_cell_start, s_order, srows,
+                               wbuf, wcnt, obins, ocnt, ncoll, kstat, kres)
         for q in range(m):
             ncontact += kres[q]
             if kstat[q] != OK and status == OK:
@@ -1177,7 +1104,6 @@ def sleep_check(x, y, vx, vy, om, rad, drag_a, drag_b, drag_c, wind_y, wind_u, w
     cnt[C_SLEEPS] += slept
     cnt[C_SROWS] = bin_sleepers(x, y, awake, cx, cy, nx, cnt[C_ROWCAP], sl[S_CSTART],
                                 sl[S_ORDER])
-    cnt[C_SEPOCH] += 1      # new sleepers: every awake grain's list of sleepers is stale
     return slept
 
 
