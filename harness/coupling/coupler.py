@@ -204,23 +204,7 @@ class Coupler:
                                   if wind.converged else "wind solve did not converge",
                                   0, wind, wind, None, None, self.history)
         done = self._load_done()
-        if done:
-            if not self.grains.loads_state:
-                raise SceneError(f"--resume: the {self.grains.name} grain backend cannot "
-                                 "continue from a saved state", "--resume", self.grains.name)
-            self._say(f"resuming after iteration {len(done)}: DEM state of that stage")
-            self.grains.load(done[-1]["grain_state"])
-        elif self.start is not None:
-            if not self.grains.loads_state:
-                raise SceneError(f"--from: the {self.grains.name} grain backend cannot "
-                                 "start from a saved state", "--from", self.grains.name)
-            self._say(f"starting from the final state of {self.start.source_dir}"
-                      + tiled_text(self.start))
-            self.grains.load(self.start.grains)
-        else:
-            self._say("pouring and settling the bed")
-            self.grains.prepare(workdir=self.stage_dir(0, "dem"), progress=self.progress)
-            self._seed()
+        self._start_grains(done)
         # Step 1: the wind with no sand over the initial bed surface, the paper's initial
         # log law (u*, kappa, y0); grains below the surface are sheltered (U = 0 there).
         # A run --from a saved state starts under that state's wind instead.
@@ -286,42 +270,78 @@ class Coupler:
                                   f"kg/(m s), u* {new_wind.u_star_recovered_m_per_s:.4g} m/s; "
                                   f"window means: dU/U_top {du:.3g}, dq/q {dq:.3g}")
             wind = new_wind
-            drift, p_drift = _flux_trend([s.stats.flux_kg_per_m_s for s in stages], K)
-            trending = p_drift < TREND_SIGNIFICANCE and abs(drift) >= sc.coupling.grain_tolerance
-            if du < sc.coupling.wind_tolerance and dq < sc.coupling.grain_tolerance:
-                if trending:   # two window means can match while the flux runs away or dies
-                    self._say(f"window means agree at iteration {it}, but the flux drifts by "
-                              f"{drift:+.0%} over the last {K} iterations (p = {p_drift:.2g}):"
-                              " not a steady state yet")
-                elif (cycle := _cycle([x.stats.flux_kg_per_m_s for x in stages], K)) is not None:
-                    self._say(f"window means agree at iteration {it}, but the flux swings "
-                              f"with a period of {cycle:g} iterations, longer than the "
-                              f"{K}-iteration window: not a steady state yet")
-                else:
-                    converged = True
-                    reason = (f"window means of the last {K} iterations against the {K} "
-                              f"before: wind change {du:.3g} < {sc.coupling.wind_tolerance}, "
-                              f"flux change {dq:.3g} < {sc.coupling.grain_tolerance}; flux drift "
-                              f"over the last window {drift:+.3g} (p = {p_drift:.2g}) "
-                              f"(iteration {it})")
-                    break
-            failure = _oscillation(applied_hist, stages, wind.column.heights_m, K,
-                                   sc.coupling.wind_tolerance)
-            if failure is not None:
-                w = sc.coupling.relaxation
-                hint = ("over-relaxes the sources (<= 1 keeps each applied source between "
-                        "the old and the new; 0.5 is the default)" if w > 1 else
-                        f"is too large for this scene: try {w / 2:g}")
-                raise SolverError(f"{failure}; coupling.relaxation = {w} {hint}",
-                                  solver="coupler", where=f"iteration {it}")
-            if it >= 2 * K and _collapsed(stages, K):
-                reason = (f"transport died out: the mean flux of the last {K} iterations is "
-                          "below 1% of its peak; the wind over the resting bed cannot "
-                          "re-entrain grains, so the iteration stays in the no-transport "
-                          "state (a wider bed, more grains in flight, helps)")
+            verdict = self._verdict(it, stages, applied_hist, wind, du, dq)
+            if verdict is not None:
+                converged, reason = verdict
                 break
-        # the result: statistics averaged over the last window, wind re-solved with the
-        # mean applied sources of that window
+        return self._result(converged, reason, clear, wind, stage, stage_wind, stages,
+                            stage_winds, applied_hist)
+
+    def _start_grains(self, done: list) -> None:
+        """The grains where the coupling starts: the last finished stage's state on a
+        resume, the --from state, or a bed poured, settled and seeded."""
+        if done:
+            if not self.grains.loads_state:
+                raise SceneError(f"--resume: the {self.grains.name} grain backend cannot "
+                                 "continue from a saved state", "--resume", self.grains.name)
+            self._say(f"resuming after iteration {len(done)}: DEM state of that stage")
+            self.grains.load(done[-1]["grain_state"])
+        elif self.start is not None:
+            if not self.grains.loads_state:
+                raise SceneError(f"--from: the {self.grains.name} grain backend cannot "
+                                 "start from a saved state", "--from", self.grains.name)
+            self._say(f"starting from the final state of {self.start.source_dir}"
+                      + tiled_text(self.start))
+            self.grains.load(self.start.grains)
+        else:
+            self._say("pouring and settling the bed")
+            self.grains.prepare(workdir=self.stage_dir(0, "dem"), progress=self.progress)
+            self._seed()
+
+    def _verdict(self, it, stages, applied_hist, wind, du, dq):
+        """After iteration ``it``: (True, reason) when converged, (False, reason) when the
+        transport died out, None to go on; an oscillation of the sources is a SolverError."""
+        sc = self.scene
+        K = sc.coupling.window
+        drift, p_drift = _flux_trend([s.stats.flux_kg_per_m_s for s in stages], K)
+        trending = p_drift < TREND_SIGNIFICANCE and abs(drift) >= sc.coupling.grain_tolerance
+        if du < sc.coupling.wind_tolerance and dq < sc.coupling.grain_tolerance:
+            if trending:   # two window means can match while the flux runs away or dies
+                self._say(f"window means agree at iteration {it}, but the flux drifts by "
+                          f"{drift:+.0%} over the last {K} iterations (p = {p_drift:.2g}):"
+                          " not a steady state yet")
+            elif (cycle := _cycle([x.stats.flux_kg_per_m_s for x in stages], K)) is not None:
+                self._say(f"window means agree at iteration {it}, but the flux swings "
+                          f"with a period of {cycle:g} iterations, longer than the "
+                          f"{K}-iteration window: not a steady state yet")
+            else:
+                return True, (f"window means of the last {K} iterations against the {K} "
+                              f"before: wind change {du:.3g} < {sc.coupling.wind_tolerance}, "
+                              f"flux change {dq:.3g} < {sc.coupling.grain_tolerance}; flux "
+                              f"drift over the last window {drift:+.3g} (p = {p_drift:.2g}) "
+                              f"(iteration {it})")
+        failure = _oscillation(applied_hist, stages, wind.column.heights_m, K,
+                               sc.coupling.wind_tolerance)
+        if failure is not None:
+            w = sc.coupling.relaxation
+            hint = ("over-relaxes the sources (<= 1 keeps each applied source between "
+                    "the old and the new; 0.5 is the default)" if w > 1 else
+                    f"is too large for this scene: try {w / 2:g}")
+            raise SolverError(f"{failure}; coupling.relaxation = {w} {hint}",
+                              solver="coupler", where=f"iteration {it}")
+        if it >= 2 * K and _collapsed(stages, K):
+            return False, (f"transport died out: the mean flux of the last {K} iterations "
+                           "is below 1% of its peak; the wind over the resting bed cannot "
+                           "re-entrain grains, so the iteration stays in the no-transport "
+                           "state (a wider bed, more grains in flight, helps)")
+        return None
+
+    def _result(self, converged, reason, clear, wind, stage, stage_wind, stages, stage_winds,
+                applied_hist) -> CouplingResult:
+        """The run's result: statistics averaged over the last window, the wind re-solved
+        with the window's mean applied sources."""
+        sc = self.scene
+        K = sc.coupling.window
         n = min(K, len(stages))
         stats = average_statistics([s.stats for s in stages[-n:]], sc.bed.depth,
                                    sc.sand.diameter)
