@@ -231,6 +231,49 @@ def _write_rerun_script(folder: Path, it: int) -> None:
     path.chmod(0o777 & ~_UMASK)   # executable, as far as the user's umask lets files be read
 
 
+def _write_header(rd, scene, identity, fluid, dem, resume, start, start_record) -> None:
+    """A new run directory's first files (its README.txt, scene, check, backends; a --force
+    rerun starts empty), and the copy and record of its start unless a resume has them."""
+    if not resume:
+        from .output import readme
+        rd.write_text(readme.README_NAME, readme.text(scene.name, identity, __version__))
+        rd.write_text("scene.toml", dumps(scene))
+        rep = report(scene)
+        rd.write_json("check.json", rep)
+        for text in rep.get("warnings", []):     # what check warns of, the run says too
+            print(f"sandflow: warning: {text}", file=sys.stderr)
+        rd.write_json(BACKENDS_FILE, {"fluid": fluid, "dem": dem})
+    if start is not None and not (resume and rd.file(START_COPY_DIR).is_dir()):
+        save_start_copy(rd.path, scene, start, {"fluid": fluid, "dem": dem})
+    if not (resume and rd.file(START_RECORD).is_file()):
+        rd.write_json(START_RECORD, start_record)
+
+
+def _say_notices(progress, scene, grains, fluid, ranks, parallel_codes) -> None:
+    """What a user should know before the run starts: --np with nothing to run on it, a
+    compile of the native DEM ahead (or a damaged cache of it), too few cells per rank."""
+    if ranks > 1 and not parallel_codes:
+        progress.say(f"note: --np {ranks} has no effect: the native backends run serially")
+    if grains is not None and grains.name == "native":
+        from .backends import native_dem
+        jit = native_dem("jitcache")
+        damaged = jit.repair()
+        if damaged:
+            progress.say(f"warning: numba's cache of {', '.join(damaged)} could not be "
+                         "read (damaged); removed, to be compiled afresh")
+        if jit.cached() is False:
+            progress.say(jit.NOTICE)
+    from .scene.derived import fluid_cells
+    cells = fluid_cells(scene)
+    least = backend("fluid", fluid).min_cells_per_rank
+    if ranks > 1 and least and cells / ranks < least:
+        progress.say(f"warning: --np {ranks} splits a column of {cells} cells into "
+                     f"{cells // ranks} per rank: below about {least} cells per rank "
+                     f"the {fluid} wind's parallel solve costs more than it saves (OpenFOAM: "
+                     "an 80-cell column on 2 ranks took 56 s against 8.6 s serial, "
+                     "docs/openfoam.md)")
+
+
 def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem="native",
               quiet=False, resume=False, ranks: int | None = None,
               machine: Machine | str | None = None, from_run=None, tile: bool = False,
@@ -295,19 +338,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
     try:
         rd = RunDir(out, force=force or resume, empty=force and not resume, identity=identity,
                     version=__version__)
-        if not resume:   # (a --force rerun starts empty: RunDir(empty=True) removed the old state)
-            from .output import readme
-            rd.write_text(readme.README_NAME, readme.text(scene.name, identity, __version__))
-            rd.write_text("scene.toml", dumps(scene))
-            rep = report(scene)
-            rd.write_json("check.json", rep)
-            for text in rep.get("warnings", []):     # what check warns of, the run says too
-                print(f"sandflow: warning: {text}", file=sys.stderr)
-            rd.write_json(BACKENDS_FILE, {"fluid": fluid, "dem": dem})
-        if start is not None and not (resume and rd.file(START_COPY_DIR).is_dir()):
-            save_start_copy(rd.path, scene, start, {"fluid": fluid, "dem": dem})
-        if not (resume and rd.file(START_RECORD).is_file()):
-            rd.write_json(START_RECORD, start_record)
+        _write_header(rd, scene, identity, fluid, dem, resume, start, start_record)
         parallel = machine.record(ranks, parallel_codes)
         parallel["native_dem_threads"] = n_threads
         rd.write_json(MACHINE_FILE, parallel)   # a resumed run records where it went on
@@ -316,27 +347,7 @@ def run_scene(scene_ref, out, *, overrides=(), force=False, fluid="native", dem=
                      + (f", {ranks} MPI ranks for {' and '.join(parallel_codes)}"
                         if ranks > 1 and parallel_codes else "")
                      + (" resuming" if resume else ""))
-        if ranks > 1 and not parallel_codes:
-            progress.say(f"note: --np {ranks} has no effect: the native backends run serially")
-        if grains is not None and grains.name == "native":
-            from .backends import native_dem
-            jit = native_dem("jitcache")
-            NOTICE, cached = jit.NOTICE, jit.cached
-            damaged = jit.repair()
-            if damaged:
-                progress.say(f"warning: numba's cache of {', '.join(damaged)} could not be "
-                             "read (damaged); removed, to be compiled afresh")
-            if cached() is False:
-                progress.say(NOTICE)
-        from .scene.derived import fluid_cells
-        cells = fluid_cells(scene)
-        least = backend("fluid", fluid).min_cells_per_rank
-        if ranks > 1 and least and cells / ranks < least:
-            progress.say(f"warning: --np {ranks} splits a column of {cells} cells into "
-                         f"{cells // ranks} per rank: below about {least} cells per rank "
-                         f"the {fluid} wind's parallel solve costs more than it saves (OpenFOAM: "
-                         "an 80-cell column on 2 ranks took 56 s against 8.6 s serial, "
-                         "docs/openfoam.md)")
+        _say_notices(progress, scene, grains, fluid, ranks, parallel_codes)
         vers = versions(wind, grains)
 
         segments = _Segments(rd, resume, t_start, cpu_start)
