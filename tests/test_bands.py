@@ -171,3 +171,14 @@ def test_the_progress_line_says_what_a_run_waits_for_once_its_error_is_met():
     assert "swing" in still_waiting({**met, "halves": {"z": 0.5}, "swing": True}, cp)
     assert still_waiting({**met, "halves_z": 1.0}, cp) == ""            # nothing left
     assert still_waiting({"relative_error": 0.3, "window_s": 13.1, "halves_z": 3.0}, cp) == ""
+
+
+def test_the_bands_legend_says_how_they_were_made():
+    """Batch means of the concurrent mode keep the default legend; the alternating mode's
+    bands, made from the window's correlated stages, say so (a lower bound)."""
+    from types import SimpleNamespace
+    from harness.coupling.coupler import STAGE_BANDS
+    from harness.output.figures import _band_label
+    assert _band_label(SimpleNamespace(profile_errors={"batches": 24})) is None
+    label = _band_label(SimpleNamespace(profile_errors={"batches": 8, "method": STAGE_BANDS}))
+    assert label is not None and "lower bound" in label and "stages" in label

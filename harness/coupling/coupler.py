@@ -129,6 +129,10 @@ def relax_sources(old: GrainSources, new: GrainSources, w: float,
     return GrainSources(beta, u_p, conc, nu_t_frozen_m2_per_s=nu_t, k_frozen_m2_per_s2=k)
 
 
+#: how the alternating mode's profile bands are made (figures say it in their legends)
+STAGE_BANDS = "the window's stages as batches: correlated, a lower bound"
+
+
 @dataclass
 class CouplingResult:
     converged: bool
@@ -377,8 +381,9 @@ class Coupler:
                               uncertainty=window_uncertainty(q_all, [
                                   r["u_star_recovered_m_per_s"] for r in self.history[1:]], K),
                               # the window's stages as batches (correlated: a lower bound)
-                              profile_errors=std_errors(stage_batches(
-                                  [s.stats for s in stages[-n:]], stage_winds[-n:])))
+                              profile_errors={**std_errors(stage_batches(
+                                  [s.stats for s in stages[-n:]], stage_winds[-n:])),
+                                  "method": STAGE_BANDS})
 
     def _seed(self) -> None:
         """The seeded start from rest: launch bed.launch_grains surface grains once."""

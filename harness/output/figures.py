@@ -77,6 +77,13 @@ def _band(ax, values, err, yd, color="0.4", label=None) -> None:
                      label=label or f"+- {BAND_ERRORS:g} standard errors (batch means)")
 
 
+def _band_label(result) -> str | None:
+    """The bands' legend when the run made them another way than batch means (the
+    alternating mode's stages), else None (the default label)."""
+    method = (getattr(result, "profile_errors", None) or {}).get("method")
+    return f"+- {BAND_ERRORS:g} standard errors ({method})" if method else None
+
+
 def _errors(result, key):
     """The per-bin standard error of profile ``key`` (None if the run has none)."""
     errs = getattr(result, "profile_errors", None) or {}
@@ -115,7 +122,7 @@ def fig1_wind(rd, scene, result):
     for a, lim, title in ((ax[0], (yd.min(), yd.max()), "whole column"),
                           (ax[1], zoom, "near the bed")):
         a.plot(w.U_m_per_s, yd, "k-", lw=1.8, label="coupled (with grains)")
-        _band(a, w.U_m_per_s, eU, yd)
+        _band(a, w.U_m_per_s, eU, yd, label=_band_label(result))
         if not np.allclose(clear.U_m_per_s, ulog):
             a.plot(clear.U_m_per_s, yd, "b--", lw=1.2, label="clear air (no grains)")
         a.plot(ulog, yd, "r:", lw=1.2, label="initial log law")
@@ -130,7 +137,7 @@ def fig1_wind(rd, scene, result):
         a.legend(loc="upper left", fontsize=8)
     a = ax[2]
     a.plot(w.reynolds_stress_m2_per_s2, yd, "k-", lw=1.8, label="coupled")
-    _band(a, w.reynolds_stress_m2_per_s2, etau, yd)
+    _band(a, w.reynolds_stress_m2_per_s2, etau, yd, label=_band_label(result))
     a.plot(clear.reynolds_stress_m2_per_s2, yd, "b--", lw=1.2,
            label="clear air" if not np.allclose(clear.U_m_per_s, ulog) else "initial log law")
     a.plot(lin, yd, "g:", lw=1.2, label=f"linear fit, u* = {w.u_star_recovered_m_per_s:.3f} m/s")
@@ -229,7 +236,7 @@ def fig2_snapshot(rd, scene, result):
 
 
 def _profile_fig(rd, scene, stats, key, values, xlabel, title, name, unit, zoom10=False,
-                 log_panel=False, err=None):
+                 log_panel=False, err=None, band_label=None):
     """One of figures 3-5: the profile with its band (err: per-bin standard errors, None
     if the run has none) and the paper's stated features; the data as CSV beside it."""
     d = scene.sand.diameter
@@ -246,7 +253,7 @@ def _profile_fig(rd, scene, stats, key, values, xlabel, title, name, unit, zoom1
     for k, a in enumerate(axes[0]):
         shown = values if k == 0 else np.where(values > 0, values, np.nan)
         a.plot(shown, yd, "k.-", lw=1.2, ms=3, label=key)
-        _band(a, shown, err, yd)
+        _band(a, shown, err, yd, label=band_label)
         if zoom10 and k == 0:
             near = yd <= 50.0
             a.plot(10.0 * values[near], yd[near], "r--", lw=1.2,
@@ -313,11 +320,12 @@ def write_all(rd: RunDir, scene, result) -> None:
     fig2_snapshot(rd, scene, result)
     _profile_fig(rd, scene, st, "u_p", st.u_p_m_per_s, "mean grain velocity u_p (m/s)",
                  "Fig. 3: mean grain velocity", "fig3_grain_velocity", "m/s", zoom10=True,
-                 err=_errors(result, "u_p_m_per_s"))
+                 err=_errors(result, "u_p_m_per_s"), band_label=_band_label(result))
     _profile_fig(rd, scene, st, "f_B", st.f_B_per_m, "grain existence probability "
                  "density f_B (1/m)", "Fig. 4: grain existence probability density",
-                 "fig4_existence", "1/m", log_panel=True, err=_errors(result, "f_B_per_m"))
+                 "fig4_existence", "1/m", log_panel=True, err=_errors(result, "f_B_per_m"),
+                 band_label=_band_label(result))
     _profile_fig(rd, scene, st, "collision_rate", st.collision_rate_per_m3_s,
                  "collision frequency (1/(m^3 s))", "Fig. 5: grain-grain collision frequency",
                  "fig5_collisions", "1/(m^3 s)", log_panel=True,
-                 err=_errors(result, "collision_rate_per_m3_s"))
+                 err=_errors(result, "collision_rate_per_m3_s"), band_label=_band_label(result))
