@@ -107,10 +107,11 @@ def test_run_refuses_what_would_cost_too_much_or_not_fit(tmp_path, monkeypatch):
     rc, err = _main(["run", "quick", "--max-cost", "10", "--out", str(out)])
     assert rc == 2 and "over --max-cost 10 s" in err, err
     assert "bed.grains = 600 x" in err and "coupling.max_time = 30 s" in err, err
-    # a paper override that makes it cost more than --max-cost: refused before any work
-    rc, err = _main(["run", "paper", "--set", "coupling.max_time=300", "--set",
+    # a paper override that makes it cost more than --max-cost: refused before any work,
+    # naming the key of its mode's cap (paper alternates: iterations; concurrent: time)
+    rc, err = _main(["run", "paper", "--set", "coupling.max_iterations=6000", "--set",
                      "wind.u_star=0.5", "--out", str(out)])
-    assert rc == 2 and "--set coupling.max_time=300" in err and not out.exists(), err
+    assert rc == 2 and "--set coupling.max_iterations=6000" in err and not out.exists(), err
     rc, err = _main(["run", "quick", "--set", "fluid.cells=100000", "--set",
                      "fluid.first_cell_height=1e-7", "--out", str(out)])
     assert rc == 2 and "--max-cost" in err, err       # the fluid's cost counts too
