@@ -78,7 +78,7 @@ def _concurrent(ctx: RunContext) -> CouplerProtocol:
                                   spin_up_s=spin)
     if ctx.copies == 1:
         return phase
-    from ..coupling.start import START_COPY_DIR
+    from .start import START_COPY_DIR
     from .copies import CopiesCoupler
     return CopiesCoupler(ctx.scene, ctx.wind, ctx.grains, copies=ctx.copies,
                          run_dir=ctx.run_dir, fluid=ctx.fluid, dem=ctx.dem,
