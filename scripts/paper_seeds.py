@@ -16,7 +16,9 @@ own wall and CPU time are in its summary.json.
 relative error, u*, wall and CPU time, grain-steps and the asleep share, and over the seeds
 how many converged, the median wall time, the seeds' mean flux with the standard error of
 that mean, and its difference from ``quick`` at the same u* (``quick_reference()``: every
-archived seed of quick's defaults) in combined standard errors; and whether the runs' own
+archived seed of quick's defaults from its shipped state; and ``quick_walk_reference()``,
+the same defaults from four other saturated states) in combined standard errors; and
+whether the runs' own
 errors hold the seeds' scatter (chi^2 per degree of freedom about their weighted mean). ``--archive DIR`` copies each seed's summary.json, history.csv, scene.toml and the
 profiles' figures/*.csv (not the snapshot's, not the PNGs, not the states) into DIR/seed_K
 and writes DIR/report.json.
@@ -39,6 +41,15 @@ ROOT = Path(__file__).resolve().parents[1]
 #: scripts/studies/seed_fluxes.py (docs/data/threshold_quick/flux_u06.json, "defaults"), the
 #: same scene (their scene.toml differ only in keys added since, off by default)
 QUICK_SOURCES = (ROOT / "docs/data/bench_cost/new", ROOT / "docs/data/threshold_quick/flux_u06.json")
+#: quick's defaults (148 N/m, 7 steps per contact) from the archived walk's four saturated
+#: states instead (the knob study's spc7 pours, 0.5 s discarded: docs/tradeoff.md)
+QUICK_WALK_STATES = (ROOT / "docs/data/knobs/runs.tar.xz", [f"spc7_s{k}" for k in (1, 2, 3, 4)])
+
+
+def _reference(q: list, source: str) -> dict:
+    return {"flux_kg_per_m_s": statistics.fmean(q),
+            "flux_std_error_kg_per_m_s": statistics.stdev(q) / math.sqrt(len(q)),
+            "seeds": len(q), "source": source}
 
 
 def quick_reference() -> dict:
@@ -49,12 +60,20 @@ def quick_reference() -> dict:
     rec = json.loads(QUICK_SOURCES[1].read_text())
     q += [r["flux_kg_per_m_s"] for s in rec["settings"] if s["setting"] == "defaults"
           for r in s["runs"]]
-    return {"flux_kg_per_m_s": statistics.fmean(q),
-            "flux_std_error_kg_per_m_s": statistics.stdev(q) / math.sqrt(len(q)),
-            "seeds": len(q),
-            "source": "quick at u* = 0.6 m/s, its defaults, from the shipped saturated state: "
-                      "docs/data/bench_cost/new (4 seeds) and docs/data/threshold_quick/"
-                      "flux_u06.json (defaults, 4 seeds), 2026-12-22"}
+    return _reference(q, "quick at u* = 0.6 m/s, its defaults, from the shipped saturated "
+                         "state: docs/data/bench_cost/new (4 seeds) and docs/data/"
+                         "threshold_quick/flux_u06.json (defaults, 4 seeds), 2026-12-22")
+
+
+def quick_walk_reference() -> dict:
+    """quick's flux at u* = 0.6 m/s with the same defaults from four other saturated states
+    (QUICK_WALK_STATES): runs started from one state may share its slow deviations."""
+    import tarfile
+    with tarfile.open(QUICK_WALK_STATES[0]) as t:
+        q = [json.load(t.extractfile(f"{name}/summary.json"))["flux_kg_per_m_s"]
+             for name in QUICK_WALK_STATES[1]]
+    return _reference(q, "quick at u* = 0.6 m/s, its defaults, from the archived walk's four "
+                         "saturated states: docs/data/knobs/runs.tar.xz spc7_s1..4, 2026-12-22")
 
 
 def _finished(d: Path) -> bool:
@@ -114,7 +133,8 @@ def report(args) -> int:
     rows = [_row(d) for d in dirs]
     ok = [r for r in rows if r["converged"]]
     res = {"scene": "paper", "seeds": len(rows), "converged": len(ok), "rows": rows,
-           "quick_reference": quick_reference()}
+           "quick_reference": quick_reference(),
+           "quick_walk_states_reference": quick_walk_reference()}
     if rows:
         res["median_wall_time_s"] = statistics.median(r["wall_time_s"] for r in rows)
         res["median_cpu_time_s"] = statistics.median(r["cpu_time_s"] for r in rows)
@@ -125,10 +145,12 @@ def report(args) -> int:
         # run's own error
         se = (statistics.stdev(q) / math.sqrt(len(q)) if len(q) > 1
               else ok[0]["flux_std_error_kg_per_m_s"])
-        ref = res["quick_reference"]
+        def z(ref):
+            return (mean - ref["flux_kg_per_m_s"]) / math.hypot(
+                se, ref["flux_std_error_kg_per_m_s"])
         res.update(mean_flux_kg_per_m_s=mean, mean_flux_std_error_kg_per_m_s=se,
-                   z_vs_quick=(mean - ref["flux_kg_per_m_s"]) / math.hypot(
-                       se, ref["flux_std_error_kg_per_m_s"]))
+                   z_vs_quick=z(res["quick_reference"]),
+                   z_vs_quick_walk_states=z(res["quick_walk_states_reference"]))
         # do the runs' own errors hold the scatter between seeds? chi^2 per degree of
         # freedom about the inverse-variance mean, and its p (harness.studies.fluxlaw)
         from harness.studies.fluxlaw import seed_statistics

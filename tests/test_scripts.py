@@ -70,6 +70,16 @@ def test_paper_seeds_report_pools_the_archived_seeds(tmp_path):
     assert ref["flux_kg_per_m_s"] == pytest.approx(statistics.fmean(quick), rel=1e-12)
     assert ref["flux_std_error_kg_per_m_s"] == pytest.approx(
         statistics.stdev(quick) / math.sqrt(8), rel=1e-12)
+    # and from four other saturated states (the knob study's pours at quick's defaults)
+    import tarfile
+    with tarfile.open(DATA / "knobs" / "runs.tar.xz") as t:
+        walk = [json.load(t.extractfile(f"spc7_s{k}/summary.json"))["flux_kg_per_m_s"]
+                for k in (1, 2, 3, 4)]
+    wref = rep["quick_walk_states_reference"]
+    assert wref["flux_kg_per_m_s"] == pytest.approx(statistics.fmean(walk), rel=1e-12)
+    assert rep["z_vs_quick_walk_states"] == pytest.approx(
+        (rep["mean_flux_kg_per_m_s"] - wref["flux_kg_per_m_s"])
+        / math.hypot(rep["mean_flux_std_error_kg_per_m_s"], wref["flux_std_error_kg_per_m_s"]))
     # the seeds against their own errors
     mu = sum(qi / s["flux_std_error_kg_per_m_s"] ** 2 for qi, s in zip(q, summaries)) \
         / sum(1 / s["flux_std_error_kg_per_m_s"] ** 2 for s in summaries)
