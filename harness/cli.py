@@ -234,6 +234,7 @@ def _check(args) -> int:
     from .coupling import saturated
     from .runner import copies_for
     from .scene import load, report
+    from .scene.modes import mode_of
     scene = load(args.scene, args.overrides)
     rep = report(scene)
     from .scene.derived import DEFAULT_MAX_COST_S
@@ -247,11 +248,16 @@ def _check(args) -> int:
     rep["copies"] = (f"{n} ({'actors on the Dask cluster ' + args.scheduler if args.scheduler else 'local processes'})"
                      if n > 1 else "1 (this process)")
     entry = saturated.lookup(scene)
-    rep["start"] = (f"saturated state {entry} (spin-up {scene.coupling.saturated_spin_up:g} s"
-                    f"{', then each copy' if n > 1 else ''})" if entry is not None else
-                    f"from rest (spin-up {scene.coupling.spin_up:g} s"
-                    + (f", then {scene.coupling.saturated_spin_up:g} s per copy"
-                       if n > 1 else "") + ")")
+    if not mode_of(scene).in_time:  # stages from the start: no spin-up is discarded
+        rep["start"] = (f"saturated state {entry}" if entry is not None else
+                        "from rest (a poured and settled bed)") + \
+            f", then stages of dem.max_time = {scene.dem.max_time:g} s"
+    else:
+        rep["start"] = (f"saturated state {entry} (spin-up {scene.coupling.saturated_spin_up:g} s"
+                        f"{', then each copy' if n > 1 else ''})" if entry is not None else
+                        f"from rest (spin-up {scene.coupling.spin_up:g} s"
+                        + (f", then {scene.coupling.saturated_spin_up:g} s per copy"
+                           if n > 1 else "") + ")")
     if args.json:   # JSON has no Infinity or NaN: null means "undefined here"
         from .output.rundir import _jsonable
         print(json.dumps(_jsonable(rep), indent=1, allow_nan=False))

@@ -69,3 +69,17 @@ def test_each_mode_builds_a_coupler_that_answers_the_protocol(tmp_path):
             {"alternating": "coupler", "concurrent": "concurrent"}[name])
     # a scene without grains couples nothing, whatever its mode: the one steady solve
     assert coupler_for(load("quick", [*TINY_CONCURRENT, "bed.grains=0"])) is COUPLERS["alternating"]
+
+
+def test_check_says_how_each_mode_starts(capsys):
+    """An alternating run discards no spin-up: check says it starts its stages at once
+    (it said 'spin-up 1.5 s' for paper when paper became alternating); a concurrent one
+    names its spin-up."""
+    import json
+    from harness.cli import main
+    for name, extra, want, not_want in (("paper", [], "then stages of dem.max_time", "spin-up"),
+                                        ("paper", ["--set", "coupling.mode=concurrent"],
+                                         "spin-up", "stages")):
+        assert main(["check", name, "--json", *extra]) == 0
+        start = json.loads(capsys.readouterr().out)["start"]
+        assert want in start and not_want not in start, start
