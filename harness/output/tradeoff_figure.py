@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from ..scene.modes import MODES
+
 
 def pareto_front(costs, errs) -> list[int]:
     """Indices of the points no other point beats in both cost and error, by cost."""
@@ -29,7 +31,7 @@ def mode_panel(ax, table: list[dict], modes: dict, target_error: float,
     pairs = list(modes)
     ticks, labels = [], []
     for i, pair in enumerate(pairs):
-        for j, mode in enumerate(("alternating", "concurrent")):
+        for j, mode in enumerate(MODES):
             x = 3 * i + j
             ticks.append(x)
             labels.append(f"{mode}\n{pair}" if len(pairs) > 1 else mode)

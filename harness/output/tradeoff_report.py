@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 
+from ..scene.modes import MODES
 from .rundir import table_text
 
 CSV_COLUMNS = ("pair", "knob", "multiplier", "value", "role", "mode", "point", "status",
@@ -64,7 +65,7 @@ def mode_lines(modes: dict, cost_label: str) -> list[str]:
                   "kg/(m s) | own SE / flux | cost s | cost at the target s (median) | "
                   "cost at the target by the pours' scatter s |",
                   "| --- | --- | --- | --- | --- | --- | --- |"]
-        for mode in ("alternating", "concurrent"):
+        for mode in MODES:
             m = d[mode]
             lines.append(
                 f"| {mode} | {m['pours']} ({m['converged']}, {m['transport_died']}) | "

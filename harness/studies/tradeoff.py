@@ -49,10 +49,11 @@ from ..output.rundir import atomic_write_json, atomic_write_text, read_table
 from ..output.tradeoff_report import CSV_COLUMNS, UNITS, cost_by_scatter, csv_text, markdown
 from ..scene import dumps, load
 from ..scene.loader import BUILTIN
+from ..scene.modes import MODES as COUPLING_MODES
 from .sweep import check_batch_out, executor, finished, run_all, run_point
 
 METRICS = ("flux", "u_star", "wind", "grain")
-MODES = ("alternating", "concurrent")   # the coupling modes the knob ``mode`` compares
+MODES = tuple(COUPLING_MODES)   # the coupling modes the knob ``mode`` compares (all of them)
 MODE_KNOB = "mode"
 COST_LABEL = {"cpu": "CPU time of the point (s)", "wall": "wall time of the point (s)"}
 
@@ -63,7 +64,7 @@ class Knob:
     ladder: tuple[float, ...]      # default multipliers of the scene's values
     doc: str
     reference: str = "largest"     # largest | smallest | scene (multiplier 1)
-    modes: tuple[str, ...] = ("alternating", "concurrent")   # the coupling modes it acts in
+    modes: tuple[str, ...] = tuple(COUPLING_MODES)   # the coupling modes it acts in
 
 
 KNOBS: dict[str, Knob] = {
